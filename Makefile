@@ -1,7 +1,7 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: setup test lint demo bench ci
+.PHONY: setup test lint evaluate bench ci
 
 $(VENV)/bin/armbench: pyproject.toml
 	python3 -m venv $(VENV) && $(VENV)/bin/pip install -q torch==2.13.0 -e ".[dev]"
@@ -16,8 +16,8 @@ lint: setup
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
-demo: setup
-	$(VENV)/bin/armbench demo
+evaluate: setup
+	$(VENV)/bin/armbench evaluate
 
 bench: setup
 	$(PY) benchmarks/env_throughput.py

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 
 def _cmd_envs(args: argparse.Namespace) -> int:
@@ -34,10 +35,107 @@ def _cmd_envs(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_demo(args: argparse.Namespace) -> int:
-    from armbench.demo import format_table, run_demo
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from armbench.evaluate.scenarios import SCENARIOS, SUITES
 
-    print(format_table(run_demo(args.env, seed=args.seed)))
+    if args.json:
+        print(
+            json.dumps(
+                [
+                    {
+                        "name": s.name,
+                        "version": s.version,
+                        "task": s.task,
+                        "kind": s.kind,
+                        "cases": [c.label for c in s.cases if c.label],
+                        "tags": list(s.tags),
+                        "description": s.description,
+                        "source": s.source,
+                        "suites": [k for k, (names, _) in SUITES.items() if _in_suite(s, names)],
+                    }
+                    for s in SCENARIOS.values()
+                ],
+                indent=2,
+            )
+        )
+        return 0
+    width = max(len(n) for n in SCENARIOS)
+    for s in SCENARIOS.values():
+        cases = [c.label for c in s.cases if c.label]
+        extra = f" [cases: {', '.join(cases)}]" if cases else ""
+        print(f"{s.name:<{width}}  {s.description}{extra}")
+        print(f"{'':<{width}}  source: {s.source}")
+    for name, (names, seeds) in SUITES.items():
+        print(f"suite {name}: {len(names)} entries, {seeds} seeds")
+    return 0
+
+
+def _in_suite(scenario: object, names: tuple[str, ...]) -> bool:
+    name = getattr(scenario, "name", "")
+    return any(n.partition("/")[0] == name for n in names)
+
+
+def _progress_printer(enabled: bool) -> Callable[[int, int, Any], None] | None:
+    """A tqdm bar over units (on stderr), opened at the first finished unit."""
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    bars: list[tqdm[Any]] = []
+
+    def show(done: int, total: int, result: Any) -> None:
+        if not bars:
+            bars.append(tqdm(total=total, initial=done - 1, unit="unit", file=sys.stderr))
+        bars[0].update(1)
+        bars[0].set_postfix_str(str(getattr(result, "key", ""))[:40])
+        if done == total:
+            bars[0].close()
+
+    return show
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from armbench.evaluate.api import evaluate
+    from armbench.evaluate.report import leaderboard_markdown
+    from armbench.evaluate.results import to_csv, to_json_list
+
+    result = evaluate(
+        suite_name=args.suite,
+        scenarios=_split(args.scenarios),
+        controllers=_split(args.controllers),
+        seeds=args.seeds,
+        out_dir=args.out,
+        jobs=args.jobs,
+        progress=_progress_printer(not args.no_progress),
+        command="armbench " + " ".join(sys.argv[1:]),
+    )
+    if args.format == "json":
+        print(json.dumps(to_json_list(result.rows)))
+    elif args.format == "csv":
+        print(to_csv(result.rows), end="")
+    else:
+        print(leaderboard_markdown(result.rows))
+        print(
+            f"\nreport: {result.out_dir / 'report.md'} ({len(result.rows)} rows, "
+            f"{result.wall_time_s:.1f} s)"
+        )
+    return 0
+
+
+def _split(text: str | None) -> list[str] | None:
+    if text is None:
+        return None
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise ValueError("an empty list was given; name at least one entry, comma-separated")
+    return items
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from armbench.evaluate.api import report
+
+    text = report(args.dir)
+    print(text if args.full else text.split("## Scenarios")[0].rstrip())
     return 0
 
 
@@ -201,10 +299,35 @@ def build_parser() -> argparse.ArgumentParser:
     p_envs = sub.add_parser("envs", help="list the registered environment ids")
     p_envs.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p_envs.set_defaults(func=_cmd_envs)
-    p_demo = sub.add_parser("demo", help="compare the classical baselines on the headline envs")
-    p_demo.add_argument("--env", action="append", help="env id (repeatable); default: all headline")
-    p_demo.add_argument("--seed", type=int, default=0, help="reset seed (default 0)")
-    p_demo.set_defaults(func=_cmd_demo)
+    p_sc = sub.add_parser("scenarios", help="list the evaluation scenarios and suites")
+    p_sc.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p_sc.set_defaults(func=_cmd_scenarios)
+    p_ev = sub.add_parser(
+        "evaluate",
+        help="compare controllers and agents on a scenario suite (the main job)",
+        description="Runs every applicable controller on every selected scenario case and "
+        "seed, writes results.csv/json, report.md and figures to --out, and prints the "
+        "leaderboard. Re-running the same command reuses finished units.",
+    )
+    p_ev.add_argument("--suite", default="quick", help="quick (default), standard or robustness")
+    p_ev.add_argument("--scenarios", help="comma-separated scenario names or name/case entries")
+    p_ev.add_argument(
+        "--controllers",
+        help="comma-separated registry names, aliases, shipped agents or agent directories "
+        "(default: every classical baseline and shipped agent, each where it applies)",
+    )
+    p_ev.add_argument("--seeds", type=int, help="seeds 0..N-1 per case (default: the suite's)")
+    p_ev.add_argument("--out", default="armbench-results", help="results directory")
+    p_ev.add_argument("--jobs", type=int, help="worker processes (default: CPU count)")
+    p_ev.add_argument(
+        "--format", choices=("table", "json", "csv"), default="table", help="what to print"
+    )
+    p_ev.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_ev.set_defaults(func=_cmd_evaluate)
+    p_rep = sub.add_parser("report", help="rebuild report.md and figures from stored results")
+    p_rep.add_argument("dir", help="a results directory of armbench evaluate")
+    p_rep.add_argument("--full", action="store_true", help="print the whole report")
+    p_rep.set_defaults(func=_cmd_report)
     p_design = sub.add_parser("design", help="design a classical controller and analyse its loop")
     p_design.add_argument("name", help="controller name (pd, pid, computed-torque, lqr, ...)")
     p_design.add_argument(

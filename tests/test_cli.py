@@ -29,25 +29,52 @@ def test_envs_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert {d["id"] for d in data} == {e.id for e in env_entries()}
 
 
-def test_demo_runs_and_stabilises(capsys: pytest.CaptureFixture[str]) -> None:
-    assert (
-        main(["demo", "--env", "armbench/MarquesInverted-v0", "--env", "armbench/BhadraUpright-v0"])
-        == 0
-    )
+def test_evaluate_prints_the_leaderboard_and_writes_the_report(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["evaluate", "--scenarios", "marques-steps-inverted/1V", "--seeds", "2"]
+    assert main([*args, "--out", str(tmp_path), "--jobs", "1", "--no-progress"]) == 0
     out = capsys.readouterr().out
-    rows = [r for r in out.splitlines() if r.startswith("| armbench/")]
-    assert len(rows) == 8 + 7  # every applicable baseline on each env
-    for row in rows:
-        cells = [c.strip() for c in row.strip("|").split("|")]
-        assert cells[3] == "False", row  # not diverged
-        assert int(cells[2]) in (500, 6000)  # full episode
+    lines = [ln for ln in out.splitlines() if ln.startswith("| ") and "controller" not in ln]
+    names = {ln.split("|")[1].strip() for ln in lines}
+    assert {"marques-hinf", "lqr", "ppo-marques-inverted", "sac-marques-inverted"} <= names
+    assert (tmp_path / "report.md").is_file() and (tmp_path / "results.csv").is_file()
+    assert main(["report", str(tmp_path)]) == 0
+    assert "## Leaderboard" in capsys.readouterr().out
 
 
-def test_unknown_env_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["demo", "--env", "armbench/KhanTraking-v0"]) == 2
+def test_evaluate_json_format_is_the_tidy_rows(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["evaluate", "--scenarios", "rr-hold-disturbance", "--controllers", "computed-torque"]
+    assert main([*args, "--seeds", "1", "--out", str(tmp_path), "--format", "json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {tuple(sorted(r)) for r in rows} == {
+        ("controller", "joint", "metric", "scenario", "seed", "value")
+    }
+    sse = {r["joint"]: r["value"] for r in rows if r["metric"] == "steady_state_error"}
+    assert sse[1] == pytest.approx(-2 / 300, rel=0.05)  # [CS223A]: M(q) Kp e = tau_dist
+
+
+def test_scenarios_lists_every_scenario(capsys: pytest.CaptureFixture[str]) -> None:
+    from armbench.evaluate.scenarios import SCENARIOS
+
+    assert main(["scenarios", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [d["name"] for d in data] == list(SCENARIOS)
+    assert all(d["description"] and d["source"] for d in data)
+    assert main(["scenarios"]) == 0
+    assert "marques-steps-stable" in capsys.readouterr().out
+
+
+def test_unknown_scenario_or_controller_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["evaluate", "--scenarios", "khan-quintik", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert "unknown env id 'armbench/KhanTraking-v0'" in err
-    assert "did you mean 'armbench/KhanTracking-v0'" in err
+    assert "unknown scenario 'khan-quintik'" in err and "did you mean 'khan-quintic'" in err
+    assert main(["evaluate", "--controllers", "lqq", "--out", str(tmp_path)]) == 2
+    assert "unknown controller 'lqq'" in capsys.readouterr().err
 
 
 def test_readme_test_command_is_what_ci_runs() -> None:
@@ -56,7 +83,7 @@ def test_readme_test_command_is_what_ci_runs() -> None:
     blocks = re.findall(r"```bash\n(.*?)\n```", readme, flags=re.S)
     test_cmd = next(b for b in blocks if b.rstrip().endswith("pytest"))
     assert test_cmd.strip() in ci
-    assert any(b.rstrip().endswith("armbench demo") for b in blocks)
+    assert any(b.rstrip().endswith("armbench evaluate") for b in blocks)
 
 
 def test_design_json_reproduces_bhadra_lqr(capsys: pytest.CaptureFixture[str]) -> None:

@@ -15,10 +15,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-
-from armbench.baselines import ControllerDivergedError
 
 
 @dataclass(frozen=True)
@@ -50,57 +47,31 @@ class Evaluation:
 
 
 def evaluate(policy: Any, env_id: str, seeds: int = 20, first_seed: int = 1000) -> Evaluation:
-    """Run ``policy`` on ``seeds`` episodes of ``env_id`` and apply the task's criterion."""
+    """Run ``policy`` on ``seeds`` episodes of ``env_id`` and apply the task's criterion.
+
+    The episodes are the evaluator's (:func:`armbench.evaluate.episodes.simulate`, every seed
+    in one batch, true noise-free errors), on the env as registered.
+    """
+    from armbench.envs.registration import env_entries
+    from armbench.envs.tasks import get_task
+    from armbench.evaluate.episodes import design_env, episode_success, simulate
+
     crit = SUCCESS[env_id]
-    successes, costs = 0, []
+    task = next(e.task for e in env_entries() if e.id == env_id)
+    config = get_task(str(task))
+    if hasattr(policy, "for_env"):  # learned agents adopt the env's action convention
+        policy.for_env(design_env(config))
     start = time.perf_counter()
-    for k in range(seeds):
-        env = gym.make(env_id)
-        base: Any = env.unwrapped
-        names = base.obs_names
-        n = base.sim.n
-        window = max(1, round(crit.window_s / base.dt))
-        if hasattr(policy, "for_env"):  # learned agents adopt the env's action convention
-            policy.for_env(env)
-        obs, _ = env.reset(seed=first_seed + k)
-        state, total, ok, errors = None, 0.0, True, []
-        while True:
-            try:
-                action, state = policy.predict(obs, state)
-            except ControllerDivergedError:
-                ok = False
-                break
-            obs, reward, term, trunc, info = env.step(action)
-            total += float(reward)
-            x = info["state"]
-            err = [_true_error(base, names, obs, x, j) for j in range(n)]
-            errors.append(err)
-            if term:
-                ok = False
-                break
-            if trunc:
-                break
-        tail = np.abs(np.asarray(errors[-window - 1 : -1]))  # before a setpoint change at T
-        successes += int(ok and bool(np.all(tail <= crit.band)))
-        costs.append(-total)
+    episodes = simulate(policy, config, range(first_seed, first_seed + seeds))
+    ok = [episode_success(t, crit.band, crit.window_s) for t in episodes.trajectories]
     return Evaluation(
         env_id,
         seeds,
-        successes / seeds,
-        float(np.mean(costs)),
-        float(np.std(costs)),
+        sum(ok) / seeds,
+        float(np.mean(episodes.cost)),
+        float(np.std(episodes.cost)),
         time.perf_counter() - start,
     )
-
-
-def _true_error(base: Any, names: tuple[str, ...], obs: np.ndarray, x: np.ndarray, j: int) -> float:
-    """True tracking error (reference minus the noise-free output), in output units."""
-    r = float(obs[names.index(f"r{j + 1}")])
-    y = base.model.output_gain * float(x[j])
-    e = r - y
-    if base.task.angle_encoding != "raw":
-        e = (e + math.pi) % (2 * math.pi) - math.pi
-    return e
 
 
 def model_card(

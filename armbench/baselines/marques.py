@@ -86,6 +86,14 @@ def continuous_controller() -> control.TransferFunction:
     return control.tf(CONTINUOUS_NUM, CONTINUOUS_DEN)
 
 
+#: The document's perturbed controller (scenarios.md): q6 and q5 +200 %, p6 +300 % (factors on
+#: the continuous coefficients, highest power first).
+PERTURBED_SCALES: dict[str, list[float]] = {
+    "numerator_scale": [3.0, 3.0, 1.0, 1.0, 1.0, 1.0, 1.0],
+    "denominator_scale": [4.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0],
+}
+
+
 def marques_controller(
     variant: Variant = "discrete-1ms",
     dt: float | None = None,

@@ -17,7 +17,13 @@ from armbench.envs import kernels as K
 from armbench.envs.models import ArmModel, make_model
 from armbench.envs.params import replace_params, scale_params
 from armbench.envs.signals import Disturbance, Randomization, Reference, per_joint
-from armbench.envs.stepper import init_rows, initial_state_from_key, observe_rows, step_batch
+from armbench.envs.stepper import (
+    init_rows,
+    initial_state_from_key,
+    observe_rows,
+    step_batch,
+    true_tracking,
+)
 from armbench.envs.tasks import TaskConfig
 
 FloatArray = npt.NDArray[np.float64]
@@ -360,6 +366,28 @@ class ArmSimulator:
     def time(self) -> npt.NDArray[np.float64]:
         """Time since the start of each episode [s], shape (N,)."""
         return np.asarray(self.steps * self.task.dt, dtype=np.float64)
+
+    def true_output_and_reference(self) -> tuple[FloatArray, FloatArray]:
+        """Noise-free output ``y`` and exact reference ``r`` of every row now, shapes (N, n).
+
+        Output units (rad, V or m), float64: what the evaluator scores (the observation holds
+        the measured, noisy and float32 versions).
+        """
+        r = np.empty((self.num_envs, self.n))
+        y = np.empty((self.num_envs, self.n))
+        true_tracking(
+            self.kind,
+            self.x,
+            self.params,
+            self.steps,
+            self.task.dt,
+            self.keys,
+            self.ref_kind,
+            self.ref_par,
+            r,
+            y,
+        )
+        return y, r
 
     def reference_positions(self, i: int) -> FloatArray:
         """Reference of row ``i`` converted to joint angles [rad] (for rendering)."""

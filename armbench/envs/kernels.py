@@ -30,6 +30,7 @@ REF_MULTISTEP = 2
 REF_SQUARE = 3
 REF_SINE = 4
 REF_QUINTIC = 5
+REF_WALK = 6
 N_REF_PAR = 6
 
 # --- disturbance parameter layout ---
@@ -237,6 +238,19 @@ def reference(kind, par, i, t, key, joint):
             par[i, joint, 1] * w * math.cos(arg),
             -par[i, joint, 1] * w * w * sa,
         )
+    if kind == REF_WALK:  # start, step, interval, low, high: a +-step random walk, reflected
+        seg = math.floor(t / par[i, joint, 2])
+        v = par[i, joint, 0]
+        for s in range(1, seg + 1):
+            d = (
+                par[i, joint, 1]
+                if uniform(key ^ np.uint64(0x3A1C), s * 4 + joint) < 0.5
+                else -par[i, joint, 1]
+            )
+            if not par[i, joint, 3] <= v + d <= par[i, joint, 4]:
+                d = -d
+            v += d
+        return v, 0.0, 0.0
     # quintic: start, end, t0, duration
     s = (t - par[i, joint, 2]) / par[i, joint, 3]
     s = min(1.0, max(0.0, s))

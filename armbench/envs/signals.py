@@ -133,6 +133,47 @@ class MultiStep(Reference):
 
 
 @dataclass(frozen=True)
+class RandomWalk(Reference):
+    """Setpoint steps of ``+-step`` every ``interval`` [s], the sign drawn at random.
+
+    The [Marques] "random step waveform": from ``start`` (default: the initial output), every
+    ``interval`` seconds the setpoint moves by ``+step`` or ``-step`` (probability 1/2 each, a
+    pure function of the episode's noise key); a move that would leave ``[low, high]`` is
+    reflected (taken with the other sign). ``high - low`` must be at least ``2 step`` and the
+    start inside ``[low, high]``. Output units (V for ``marques``).
+    """
+
+    step: PerJoint
+    interval: float
+    low: PerJoint
+    high: PerJoint
+    start: PerJoint | None = None
+
+    def encode(
+        self, n: int, rng: np.random.Generator, y0: npt.NDArray[np.float64]
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+        step = _finite(per_joint(self.step, n, "RandomWalk.step"), "RandomWalk.step")
+        lo = _finite(per_joint(self.low, n, "RandomWalk.low"), "RandomWalk.low")
+        hi = _finite(per_joint(self.high, n, "RandomWalk.high"), "RandomWalk.high")
+        v0 = y0 if self.start is None else per_joint(self.start, n, "RandomWalk.start")
+        if not (math.isfinite(self.interval) and self.interval > 0.0):
+            raise ValueError(f"RandomWalk.interval must be finite and > 0 s, got {self.interval}")
+        if np.any(step <= 0) or np.any(hi - lo < 2 * step):
+            raise ValueError(
+                "RandomWalk needs step > 0 and high - low >= 2 step, got "
+                f"step={step.tolist()}, low={lo.tolist()}, high={hi.tolist()}"
+            )
+        if np.any(v0 < lo) or np.any(v0 > hi):
+            raise ValueError(
+                f"RandomWalk starts at {v0.tolist()}, outside [low, high] = "
+                f"[{lo.tolist()}, {hi.tolist()}]; give start= or wider bounds"
+            )
+        return _rows(
+            K.REF_WALK, n, _finite(v0, "RandomWalk.start"), step, np.full(n, self.interval), lo, hi
+        )
+
+
+@dataclass(frozen=True)
 class SquareWave(Reference):
     """``offset + amplitude`` for the first half of each ``period`` [s], then minus."""
 

@@ -328,3 +328,18 @@ def init_rows(
             u_cmd[i, j] = 0.0
             u_applied[i, j] = 0.0
             d_applied[i, j] = 0.0
+
+
+@_jit
+def true_tracking(kind, x, params, steps, dt, keys, ref_kind, ref_par, r_out, y_out):
+    """Exact reference ``r`` and noise-free output ``y`` of every row at its current time.
+
+    The same reference evaluation as the observation (float64, before the float32 cast).
+    """
+    n = x.shape[1] // 2
+    for i in range(x.shape[0]):
+        gain = params[i, 6] if kind != 0 else 1.0
+        t = steps[i] * dt
+        for j in range(n):
+            r_out[i, j] = K.reference(ref_kind[i, j], ref_par, i, t, keys[i], j)[0]
+            y_out[i, j] = gain * x[i, j]

@@ -1,0 +1,253 @@
+"""Run a policy on a scenario case for a set of seeds and score the episodes.
+
+All seeds of a case run together on the native vector env (row ``i`` reset with
+``seeds[i]`` follows exactly the trajectory of a single env reset with that seed). A controller
+whose internal state blows up in the batch (:class:`ControllerDivergedError`) is re-run seed by
+seed, so that only the seeds where it diverged are marked, with identical numbers elsewhere.
+
+Scoring uses the *true* output and the exact reference (float64, noise-free: the controller
+sees the noisy, quantised, possibly delayed measurement). Definitions of the metrics:
+:mod:`armbench.evaluate.metrics`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from gymnasium.vector import AutoresetMode
+
+from armbench.agents.cards import SUCCESS
+from armbench.baselines import ControllerDivergedError
+from armbench.envs.arm_env import OneLinkArmEnv, TwoLinkArmEnv, plant_family
+from armbench.envs.registration import env_entries
+from armbench.envs.signals import Disturbance
+from armbench.envs.tasks import TaskConfig
+from armbench.envs.vector import ArmVectorEnv
+from armbench.evaluate.metrics import (
+    Trajectory,
+    disturbance_attenuation,
+    recovery_time,
+    step_metrics,
+    tracking_metrics,
+)
+from armbench.evaluate.scenarios import Case, Scenario
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Whole-loop metrics of an episode (``joint`` empty): 1/0 flags and the task cost.
+EPISODE_METRICS = ("success", "diverged", "controller_diverged", "cost")
+
+
+@dataclass(frozen=True)
+class Episodes:
+    """The recorded episodes of one case: one trajectory per seed, plus outcomes.
+
+    ``cost`` is minus the env's return (the task's tracking + effort cost, plus the termination
+    cost when the arm leaves its safe region); ``controller_diverged`` marks seeds where the
+    controller's own state stopped being finite (the episode stops there).
+    """
+
+    seeds: tuple[int, ...]
+    trajectories: tuple[Trajectory, ...]
+    cost: FloatArray
+    controller_diverged: npt.NDArray[np.bool_]
+    steps: int
+
+
+def design_env(config: TaskConfig) -> Any:
+    """A single env of ``config`` (what controllers are designed on and agents check)."""
+    cls = TwoLinkArmEnv if plant_family(config.plant) == "two-link" else OneLinkArmEnv
+    return cls(task=config)
+
+
+def task_band(task: str) -> float | None:
+    """The task's success band (output units) from :data:`armbench.agents.cards.SUCCESS`."""
+    for entry in env_entries():
+        if entry.task == task and entry.id in SUCCESS:
+            return SUCCESS[entry.id].band
+    return None
+
+
+def simulate(
+    policy: Any, config: TaskConfig, seeds: Sequence[int], delay_steps: int = 0
+) -> Episodes:
+    """Run ``policy`` on ``config`` for every seed (batched; seed by seed on divergence)."""
+    try:
+        return _simulate_batch(policy, config, tuple(seeds), delay_steps, stop_on_diverge=False)
+    except ControllerDivergedError:
+        if len(seeds) == 1:
+            return _simulate_batch(policy, config, tuple(seeds), delay_steps, stop_on_diverge=True)
+    parts = [
+        _simulate_batch(policy, config, (s,), delay_steps, stop_on_diverge=True) for s in seeds
+    ]
+    return Episodes(
+        tuple(seeds),
+        tuple(p.trajectories[0] for p in parts),
+        np.concatenate([p.cost for p in parts]),
+        np.concatenate([p.controller_diverged for p in parts]),
+        sum(p.steps for p in parts),
+    )
+
+
+def _simulate_batch(
+    policy: Any,
+    config: TaskConfig,
+    seeds: tuple[int, ...],
+    delay_steps: int,
+    stop_on_diverge: bool,
+) -> Episodes:
+    if not isinstance(delay_steps, int) or delay_steps < 0:
+        raise ValueError(f"delay_steps must be an integer >= 0, got {delay_steps!r}")
+    b = len(seeds)
+    venv = ArmVectorEnv(b, task=config, autoreset_mode=AutoresetMode.DISABLED)
+    sim = venv.sim
+    n, dt = sim.n, config.dt
+    obs, _ = venv.reset(seed=list(seeds))
+    y0, _ = sim.true_output_and_reference()
+    horizon = config.max_episode_steps
+    ys, rs, us = np.zeros((horizon, b, n)), np.zeros((horizon, b, n)), np.zeros((horizon, b, n))
+    length = np.full(b, horizon)
+    alive = np.ones(b, dtype=bool)
+    ctrl_div = np.zeros(b, dtype=bool)
+    cost = np.zeros(b)
+    history: deque[npt.NDArray[np.float32]] = deque([obs] * (delay_steps + 1))
+    state: Any = None
+    start = np.ones(b, dtype=bool)
+    seen = obs.copy()
+    steps = 0
+    for k in range(horizon):
+        seen[alive] = history[0][alive]  # finished rows keep their last observation
+        try:
+            action, state = policy.predict(seen, state, episode_start=start, deterministic=True)
+        except ControllerDivergedError:
+            if not stop_on_diverge:
+                raise
+            ctrl_div[:] = True
+            length[alive] = k
+            break
+        start = np.zeros(b, dtype=bool)
+        obs, reward, terminated, _, info = venv.step(np.asarray(action).reshape(b, n))
+        steps += int(alive.sum())
+        y, r = sim.true_output_and_reference()
+        ys[k], rs[k], us[k] = y, r, info["u_applied"]
+        cost[alive] -= reward[alive]
+        history.append(obs)
+        history.popleft()
+        ended = alive & terminated
+        length[ended] = k + 1
+        alive &= ~terminated
+        if not alive.any():
+            break
+    trajectories = []
+    for i in range(b):
+        m = max(int(length[i]), 1)
+        if length[i] == 0:  # diverged before the first step: a one-sample record at reset
+            ys[0, i], rs[0, i], us[0, i] = y0[i], y0[i], 0.0
+        trajectories.append(
+            Trajectory(
+                t=dt * np.arange(1, m + 1, dtype=np.float64),
+                y=ys[:m, i],
+                r=rs[:m, i],
+                u=us[:m, i],
+                u_max=sim.umax,
+                dt=dt,
+                y0=y0[i],
+                diverged=bool(length[i] < horizon),
+            )
+        )
+    return Episodes(seeds, tuple(trajectories), cost, ctrl_div, steps)
+
+
+def episode_success(traj: Trajectory, band: float, window_s: float) -> bool:
+    """No divergence and ``|r - y| <= band`` on every joint over the final ``window_s``.
+
+    The window is the ``round(window_s / dt)`` samples before the last one: a multi-step
+    reference may switch to a new setpoint exactly at the final sample.
+    """
+    if traj.diverged:
+        return False
+    window = max(1, round(window_s / traj.dt))
+    return bool(np.all(np.abs(traj.error[-window - 1 : -1]) <= band))
+
+
+def score(
+    scenario: Scenario, case: Case, episodes: Episodes, twin: Episodes | None
+) -> list[tuple[int, str, int | None, float]]:
+    """``(seed, metric, joint, value)`` rows of every episode (``joint`` None: whole loop).
+
+    A diverged episode gets its whole-loop rows and ``nan`` for every per-joint metric (a
+    truncated record has no comparable IAE); nothing is left out.
+    """
+    band = scenario.band(case)
+    if band is None:
+        band = task_band(scenario.task)
+    if band is None:
+        raise ValueError(f"scenario {scenario.name!r} needs a success_band (its task has none)")
+    rows: list[tuple[int, str, int | None, float]] = []
+    for i, (seed, traj) in enumerate(zip(episodes.seeds, episodes.trajectories, strict=True)):
+        ok = episode_success(traj, band, scenario.success_window_s)
+        rows += [
+            (seed, "success", None, float(ok)),
+            (seed, "diverged", None, float(traj.diverged)),
+            (seed, "controller_diverged", None, float(episodes.controller_diverged[i])),
+            (seed, "cost", None, float(episodes.cost[i])),
+        ]
+        per_joint = _joint_metrics(scenario, traj, band, twin.trajectories[i] if twin else None)
+        for metric, values in per_joint.items():
+            rows += [(seed, metric, j + 1, float(v)) for j, v in enumerate(values)]
+    return rows
+
+
+def joint_metric_names(scenario: Scenario, disturbed: bool) -> list[str]:
+    """The per-joint metrics reported for ``scenario``."""
+    from armbench.evaluate.metrics import STEP_METRICS, TRACKING_METRICS
+
+    names = list(TRACKING_METRICS)
+    names += STEP_METRICS if scenario.step_time is not None else ["steady_state_error"]
+    if disturbed:
+        names.append("disturbance_attenuation")
+    if scenario.push_end is not None:
+        names.append("recovery_time_s")
+    return names
+
+
+def _joint_metrics(
+    scenario: Scenario, traj: Trajectory, band: float, twin: Trajectory | None
+) -> dict[str, FloatArray]:
+    names = joint_metric_names(scenario, twin is not None)
+    n = traj.y.shape[1]
+    if traj.diverged or traj.t.size < 2:
+        return {name: np.full(n, math.nan) for name in names}
+    out = dict(tracking_metrics(traj))
+    if scenario.step_time is not None:
+        out.update(step_metrics(traj, step_time=scenario.step_time))
+    else:  # as in step_metrics: the mean error over the last tenth of the record
+        n_ss = -(-traj.t.size // 10)
+        out["steady_state_error"] = np.mean(traj.error[-n_ss:], axis=0)
+    if twin is not None:
+        out["disturbance_attenuation"] = (
+            disturbance_attenuation(traj, twin)
+            if not twin.diverged and twin.t.size == traj.t.size
+            else np.full(n, math.nan)
+        )
+    if scenario.push_end is not None:
+        out["recovery_time_s"] = recovery_time(traj, scenario.push_end, band)
+    return {name: out[name] for name in names}
+
+
+def run_case(
+    policy: Any, scenario: Scenario, case: Case, seeds: Sequence[int]
+) -> tuple[list[tuple[int, str, int | None, float]], Episodes]:
+    """Simulate and score one case (plus its disturbance-free twin when it has a disturbance)."""
+    config = scenario.config(case)
+    episodes = simulate(policy, config, seeds, case.delay_steps)
+    twin = None
+    if config.disturbance != Disturbance():
+        twin = simulate(policy, config.replace(disturbance=Disturbance()), seeds, case.delay_steps)
+    return score(scenario, case, episodes, twin), episodes

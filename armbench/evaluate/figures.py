@@ -1,0 +1,142 @@
+"""PNG figures of an evaluation: leaderboard bars, time responses, robustness curves."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from armbench.evaluate.results import cell_stats, index
+from armbench.evaluate.runner import Row
+from armbench.evaluate.scenarios import SCENARIOS
+
+MAX_RESPONSE_FIGURES = 120
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _safe(label: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
+
+
+def leaderboard_figure(path: Path, rows: Sequence[Row]) -> Path:
+    """Success rate per controller and category (horizontal grouped bars)."""
+    from armbench.evaluate.report import CATEGORIES, leaderboard
+
+    plt = _plt()
+    leaders = leaderboard(rows)
+    fig, ax = plt.subplots(figsize=(8, 0.45 * len(leaders) + 1.5))
+    height = 0.8 / len(CATEGORIES)
+    for k, cat in enumerate(CATEGORIES):
+        rates = [
+            (ld.by_category[cat][0] / ld.by_category[cat][1]) if ld.by_category[cat][1] else 0.0
+            for ld in leaders
+        ]
+        ax.barh(np.arange(len(leaders)) + k * height, rates, height, label=cat)
+    ax.set_yticks(np.arange(len(leaders)) + 0.4 - height / 2)
+    ax.set_yticklabels([ld.controller for ld in leaders])
+    ax.invert_yaxis()
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("success rate")
+    ax.legend(loc="lower right", fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def response_figure(path: Path, label: str, curves: Mapping[str, Mapping[str, Any]]) -> Path:
+    """Outputs vs reference (one row per joint) and inputs of every controller on one case."""
+    plt = _plt()
+    first = next(iter(curves.values()))
+    n = np.asarray(first["y"]).shape[1]
+    fig, axes = plt.subplots(2, n, figsize=(5 * n, 5.5), sharex=True, squeeze=False)
+    for ctrl, tr in sorted(curves.items()):
+        t = np.asarray(tr["t"])
+        y, u = np.asarray(tr["y"]), np.asarray(tr["u"])
+        for j in range(n):
+            axes[0, j].plot(t, y[:, j], lw=1.0, label=ctrl)
+            axes[1, j].plot(t, u[:, j], lw=0.8)
+    for j in range(n):
+        axes[0, j].plot(
+            np.asarray(first["t"]), np.asarray(first["r"])[:, j], "k--", lw=1.0, label="reference"
+        )
+        axes[0, j].set_ylabel(f"y{j + 1} (output units)")
+        axes[1, j].set_ylabel(f"u{j + 1} (input units)")
+        axes[1, j].set_xlabel("t [s]")
+        umax = float(np.asarray(first["u_max"])[j])
+        if math.isfinite(umax):
+            for sgn in (-1, 1):
+                axes[1, j].axhline(sgn * umax, color="grey", lw=0.6, ls=":")
+    axes[0, 0].legend(fontsize="x-small", ncol=2)
+    fig.suptitle(f"{label} (first seed)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+def robustness_figure(path: Path, name: str, rows: Sequence[Row]) -> Path | None:
+    """Success rate and mean cost along the cases of a sweep, per controller."""
+    scenario = SCENARIOS.get(name)
+    if scenario is None:
+        return None
+    labels = scenario.case_names()
+    groups = index(rows)
+    ctrls = sorted({c for c, lb in groups if lb in labels})
+    if not ctrls or len(labels) < 2:
+        return None
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    x = np.arange(len(labels))
+    for ctrl in ctrls:
+        stats = [cell_stats(groups[(ctrl, lb)]) if (ctrl, lb) in groups else None for lb in labels]
+        a1.plot(x, [s.success_rate if s else np.nan for s in stats], "o-", label=ctrl)
+        a2.plot(x, [s.cost_mean if s else np.nan for s in stats], "o-", label=ctrl)
+    for ax in (a1, a2):
+        ax.set_xticks(x)
+        ax.set_xticklabels([lb.partition("/")[2] for lb in labels], rotation=30, fontsize="small")
+    a1.set_ylabel("success rate")
+    a1.set_ylim(-0.05, 1.05)
+    a2.set_ylabel("mean cost")
+    a2.set_yscale("log")
+    a1.legend(fontsize="x-small")
+    fig.suptitle(name)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+def write_figures(
+    out_dir: Path, rows: Sequence[Row], traces: Mapping[tuple[str, str], Mapping[str, Any]]
+) -> list[Path]:
+    """Every figure of the report into ``out_dir/figures``; returns their paths."""
+    fig_dir = out_dir / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    if any(r["seed"] is not None for r in rows):
+        paths.append(leaderboard_figure(fig_dir / "leaderboard.png", rows))
+    by_label: dict[str, dict[str, Any]] = {}
+    for (ctrl, label), tr in traces.items():
+        by_label.setdefault(label, {})[ctrl] = tr
+    for label in sorted(by_label)[:MAX_RESPONSE_FIGURES]:
+        paths.append(
+            response_figure(fig_dir / f"response_{_safe(label)}.png", label, by_label[label])
+        )
+    for name, scenario in SCENARIOS.items():
+        if "sweep" in scenario.tags:
+            p = robustness_figure(fig_dir / f"robustness_{_safe(name)}.png", name, rows)
+            if p is not None:
+                paths.append(p)
+    return paths

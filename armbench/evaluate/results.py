@@ -1,0 +1,205 @@
+"""The tidy results table: storage formats and the statistics the report is built from.
+
+One row per controller x scenario x seed x metric x joint, columns
+``controller, scenario, seed, metric, joint, value`` (``joint`` empty for whole-loop metrics,
+``seed`` empty for seed-independent ones such as linear margins). Files in ``OUT/``:
+``results.csv`` (``nan`` and ``inf`` spelled so), ``results.json`` (a list of row objects; ``nan``
+as null, infinities as the strings ``"inf"``/``"-inf"``). Rows are sorted, so the same run
+gives byte-identical files.
+
+Statistics: success rates with Wilson score intervals (95 %) over episodes; means of costs with
+percentile-bootstrap intervals (:func:`armbench.evaluate.metrics.bootstrap_ci`, fixed seed);
+worst case and CVaR (10 %) over a sweep's perturbation set.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from armbench.evaluate.metrics import bootstrap_ci, cvar, worst_case
+from armbench.evaluate.runner import COLUMNS, Row, decode_value, encode_value
+
+Z95 = 1.959963984540054
+
+
+def sort_rows(rows: Iterable[Row]) -> list[Row]:
+    """Rows in a canonical order (controller, scenario, seed, metric, joint)."""
+
+    def key(r: Row) -> tuple[Any, ...]:
+        seed = -1 if r["seed"] is None else int(r["seed"])
+        joint = 0 if r["joint"] is None else int(r["joint"])
+        return (r["controller"], r["scenario"], seed, r["metric"], joint)
+
+    return sorted(rows, key=key)
+
+
+def to_csv(rows: Sequence[Row]) -> str:
+    """CSV text of the rows (header first)."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(COLUMNS)
+    for r in rows:
+        writer.writerow(
+            [
+                r["controller"],
+                r["scenario"],
+                "" if r["seed"] is None else r["seed"],
+                r["metric"],
+                "" if r["joint"] is None else r["joint"],
+                repr(float(r["value"])),
+            ]
+        )
+    return buf.getvalue()
+
+
+def from_csv(text: str) -> list[Row]:
+    """Inverse of :func:`to_csv`."""
+    reader = csv.DictReader(io.StringIO(text))
+    if tuple(reader.fieldnames or ()) != COLUMNS:
+        raise ValueError(f"not an armbench results table: columns {reader.fieldnames}")
+    return [
+        {
+            "controller": r["controller"],
+            "scenario": r["scenario"],
+            "seed": int(r["seed"]) if r["seed"] else None,
+            "metric": r["metric"],
+            "joint": int(r["joint"]) if r["joint"] else None,
+            "value": float(r["value"]),
+        }
+        for r in reader
+    ]
+
+
+def to_json_list(rows: Sequence[Row]) -> list[dict[str, Any]]:
+    """JSON-ready row objects (non-finite values encoded, see the module docstring)."""
+    return [{**r, "value": encode_value(float(r["value"]))} for r in rows]
+
+
+def from_json_list(data: list[dict[str, Any]]) -> list[Row]:
+    """Inverse of :func:`to_json_list`."""
+    return [{**r, "value": decode_value(r["value"])} for r in data]
+
+
+def write_tables(rows: Sequence[Row], out_dir: Path) -> None:
+    """``results.csv`` and ``results.json`` in ``out_dir``."""
+    from armbench.evaluate.runner import write_atomic
+
+    write_atomic(out_dir / "results.csv", to_csv(rows))
+    write_atomic(out_dir / "results.json", json.dumps(to_json_list(rows), indent=0) + "\n")
+
+
+def read_tables(out_dir: Path) -> list[Row]:
+    """The rows stored in ``out_dir`` (``results.json``, else ``results.csv``)."""
+    js, cs = out_dir / "results.json", out_dir / "results.csv"
+    if js.is_file():
+        return from_json_list(json.loads(js.read_text()))
+    if cs.is_file():
+        return from_csv(cs.read_text())
+    raise ValueError(
+        f"{out_dir} holds no results.json or results.csv; run `armbench evaluate --out {out_dir}`"
+    )
+
+
+# ----------------------------------------------------------------------------- statistics
+def wilson(successes: int, n: int) -> tuple[float, float]:
+    """95 % Wilson score interval of a proportion ``successes / n``."""
+    if n == 0:
+        return (math.nan, math.nan)
+    p = successes / n
+    den = 1 + Z95**2 / n
+    centre = (p + Z95**2 / (2 * n)) / den
+    half = Z95 * math.sqrt(p * (1 - p) / n + Z95**2 / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@dataclass(frozen=True)
+class CellStats:
+    """One controller on one scenario case, over its seeds."""
+
+    episodes: int
+    successes: int
+    diverged: int
+    errors: int
+    cost_mean: float
+    cost_ci: tuple[float, float]
+    metrics: dict[str, float]  # per-joint metrics: mean over seeds of the worst joint
+
+    @property
+    def success_rate(self) -> float:
+        """Fraction of successful episodes."""
+        return self.successes / self.episodes if self.episodes else math.nan
+
+
+#: Per-joint metrics where the worst joint is the largest value (all reported ones are).
+SUMMARY_METRICS = (
+    "iae",
+    "rms_error",
+    "max_error",
+    "overshoot_pct",
+    "settling_time_s",
+    "steady_state_error",
+    "peak_input",
+    "saturated_fraction",
+    "disturbance_attenuation",
+    "recovery_time_s",
+)
+
+
+def index(rows: Iterable[Row]) -> dict[tuple[str, str], list[Row]]:
+    """Rows grouped by (controller, scenario)."""
+    out: dict[tuple[str, str], list[Row]] = defaultdict(list)
+    for r in rows:
+        out[(r["controller"], r["scenario"])].append(r)
+    return out
+
+
+def cell_stats(rows: Sequence[Row]) -> CellStats:
+    """Statistics of one (controller, scenario) group of rows."""
+    by_seed: dict[int, dict[tuple[str, int | None], float]] = defaultdict(dict)
+    for r in rows:
+        if r["seed"] is not None:
+            by_seed[int(r["seed"])][(r["metric"], r["joint"])] = float(r["value"])
+    seeds = sorted(by_seed)
+    succ = sum(by_seed[s].get(("success", None), 0.0) == 1.0 for s in seeds)
+    div = sum(by_seed[s].get(("diverged", None), 0.0) == 1.0 for s in seeds)
+    err = sum(by_seed[s].get(("error", None), 0.0) == 1.0 for s in seeds)
+    costs = np.array([by_seed[s].get(("cost", None), math.nan) for s in seeds])
+    finite = costs[np.isfinite(costs)]
+    cost_mean = float(np.mean(finite)) if finite.size else math.nan
+    ci = bootstrap_ci(finite, n_resamples=500) if finite.size > 1 else (cost_mean, cost_mean)
+    metrics = {}
+    for name in SUMMARY_METRICS:
+        worst = []
+        for s in seeds:
+            vals = [abs(v) for (m, j), v in by_seed[s].items() if m == name and j is not None]
+            defined = [v for v in vals if not math.isnan(v)]  # nan: joint without a step
+            if defined:
+                worst.append(max(defined))
+        if worst:
+            metrics[name] = float(np.mean(worst))
+    return CellStats(len(seeds), succ, div, err, cost_mean, ci, metrics)
+
+
+def linear_values(rows: Sequence[Row]) -> dict[str, float]:
+    """Seed-independent whole-loop values of a group (the linear analysis)."""
+    return {
+        r["metric"]: float(r["value"]) for r in rows if r["seed"] is None and r["joint"] is None
+    }
+
+
+def sweep_stats(costs_by_case: dict[str, list[float]]) -> dict[str, float]:
+    """Worst case and CVaR (10 %) of the cost over every (case, seed) of a sweep."""
+    allc = [c for cs in costs_by_case.values() for c in cs if math.isfinite(c)]
+    if not allc:
+        return {"worst_cost": math.nan, "cvar10_cost": math.nan}
+    return {"worst_cost": worst_case(allc), "cvar10_cost": cvar(allc, 0.1)}

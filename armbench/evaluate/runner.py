@@ -1,0 +1,282 @@
+"""The evaluation runner: units of work, parallel execution, atomic and resumable storage.
+
+A **unit** is one controller on one scenario case for all the run's seeds. Each finished unit is
+written atomically (a temporary file renamed into place) to ``OUT/units/<key>.json``, so a run
+killed at any moment (Ctrl-C or SIGKILL) loses at most the units in flight; running the same
+command again loads the finished units whose definition (scenario version, controller, seeds,
+armbench version) is unchanged and computes only the rest. A unit whose controller cannot be
+designed or raises is stored with ``status="error"`` and its message, and still gets its
+``success``/``diverged`` rows (0 and 1 per seed): nothing disappears from the table.
+
+Every unit is a pure function of its definition, so the results do not depend on ``--jobs``
+or on the order in which units finish.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+import time
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import armbench
+from armbench.evaluate.controllers import ControllerSpec
+from armbench.evaluate.episodes import EPISODE_METRICS, design_env, run_case
+from armbench.evaluate.scenarios import Case, Scenario
+
+Row = dict[str, Any]
+COLUMNS = ("controller", "scenario", "seed", "metric", "joint", "value")
+TRACE_SEEDS = 1  # time responses of the first seed are kept for the report's figures
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One controller on one scenario case, for ``seeds``."""
+
+    controller: ControllerSpec
+    scenario: Scenario
+    case: Case
+    seeds: tuple[int, ...]
+
+    @property
+    def label(self) -> str:
+        """The reported scenario name (``name`` or ``name/case``)."""
+        return self.scenario.label(self.case)
+
+    def fingerprint(self) -> str:
+        """Hash of everything the unit's numbers depend on."""
+        text = "|".join(
+            (
+                armbench.__version__,
+                self.scenario.fingerprint(),
+                repr(self.case),
+                self.controller.fingerprint(),
+                repr(self.seeds),
+            )
+        )
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    @property
+    def key(self) -> str:
+        """File-name-safe unique key."""
+        readable = f"{self.controller.name}__{self.label}".replace("/", "_").replace(" ", "_")
+        safe = "".join(c if c.isalnum() or c in "._-+" else "_" for c in readable)
+        return f"{safe[:80]}__{self.fingerprint()[:12]}"
+
+
+@dataclass(frozen=True)
+class UnitResult:
+    """What a finished unit stored: tidy rows, status, timing, a trace of the first seed."""
+
+    key: str
+    fingerprint: str
+    status: str  # "ok" or "error"
+    message: str
+    rows: list[Row]
+    wall_time_s: float
+    controller_steps: int
+    trace: dict[str, list[Any]] | None
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready dict (non-finite values as strings, see :func:`encode_value`)."""
+        return {
+            "key": self.key,
+            "fingerprint": self.fingerprint,
+            "status": self.status,
+            "message": self.message,
+            "wall_time_s": self.wall_time_s,
+            "controller_steps": self.controller_steps,
+            "rows": [{**r, "value": encode_value(r["value"])} for r in self.rows],
+            "trace": self.trace,
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> UnitResult:
+        """Inverse of :meth:`to_json`."""
+        rows = [{**r, "value": decode_value(r["value"])} for r in data["rows"]]
+        return cls(
+            data["key"],
+            data["fingerprint"],
+            data["status"],
+            data["message"],
+            rows,
+            float(data["wall_time_s"]),
+            int(data["controller_steps"]),
+            data.get("trace"),
+        )
+
+
+def encode_value(value: float) -> float | str | None:
+    """JSON encoding of a metric value: finite floats as numbers, ``nan`` as null, ``+-inf`` as
+    the strings ``"inf"``/``"-inf"`` (strict JSON has no infinities)."""
+    if math.isnan(value):
+        return None
+    if math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return value
+
+
+def decode_value(value: float | str | None) -> float:
+    """Inverse of :func:`encode_value`."""
+    if value is None:
+        return math.nan
+    return float(value)
+
+
+def _rows(unit: Unit, raw: Iterable[tuple[int | None, str, int | None, float]]) -> list[Row]:
+    return [
+        {
+            "controller": unit.controller.name,
+            "scenario": unit.label,
+            "seed": seed,
+            "metric": metric,
+            "joint": joint,
+            "value": value,
+        }
+        for seed, metric, joint, value in raw
+    ]
+
+
+def _trace(episodes: Any) -> dict[str, list[Any]]:
+    traj = episodes.trajectories[0]
+    step = max(1, traj.t.size // 1000)  # at most ~1000 points per figure
+    return {
+        "t": np.round(traj.t[::step], 6).tolist(),
+        "y": traj.y[::step].tolist(),
+        "r": traj.r[::step].tolist(),
+        "u": traj.u[::step].tolist(),
+        "u_max": traj.u_max.tolist(),
+    }
+
+
+def run_unit(unit: Unit) -> UnitResult:
+    """Execute one unit (never raises for a controller's failure: it is recorded)."""
+    start = time.perf_counter()
+    try:
+        if unit.scenario.kind == "linear":
+            from armbench.evaluate.linear import linear_rows
+
+            env = design_env(unit.scenario.design_config(unit.case))
+            lin: list[tuple[int | None, str, int | None, float]] = [
+                (None, m, None, v) for m, v in linear_rows(unit.controller.build(env), env)
+            ]
+            rows = _rows(unit, [*lin, (None, "error", None, 0.0)])
+            return UnitResult(
+                unit.key, unit.fingerprint(), "ok", "", rows, time.perf_counter() - start, 0, None
+            )
+        policy = unit.controller.build(design_env(unit.scenario.design_config(unit.case)))
+        raw_rows, episodes = run_case(policy, unit.scenario, unit.case, unit.seeds)
+        raw_rows += [(s, "error", None, 0.0) for s in unit.seeds]
+        return UnitResult(
+            unit.key,
+            unit.fingerprint(),
+            "ok",
+            "",
+            _rows(unit, raw_rows),
+            time.perf_counter() - start,
+            episodes.steps,
+            _trace(episodes),
+        )
+    except Exception as exc:  # any failure of a controller is a result of its unit
+        message = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"
+        seeds: Sequence[int | None] = unit.seeds if unit.scenario.kind != "linear" else (None,)
+        raw: list[tuple[int | None, str, int | None, float]] = []
+        for s in seeds:
+            raw += [(s, "error", None, 1.0)]
+            if s is not None:
+                raw += [(s, "success", None, 0.0)]
+                raw += [(s, m, None, math.nan) for m in EPISODE_METRICS if m != "success"]
+        return UnitResult(
+            unit.key,
+            unit.fingerprint(),
+            "error",
+            message,
+            _rows(unit, raw),
+            time.perf_counter() - start,
+            0,
+            None,
+        )
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file in the same directory and a rename."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_finished(units_dir: Path, units: Sequence[Unit]) -> dict[str, UnitResult]:
+    """Stored results of ``units`` whose fingerprint still matches (others are recomputed)."""
+    done: dict[str, UnitResult] = {}
+    for unit in units:
+        path = units_dir / f"{unit.key}.json"
+        if not path.is_file():
+            continue
+        try:
+            result = UnitResult.from_json(json.loads(path.read_text()))
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            continue  # a damaged file (it cannot be a partial write) is recomputed
+        if result.fingerprint == unit.fingerprint():
+            done[unit.key] = result
+    return done
+
+
+def make_executor(jobs: int) -> Executor:
+    """A process pool of ``jobs`` workers (fork where available: workers share the import)."""
+    methods = ("fork", "spawn") if os.name == "posix" else ("spawn",)
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=get_context(methods[0]))
+
+
+def run_units(
+    units: Sequence[Unit],
+    out_dir: Path,
+    jobs: int = 1,
+    progress: Callable[[int, int, UnitResult], None] | None = None,
+    executor: Executor | None = None,
+) -> list[UnitResult]:
+    """Run every unit not yet stored in ``out_dir/units``; return all results in unit order."""
+    units_dir = out_dir / "units"
+    units_dir.mkdir(parents=True, exist_ok=True)
+    done = load_finished(units_dir, units)
+    todo = [u for u in units if u.key not in done]
+    total, count = len(units), len(done)
+
+    def finish(result: UnitResult) -> None:
+        nonlocal count
+        write_atomic(units_dir / f"{result.key}.json", json.dumps(result.to_json()))
+        done[result.key] = result
+        count += 1
+        if progress is not None:
+            progress(count, total, result)
+
+    if todo and (jobs > 1 or executor is not None):
+        pool = executor if executor is not None else make_executor(jobs)
+        try:
+            futures = [pool.submit(run_unit, u) for u in todo]
+            for fut in as_completed(futures):
+                finish(fut.result())
+        finally:
+            if executor is None:
+                pool.shutdown(cancel_futures=True)
+    else:
+        for unit in todo:
+            finish(run_unit(unit))
+    return [done[u.key] for u in units]

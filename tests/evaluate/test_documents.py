@@ -1,0 +1,80 @@
+"""The document scenarios reproduce the documents' results for their own controllers.
+
+Each test runs a registered scenario through the evaluator's unit path (the numbers the
+leaderboard shows) and compares with the figure the source document reports.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from armbench.evaluate.controllers import resolve
+from armbench.evaluate.episodes import design_env, simulate
+from armbench.evaluate.runner import Unit, run_unit
+from armbench.evaluate.scenarios import get_scenario, select
+
+
+def metrics(controller: str, label: str, seeds: tuple[int, ...] = (0, 1)) -> dict:
+    ((scenario, case),) = select([label])
+    result = run_unit(Unit(resolve(controller), scenario, case, seeds))
+    assert result.status == "ok", result.message
+    out: dict = {}
+    for r in result.rows:
+        out.setdefault((r["metric"], r["joint"]), []).append(r["value"])
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def test_cs223a_rr_steady_state_error_under_constant_disturbance() -> None:
+    # scenarios.md / controllers.md: M(q) Kp e = tau_dist; at q2 = 180 deg M = diag(3, 1),
+    # Kp = diag(100, 400): e = r - y = -(2 / 300, 4 / 400) rad (sensor noise: rtol 5 %)
+    m = metrics("computed-torque", "rr-hold-disturbance")
+    np.testing.assert_allclose(m[("steady_state_error", 1)], -2 / 300, rtol=0.05)
+    np.testing.assert_allclose(m[("steady_state_error", 2)], -4 / 400, rtol=0.05)
+    assert m[("success", None)].all()
+
+
+def test_cs223a_block_steady_state_error_is_0_111() -> None:
+    # scenarios.md: force 4 under model-based control with Coulomb friction: e about 0.111
+    m = metrics("computed-torque", "block-coulomb-disturbance")
+    np.testing.assert_allclose(m[("steady_state_error", 1)], -4 / 36, rtol=0.01)
+
+
+@pytest.mark.parametrize(
+    ("label", "joint", "overshoot", "settling"),
+    [("bhadra-step-q1", 1, 30.0, 3.0), ("bhadra-step-q2", 2, 20.0, 2.5)],
+)
+def test_bhadra_lqr_step_responses(label: str, joint: int, overshoot: float, settling: float) -> None:
+    # scenarios.md / controllers.md: about 30 % overshoot and 3 s settling on theta1, about
+    # 20 % and 2.5 s on theta2 ("about": read to +-25 % for the overshoot and +-30 % for the
+    # 2 %-band settling time, which the 0.01 deg sensor noise moves by about 0.4 s per seed)
+    m = metrics("lqr", label)
+    assert m[("success", None)].all()
+    assert np.mean(m[("overshoot_pct", joint)]) == pytest.approx(overshoot, rel=0.25)
+    assert np.mean(m[("settling_time_s", joint)]) == pytest.approx(settling, rel=0.30)
+
+
+def test_marques_controller_holds_the_documents_steps() -> None:
+    # scenarios.md: steps of 1-4 V hanging and 1, 1.5, 1.7 V inverted are held within 10 V
+    for label in ["marques-steps-stable", "marques-steps-inverted"]:
+        for scenario, case in select([label]):
+            result = run_unit(Unit(resolve("marques-hinf"), scenario, case, (0,)))
+            values = {r["metric"]: r["value"] for r in result.rows if r["joint"] is None}
+            assert values["diverged"] == 0.0, scenario.label(case)
+            peak = [r["value"] for r in result.rows if r["metric"] == "peak_input"]
+            assert max(peak) <= 10.0
+
+
+def test_marques_perturbed_controller_behaves_like_the_nominal_one() -> None:
+    # scenarios.md: q6, q5 +200 % and p6 +300 %, on the random waveform: like the nominal one
+    sc = get_scenario("marques-random-steps")
+    case = sc.cases[0]
+    env = design_env(sc.design_config(case))
+    runs = {}
+    for name in ("marques-hinf", "marques-hinf-perturbed"):
+        runs[name] = simulate(resolve(name).build(env), sc.config(case), [0])
+    nominal, perturbed = (runs[k].trajectories[0] for k in runs)
+    assert not nominal.diverged and not perturbed.diverged
+    assert np.max(np.abs(perturbed.y - nominal.y)) < 0.1  # V, over the whole 24 s
+    rms = [np.sqrt(np.mean(t.error**2)) for t in (nominal, perturbed)]
+    assert rms[1] == pytest.approx(rms[0], rel=0.05)

@@ -1,0 +1,138 @@
+"""The scenario registry: names, determinism, suites and the random-walk reference."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from armbench.baselines import make
+from armbench.envs import RandomWalk
+from armbench.evaluate.episodes import design_env, simulate
+from armbench.evaluate.scenarios import SCENARIOS, SUITES, get_scenario, select, suite
+
+# ../shared/reference/scenarios.md, as named in the evaluator issue
+DOCUMENT_SCENARIOS = (
+    "bhadra-step-q1",
+    "bhadra-step-q2",
+    "khan-quintic",
+    "khan-sine-disturbance",
+    "khan-constant-disturbance",
+    "khan-payload",
+    "rr-hold-disturbance",
+    "marques-steps-stable",
+    "marques-steps-inverted",
+    "marques-random-steps",
+    "marques-square",
+    "marques-push",
+    "marques-uncertainty",
+    "block-coulomb-disturbance",
+)
+
+
+def test_every_document_experiment_is_registered_and_tagged() -> None:
+    for name in DOCUMENT_SCENARIOS:
+        assert "document" in get_scenario(name).tags, name
+    steps = [c.label for c in get_scenario("marques-steps-stable").cases]
+    assert steps == ["1V", "2V", "3V", "4V"]  # scenarios.md: 1, 2, 3 and 4 V
+    assert [c.label for c in get_scenario("marques-steps-inverted").cases] == ["1V", "1.5V", "1.7V"]
+
+
+def test_beyond_the_documents_noise_delay_saturation_sweeps_held_out() -> None:
+    tags = {t for s in SCENARIOS.values() for t in s.tags}
+    assert {"noise", "delay", "saturation", "sweep", "held-out"} <= tags
+
+
+def test_suites() -> None:
+    quick, q_seeds = suite("quick")
+    standard, s_seeds = suite("standard")
+    robust, _ = suite("robustness")
+    assert len(quick) <= 8 and q_seeds <= 3
+    assert s_seeds >= 10
+    names = {s.name for s, _ in standard}
+    assert set(DOCUMENT_SCENARIOS) - {"marques-uncertainty"} <= names
+    assert {s.name for s, _ in robust} >= {"marques-uncertainty", "khan-payload-sweep"}
+    assert all(len(entries) for entries, _ in SUITES.values())
+
+
+def test_bad_names_get_suggestions() -> None:
+    with pytest.raises(ValueError, match="did you mean 'khan-quintic'"):
+        select(["khan-quintc"])
+    with pytest.raises(ValueError, match="has no case '5V'"):
+        select(["marques-steps-stable/5V"])
+    with pytest.raises(ValueError, match="unknown suite"):
+        suite("huge")
+
+
+def test_cases_expand_and_deduplicate() -> None:
+    chosen = select(["marques-steps-stable", "marques-steps-stable/2V"])
+    assert [s.label(c) for s, c in chosen] == [
+        f"marques-steps-stable/{v}" for v in ("1V", "2V", "3V", "4V")
+    ]
+
+
+def test_controllers_are_designed_on_the_nominal_plant() -> None:
+    sc = get_scenario("khan-payload")
+    case = sc.cases[1]
+    assert sc.config(case).params == {"m3": 0.5}
+    assert sc.design_config(case).params == {}
+    unc = get_scenario("marques-uncertainty")
+    assert unc.config().randomization is not None and unc.design_config().randomization is None
+
+
+@pytest.mark.parametrize("name", ["bhadra-step-q1", "marques-uncertainty", "khan-noise"])
+def test_episodes_are_deterministic_given_the_seed(name: str) -> None:
+    sc = get_scenario(name)
+    case = sc.cases[-1]
+    pol = make("lqr", design_env(sc.design_config(case)))
+    cfg = sc.config(case).replace(max_episode_steps=300)
+    a, b = simulate(pol, cfg, [3, 4]), simulate(pol, cfg, [3, 4])
+    for ta, tb in zip(a.trajectories, b.trajectories, strict=True):
+        np.testing.assert_array_equal(ta.y, tb.y)
+    assert not np.array_equal(a.trajectories[0].y, a.trajectories[1].y)
+
+
+def test_batched_seeds_equal_single_env_episodes() -> None:
+    # row i of the batch is the single env reset with seeds[i] (the benchmark's numbers do not
+    # depend on how seeds are grouped)
+    sc = get_scenario("khan-quintic")
+    cfg = sc.config().replace(max_episode_steps=200)
+    pol = make("pid", design_env(sc.design_config()))
+    batch = simulate(pol, cfg, [5, 6, 7])
+    for i, s in enumerate([5, 6, 7]):
+        one = simulate(pol, cfg, [s])
+        np.testing.assert_array_equal(batch.trajectories[i].y, one.trajectories[0].y)
+        assert batch.cost[i] == one.cost[0]
+
+
+def test_measurement_delay_is_applied() -> None:
+    sc = get_scenario("khan-quintic")
+    cfg = sc.config().replace(max_episode_steps=150)
+    pol = make("pd", design_env(sc.design_config()))
+    fresh = simulate(pol, cfg, [0]).trajectories[0]
+    late = simulate(pol, cfg, [0], delay_steps=4).trajectories[0]
+    assert np.max(np.abs(late.y - fresh.y)) > 1e-3
+    with pytest.raises(ValueError, match="delay_steps"):
+        simulate(pol, cfg, [0], delay_steps=-1)
+
+
+def test_random_walk_reference_moves_by_plus_minus_step_within_bounds() -> None:
+    ref = RandomWalk(step=1.0, interval=3.0, low=-3.0, high=3.0, start=0.0)
+    env = gym.make("armbench/MarquesStable-v0", reference=ref, max_episode_steps=60000)
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        sim = env.unwrapped.sim  # type: ignore[attr-defined]
+        levels = []
+        for _ in range(20):
+            for _ in range(3000):
+                env.step(np.zeros(1, np.float32))
+            levels.append(float(sim.true_output_and_reference()[1][0, 0]))
+        steps = np.diff([0.0, *levels])
+        np.testing.assert_allclose(np.abs(steps), 1.0, atol=1e-12)
+        assert min(levels) >= -3.0 and max(levels) <= 3.0
+    with pytest.raises(ValueError, match="high - low >= 2 step"):
+        gym.make("armbench/MarquesStable-v0", reference=RandomWalk(1.0, 3.0, -0.5, 0.5)).reset()
+    with pytest.raises(ValueError, match="outside"):
+        gym.make(
+            "armbench/MarquesStable-v0", reference=RandomWalk(1.0, 3.0, 1.0, 4.0, start=0.0)
+        ).reset()
