@@ -44,7 +44,9 @@ def test_cs223a_block_steady_state_error_is_0_111() -> None:
     ("label", "joint", "overshoot", "settling"),
     [("bhadra-step-q1", 1, 30.0, 3.0), ("bhadra-step-q2", 2, 20.0, 2.5)],
 )
-def test_bhadra_lqr_step_responses(label: str, joint: int, overshoot: float, settling: float) -> None:
+def test_bhadra_lqr_step_responses(
+    label: str, joint: int, overshoot: float, settling: float
+) -> None:
     # scenarios.md / controllers.md: about 30 % overshoot and 3 s settling on theta1, about
     # 20 % and 2.5 s on theta2 ("about": read to +-25 % for the overshoot and +-30 % for the
     # 2 %-band settling time, which the 0.01 deg sensor noise moves by about 0.4 s per seed)
