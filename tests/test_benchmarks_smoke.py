@@ -75,3 +75,12 @@ def test_design_time_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
     assert mod.main(["--repeats", "1"]) == 0
     out = capsys.readouterr().out
     assert "anchor control.lqr" in out and "PSM sweep, 1e5 frequencies" in out
+
+
+def test_eval_suite_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    module = _load_benchmark("eval_suite")
+    assert (
+        module.main(["--suite", "quick", "--seeds", "1", "--controllers", "pd", "--jobs", "1"]) == 0
+    )
+    out = capsys.readouterr().out
+    assert "controller-steps/s" in out and "ratio evaluator / anchor" in out

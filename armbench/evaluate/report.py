@@ -36,7 +36,7 @@ LINEAR_COLUMNS = (
     ("disk_margin", "disk margin"),
     ("peak_sensitivity_db", "max|S| [dB]"),
     ("spectral_radius", "max|z| poles"),
-    ("fragility_stable_fraction", "fragility: stable"),
+    ("fragility_stable_fraction", "stable at 1 % coefficient perturbation"),
 )
 
 

@@ -468,6 +468,7 @@ def _beyond() -> list[Scenario]:
             tags=("saturation",),
         ),
         *_sweeps(bhadra_step, marques_2v),
+        *_linear(),
     ]
 
 
@@ -595,6 +596,7 @@ SUITES: dict[str, tuple[tuple[str, ...], int]] = {
             "marques-steps-inverted/1V",
             "rr-hold-disturbance",
             "block-coulomb-disturbance",
+            "marques-inverted-linear",
         ),
         2,
     ),
