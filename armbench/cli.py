@@ -106,6 +106,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         seeds=args.seeds,
         out_dir=args.out,
         jobs=args.jobs,
+        scheduler=args.scheduler,
         progress=_progress_printer(not args.no_progress),
         command="armbench " + " ".join(sys.argv[1:]),
     )
@@ -319,6 +320,11 @@ def build_parser() -> argparse.ArgumentParser:
     p_ev.add_argument("--seeds", type=int, help="seeds 0..N-1 per case (default: the suite's)")
     p_ev.add_argument("--out", default="armbench-results", help="results directory")
     p_ev.add_argument("--jobs", type=int, help="worker processes (default: CPU count)")
+    p_ev.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the units on an existing Dask cluster, e.g. tcp://host:8786 (armbench[dist])",
+    )
     p_ev.add_argument(
         "--format", choices=("table", "json", "csv"), default="table", help="what to print"
     )

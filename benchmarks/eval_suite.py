@@ -26,8 +26,9 @@ BUDGET_S = {"quick": 60.0, "standard": 600.0}
 def anchor_steps_per_second(episodes: int = 4) -> float:
     """``evaluate_policy`` of LQR on KhanTracking-v0: env steps per second."""
     from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
 
-    env = gym.make("armbench/KhanTracking-v0")
+    env = Monitor(gym.make("armbench/KhanTracking-v0"))
     policy = make("lqr", env)
     evaluate_policy(policy, env, n_eval_episodes=1)  # warm-up
     t0 = time.perf_counter()

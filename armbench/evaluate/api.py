@@ -103,6 +103,7 @@ def evaluate(
     jobs: int | None = None,
     progress: Callable[[int, int, UnitResult], None] | None = None,
     executor: Executor | None = None,
+    scheduler: str | None = None,
     command: str = "",
 ) -> Evaluation:
     """Run a comparison and write ``results.csv``, ``results.json``, ``report.md``, figures.
@@ -123,7 +124,9 @@ def evaluate(
     jobs : int, optional
         Worker processes (default: the machine's CPU count).
     executor : concurrent.futures.Executor, optional
-        Run units on this executor instead (e.g. a Dask ``distributed`` client's executor).
+        Run units on this executor instead of a local process pool.
+    scheduler : str, optional
+        Address of a Dask ``distributed`` scheduler to run the units on (``armbench[dist]``).
     """
     start = time.perf_counter()
     if scenarios:
@@ -146,7 +149,13 @@ def evaluate(
     out = Path(out_dir)
     _check_out_dir(out)
     reused = len(load_finished(out / "units", units))
-    results = run_units(units, out, n_jobs, progress, executor)
+    if scheduler is not None:
+        from armbench.evaluate.distributed import dask_executor
+
+        with dask_executor(scheduler) as remote:
+            results = run_units(units, out, n_jobs, progress, remote)
+    else:
+        results = run_units(units, out, n_jobs, progress, executor)
     rows = sort_rows(r for res in results for r in res.rows)
     write_tables(rows, out)
     meta = {
@@ -158,6 +167,7 @@ def evaluate(
         "units": len(units),
         "unit_keys": [u.key for u in units],
         "python": sys.version.split()[0],
+        "executor": scheduler or ("custom" if executor is not None else f"{n_jobs} processes"),
     }
     write_atomic(out / "run.json", json.dumps(meta, indent=1) + "\n")
     text = build_report(out, rows, meta)

@@ -214,23 +214,39 @@ def _sweep_tables(rows: Sequence[Row]) -> list[str]:
         ctrls = sorted({c for c, lb in groups if lb in labels})
         if not ctrls:
             continue
+        nominal = (
+            scenario.label(next(c for c in scenario.cases if c.label == scenario.nominal_case))
+            if scenario.nominal_case
+            else None
+        )
         out += [
             f"### {name}",
             "",
+            scenario.description
+            + (f" (cost relative to the nominal case {scenario.nominal_case})" if nominal else ""),
+            "",
             "| controller | "
             + " | ".join(lb.partition("/")[2] or lb for lb in labels)
-            + " | worst cost | CVaR10 cost |",
-            "|---|" + "---:|" * (len(labels) + 2),
+            + " | success [95 % CI] | worst cost | CVaR10 cost |",
+            "|---|" + "---:|" * (len(labels) + 3),
         ]
         for ctrl in ctrls:
-            cells, costs = [], {}
+            cells, costs, succ, eps = [], {}, 0, 0
+            nominal_rows = groups.get((ctrl, nominal)) if nominal else None
+            base = cell_stats(nominal_rows).cost_mean if nominal_rows else math.nan
             for lb in labels:
                 grp = groups.get((ctrl, lb))
                 if grp is None:
                     cells.append("–")
                     continue
                 st = cell_stats(grp)
-                cells.append(f"{st.successes}/{st.episodes}, {_fmt(st.cost_mean)}")
+                succ, eps = succ + st.successes, eps + st.episodes
+                cost = (
+                    f"{_fmt(st.cost_mean / base)}x"
+                    if nominal and math.isfinite(base) and base > 0
+                    else _fmt(st.cost_mean)
+                )
+                cells.append(f"{st.successes}/{st.episodes}, {cost}")
                 costs[lb] = [
                     float(r["value"])
                     for r in grp
@@ -238,7 +254,7 @@ def _sweep_tables(rows: Sequence[Row]) -> list[str]:
                 ]
             ss = sweep_stats(costs)
             out.append(
-                f"| {ctrl} | {' | '.join(cells)} | {_fmt(ss['worst_cost'])} "
+                f"| {ctrl} | {' | '.join(cells)} | {_pct(succ, eps)} | {_fmt(ss['worst_cost'])} "
                 f"| {_fmt(ss['cvar10_cost'])} |"
             )
         out.append("")
@@ -282,7 +298,14 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
     ]
     sweeps = _sweep_tables(rows)
     if sweeps:
-        lines += ["## Robustness (success/episodes, mean cost per case)", "", *sweeps]
+        lines += [
+            "## Robustness",
+            "",
+            "Per case: successes/episodes and the mean cost (relative to the nominal case where "
+            "the sweep has one). Worst case and CVaR 10 % of the cost over every case and seed.",
+            "",
+            *sweeps,
+        ]
     linear = _linear_tables(rows)
     if linear:
         lines += ["## Linearised closed loops", "", *linear]

@@ -101,6 +101,8 @@ class Scenario:
     tags : tuple of str
         ``document`` (an experiment of a source document), ``noise``, ``delay``,
         ``saturation``, ``sweep``, ``held-out`` (a perturbation no agent was trained on).
+    nominal_case : str, optional
+        The unperturbed case of a sweep: the reference of its cost degradation.
     version : int
         Bumped whenever the scenario's definition changes (stored results of another version
         are recomputed, never mixed).
@@ -118,6 +120,7 @@ class Scenario:
     success_band: float | None = None
     success_window_s: float = 1.0
     tags: tuple[str, ...] = ()
+    nominal_case: str | None = None
     version: int = 1
 
     def __post_init__(self) -> None:
@@ -126,6 +129,10 @@ class Scenario:
         labels = [c.label for c in self.cases]
         if not labels or len(set(labels)) != len(labels):
             raise ValueError(f"scenario {self.name!r}: case labels must be unique, got {labels}")
+        if self.nominal_case is not None and self.nominal_case not in labels:
+            raise ValueError(
+                f"scenario {self.name!r}: nominal_case {self.nominal_case!r} is not one of {labels}"
+            )
         for case in self.cases:
             self.config(case)  # every case must build a valid TaskConfig
 
@@ -499,6 +506,7 @@ def _sweeps(bhadra_step: dict[str, Any], marques_2v: dict[str, Any]) -> list[Sce
             step_time=0.0,
             success_band=0.02 * DEG,
             tags=("sweep",),
+            nominal_case="x1",
         ),
         Scenario(
             "khan-friction-sweep",
@@ -508,6 +516,7 @@ def _sweeps(bhadra_step: dict[str, Any], marques_2v: dict[str, Any]) -> list[Sce
             _KHAN_QUINTIC,
             cases=_sweep("khan", ("fv1", "fv2"), (0.5, 1.0, 2.0, 4.0)),
             tags=("sweep",),
+            nominal_case="x1",
         ),
         Scenario(
             "khan-payload-sweep",
@@ -517,6 +526,7 @@ def _sweeps(bhadra_step: dict[str, Any], marques_2v: dict[str, Any]) -> list[Sce
             _KHAN_QUINTIC,
             cases=tuple(Case(f"{m:g}kg", {"params": {"m3": m}}) for m in (0.0, 0.5, 1.0, 2.0)),
             tags=("sweep",),
+            nominal_case="0kg",
         ),
         Scenario(
             "marques-interval-vertices",
