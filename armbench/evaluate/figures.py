@@ -118,6 +118,74 @@ def robustness_figure(path: Path, name: str, rows: Sequence[Row]) -> Path | None
     return path
 
 
+def cost_heatmap(path: Path, rows: Sequence[Row]) -> Path | None:
+    """Mean cost of every controller on every case relative to the case's best (log colour),
+    with the success fraction written in each cell."""
+    from armbench.evaluate.report import category
+
+    groups = index(rows)
+    labels = sorted({lb for _, lb in groups if category(lb) != "linear"})
+    ctrls = sorted({c for c, lb in groups if lb in labels})
+    if not labels or not ctrls:
+        return None
+    ratio = np.full((len(labels), len(ctrls)), np.nan)
+    text = [["" for _ in ctrls] for _ in labels]
+    for i, lb in enumerate(labels):
+        stats = {c: cell_stats(groups[(c, lb)]) for c in ctrls if (c, lb) in groups}
+        costs = [s.cost_mean for s in stats.values() if math.isfinite(s.cost_mean)]
+        best = min(costs) if costs else math.nan
+        for j, c in enumerate(ctrls):
+            if c in stats:
+                st = stats[c]
+                if best > 0 and math.isfinite(st.cost_mean):
+                    ratio[i, j] = st.cost_mean / best
+                text[i][j] = f"{st.successes}/{st.episodes}"
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(1.0 * len(ctrls) + 3, 0.32 * len(labels) + 2))
+    im = ax.imshow(np.log10(ratio), aspect="auto", cmap="YlOrRd", vmin=0.0, vmax=2.0)
+    for i in range(len(labels)):
+        for j in range(len(ctrls)):
+            ax.text(j, i, text[i][j], ha="center", va="center", fontsize=6, color="k")
+    ax.set_xticks(range(len(ctrls)))
+    ax.set_xticklabels(ctrls, rotation=60, ha="right", fontsize="small")
+    ax.set_yticks(range(len(labels)))
+    ax.set_yticklabels(labels, fontsize="x-small")
+    fig.colorbar(im, ax=ax, label="log10(mean cost / best on the case)")
+    ax.set_title("cost relative to the best controller per case; text: successes/episodes")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
+    """Disk margin and peak |S| of every controller on one linear-analysis scenario."""
+    from armbench.evaluate.results import linear_values
+
+    groups = index(rows)
+    vals = {c: linear_values(g) for (c, lb), g in groups.items() if lb == label}
+    vals = {c: v for c, v in vals.items() if "disk_margin" in v}
+    if not vals:
+        return None
+    ctrls = sorted(vals)
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 0.35 * len(ctrls) + 1.5), sharey=True)
+    y = np.arange(len(ctrls))
+    disk = [vals[c]["disk_margin"] if vals[c].get("stable", 1.0) else 0.0 for c in ctrls]
+    a1.barh(y, np.nan_to_num(disk, posinf=2.0))
+    a1.set_xlabel("disk margin (0: unstable linearisation)")
+    a2.barh(y, [vals[c].get("peak_sensitivity_db", np.nan) for c in ctrls])
+    a2.set_xlabel("peak |S| [dB]")
+    a1.set_yticks(y)
+    a1.set_yticklabels(ctrls)
+    a1.invert_yaxis()
+    fig.suptitle(label)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
 def write_figures(
     out_dir: Path, rows: Sequence[Row], traces: Mapping[tuple[str, str], Mapping[str, Any]]
 ) -> list[Path]:
@@ -127,6 +195,13 @@ def write_figures(
     paths = []
     if any(r["seed"] is not None for r in rows):
         paths.append(leaderboard_figure(fig_dir / "leaderboard.png", rows))
+        heat = cost_heatmap(fig_dir / "cost_heatmap.png", rows)
+        if heat is not None:
+            paths.append(heat)
+    for label in sorted({r["scenario"] for r in rows if r["seed"] is None}):
+        p = margins_figure(fig_dir / f"margins_{_safe(label)}.png", label, rows)
+        if p is not None:
+            paths.append(p)
     by_label: dict[str, dict[str, Any]] = {}
     for (ctrl, label), tr in traces.items():
         by_label.setdefault(label, {})[ctrl] = tr

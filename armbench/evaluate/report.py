@@ -288,7 +288,11 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
         "",
         leaderboard_markdown(rows),
         "",
-        *[f"![{p.stem}](figures/{p.name})" for p in figures if p.stem == "leaderboard"],
+        *[
+            f"![{p.stem}](figures/{p.name})"
+            for p in figures
+            if p.stem in ("leaderboard", "cost_heatmap")
+        ],
         "",
         "## Scenarios",
         "",
