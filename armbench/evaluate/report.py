@@ -34,8 +34,8 @@ LINEAR_COLUMNS = (
     ("gain_margin_db", "GM [dB]"),
     ("phase_margin_deg", "PM [deg]"),
     ("disk_margin", "disk margin"),
-    ("peak_sensitivity_db", "max|S| [dB]"),
-    ("spectral_radius", "max|z| poles"),
+    ("peak_sensitivity_db", "peak \\|S\\| [dB]"),
+    ("spectral_radius", "spectral radius"),
     ("fragility_stable_fraction", "stable at 1 % coefficient perturbation"),
 )
 
