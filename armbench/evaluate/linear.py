@@ -14,12 +14,20 @@ This module re-exports the public names of :mod:`armbench.evaluate.closedloop`,
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import control
 import numpy as np
 
-from armbench.analysis.loops import Loop, closed_loop_poles, margins, sensitivity_peaks
+from armbench.analysis.loops import (
+    Loop,
+    closed_loop_poles,
+    margins,
+    robust_stability_input_multiplicative,
+    sensitivity_peaks,
+)
 from armbench.evaluate.closedloop import ClosedLoopLinearization, linearize_loop
 from armbench.evaluate.equilibrium import Equilibrium, EquilibriumError, find_equilibrium
 from armbench.evaluate.fragility import FragilityResult, fragility
@@ -240,12 +248,35 @@ def linear_rows(
     n_samples: int = 100,
     seed: int = 0,
     jacobian: JacobianMethod = "auto",
+    input_weight: tuple[Sequence[float], Sequence[float]] | None = None,
 ) -> list[tuple[str, float]]:
     """``(metric, value)`` rows of :meth:`LinearAnalysis.metrics` and
-    :meth:`FragilityResult.metrics` (``delta`` 1 %, 100 samples, seed 0 by default)."""
-    rows = linear_analysis(policy, env, jacobian=jacobian).metrics()
+    :meth:`FragilityResult.metrics` (``delta`` 1 %, 100 samples, seed 0 by default).
+
+    With ``input_weight = (num, den)``, a continuous weight ``W(s)`` of input-multiplicative
+    uncertainty ``P (I + W Δ)`` (one per input, ``‖Δ‖∞ <= 1`` diagonal), also
+    ``input_uncertainty_mu``: the peak over frequency of the structured singular value bound of
+    ``W T_i`` (< 1: robustly stable; ``W`` mapped to the loop's sample time by Tustin; nan when
+    the nominal linearised loop is unstable).
+    """
+    analysis = linear_analysis(policy, env, jacobian=jacobian)
+    rows = analysis.metrics()
+    if input_weight is not None:
+        rows["input_uncertainty_mu"] = _input_uncertainty_mu(analysis, input_weight)
     rows.update(fragility(policy, env, delta, n_samples, seed, jacobian=jacobian).metrics())
     return list(rows.items())
+
+
+def _input_uncertainty_mu(
+    analysis: LinearAnalysis, weight: tuple[Sequence[float], Sequence[float]]
+) -> float:
+    if not analysis.stable:
+        return _NAN
+    loop = analysis.linearization.loop
+    n = loop.plant.ninputs
+    w_d = control.c2d(control.tf(list(weight[0]), list(weight[1])), loop.dt, method="tustin")
+    w_block = control.ss(w_d) if n == 1 else control.append(*([control.ss(w_d)] * n))
+    return robust_stability_input_multiplicative(loop, w_block, "diagonal").mu_upper_bound
 
 
 __all__ = [

@@ -169,7 +169,10 @@ def run_unit(unit: Unit) -> UnitResult:
 
             env = design_env(unit.scenario.design_config(unit.case))
             lin: list[tuple[int | None, str, int | None, float]] = [
-                (None, m, None, v) for m, v in linear_rows(unit.controller.build(env), env)
+                (None, m, None, v)
+                for m, v in linear_rows(
+                    unit.controller.build(env), env, input_weight=unit.scenario.input_uncertainty
+                )
             ]
             rows = _rows(unit, [*lin, (None, "error", None, 0.0)])
             return UnitResult(

@@ -103,6 +103,10 @@ class Scenario:
         ``saturation``, ``sweep``, ``held-out`` (a perturbation no agent was trained on).
     nominal_case : str, optional
         The unperturbed case of a sweep: the reference of its cost degradation.
+    input_uncertainty : (num, den), optional
+        ``kind="linear"``: a continuous weight ``W(s)`` of input-multiplicative uncertainty
+        (per input); the analysis then reports ``input_uncertainty_mu`` (< 1: robustly
+        stable).
     version : int
         Bumped whenever the scenario's definition changes (stored results of another version
         are recomputed, never mixed).
@@ -121,6 +125,7 @@ class Scenario:
     success_window_s: float = 1.0
     tags: tuple[str, ...] = ()
     nominal_case: str | None = None
+    input_uncertainty: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     version: int = 1
 
     def __post_init__(self) -> None:
@@ -474,6 +479,19 @@ def _beyond() -> list[Scenario]:
             success_band=0.02 * DEG,
             tags=("saturation",),
         ),
+        Scenario(
+            "marques-inverted-hold",
+            "marques-inverted",
+            "hold the inverted pose for 60 s (slow drifts that 6 s episodes do not show)",
+            "armbench (a slow unstable pole of a linearised loop shows here)",
+            {
+                "initial": InitialState(q=math.pi),
+                "reference": Hold(Y_INVERTED),
+                "max_episode_steps": 60000,
+            },
+            success_window_s=5.0,
+            tags=("long",),
+        ),
         *_sweeps(bhadra_step, marques_2v),
         *_linear(),
     ]
@@ -574,14 +592,23 @@ def _sweeps(bhadra_step: dict[str, Any], marques_2v: dict[str, Any]) -> list[Sce
 
 
 def _linear() -> list[Scenario]:
+    # [Khan]: W_delta(s) = (3 s + 2.843) / (s + 28.43), input-multiplicative, on the khan arm
+    khan_w = ((3.0, 2.843), (1.0, 28.43))
     return [
         Scenario(
             f"{task}-linear",
             task,
-            f"linearised closed loop at the {task} operating point: margins, |S|, poles, fragility",
-            "armbench (closed-loop Jacobian; armbench.evaluate.linear)",
+            f"linearised closed loop at the {task} operating point: margins, |S|, poles, fragility"
+            + (", robust stability against [Khan]'s W_delta" if task == "khan-tracking" else ""),
+            "armbench (closed-loop Jacobian; armbench.evaluate.linear)"
+            + (
+                "; [Khan] input-multiplicative uncertainty weight"
+                if task == "khan-tracking"
+                else ""
+            ),
             kind="linear",
             tags=("linear",),
+            input_uncertainty=khan_w if task == "khan-tracking" else None,
         )
         for task in ("bhadra-upright", "khan-tracking", "marques-stable", "marques-inverted")
     ]

@@ -534,3 +534,35 @@ class Drifting:
 def test_policy_without_equilibrium_raises() -> None:
     with pytest.raises(EquilibriumError, match="does not hold the arm"):
         linear_analysis(Drifting(), env_of(MARQUES_INV))
+
+
+def test_khan_linear_scenario_reports_robust_stability_against_khans_weight() -> None:
+    # [Khan]: W_delta = (3 s + 2.843) / (s + 28.43) input-multiplicative; the loop-shaping design
+    # with [Khan]'s weights is robustly stable against it (mu < 1); SISO oracle: |W T| by hand
+    from armbench.evaluate.controllers import resolve
+    from armbench.evaluate.runner import Unit, run_unit
+    from armbench.evaluate.scenarios import get_scenario
+
+    sc = get_scenario("khan-tracking-linear")
+    assert sc.input_uncertainty == ((3.0, 2.843), (1.0, 28.43))
+    res = run_unit(Unit(resolve("hinf-loopshaping"), sc, sc.cases[0], (0,)))
+    mu = {r["metric"]: r["value"] for r in res.rows}["input_uncertainty_mu"]
+    assert 0.0 < mu < 1.0
+
+
+def test_input_uncertainty_mu_equals_the_siso_peak_of_w_times_t() -> None:
+    from armbench.evaluate.linear import linear_analysis, linear_rows
+
+    env = gym.make("armbench/MarquesStable-v0")
+    pol = controller("lqr", "armbench/MarquesStable-v0")
+    weight = ((0.5, 1.0), (0.01, 1.0))
+    mu = dict(linear_rows(pol, env, n_samples=1, input_weight=weight))["input_uncertainty_mu"]
+    loop = linear_analysis(pol, env).linearization.loop
+    li = loop.loop_input  # L_i = K P, negative feedback
+    w = np.logspace(-2, np.log10(np.pi / loop.dt), 4000)
+    z = np.exp(1j * w * loop.dt)
+    l_resp = np.array([complex(np.squeeze(li(zk))) for zk in z])
+    t = l_resp / (1 + l_resp)
+    wd = control.c2d(control.tf(*weight), loop.dt, method="tustin")
+    w_resp = np.array([complex(np.squeeze(wd(zk))) for zk in z])
+    assert mu == pytest.approx(np.max(np.abs(w_resp * t)), rel=2e-3)
