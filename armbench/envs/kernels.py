@@ -18,6 +18,8 @@ import numpy as np
 
 from armbench.envs.params import KIND_TWO_LINK
 
+# cache=True: numba keys a cached function on its own file's timestamp only; functions here are
+# inlined into stepper.py, so after editing this file delete armbench/envs/__pycache__/*.nb[ic]
 _jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 _jit_inline = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 
