@@ -310,14 +310,20 @@ def build_parser() -> argparse.ArgumentParser:
         "seed, writes results.csv/json, report.md and figures to --out, and prints the "
         "leaderboard. Re-running the same command reuses finished units.",
     )
-    p_ev.add_argument("--suite", default="quick", help="quick (default), standard or robustness")
+    p_ev.add_argument(
+        "--suite", help="quick (the default without --scenarios), standard or robustness"
+    )
     p_ev.add_argument("--scenarios", help="comma-separated scenario names or name/case entries")
     p_ev.add_argument(
         "--controllers",
         help="comma-separated registry names, aliases, shipped agents or agent directories "
         "(default: every classical baseline and shipped agent, each where it applies)",
     )
-    p_ev.add_argument("--seeds", type=int, help="seeds 0..N-1 per case (default: the suite's)")
+    p_ev.add_argument(
+        "--seeds",
+        type=int,
+        help="seeds per case, 1000 onwards (default: the suite's; 10 with --scenarios)",
+    )
     p_ev.add_argument("--out", default="armbench-results", help="results directory")
     p_ev.add_argument("--jobs", type=int, help="worker processes (default: CPU count)")
     p_ev.add_argument(

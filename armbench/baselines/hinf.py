@@ -329,7 +329,26 @@ def _check_options(timeout_s: float, gamma_factor: float) -> None:
         raise DesignError(f"gamma_factor must be ≥ 1 (1 = optimal γ; got {gamma_factor})")
 
 
+class _LocalPipe:
+    """Stand-in for a pipe end when the solver runs in this process (see `_run_bounded`)."""
+
+    def __init__(self) -> None:
+        self.msg: Any = ("error", "crash", "the solver returned no result")
+
+    def send(self, msg: Any) -> None:
+        self.msg = msg
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
 def _run_bounded(job: _Job, timeout_s: float) -> dict[str, Any]:
+    if mp.current_process().daemon:
+        # a daemonic process (a Dask worker, a multiprocessing.Pool worker) may not start
+        # children: solve in-process, without the time bound (the pre-checks still apply)
+        local = _LocalPipe()
+        _child(local, job)  # type: ignore[arg-type]
+        return _interpret(local.msg)
     ctx: Any = mp.get_context(START_METHOD)
     recv, send = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child, args=(send, job), daemon=True)
@@ -347,6 +366,10 @@ def _run_bounded(job: _Job, timeout_s: float) -> dict[str, Any]:
     finally:
         recv.close()
         _stop(proc)
+    return _interpret(msg)
+
+
+def _interpret(msg: Any) -> dict[str, Any]:
     if msg[0] == "slycot":
         meaning = _SB10AD_INFO.get(msg[1], "unknown info code")
         raise SynthesisError(f"slycot sb10ad failed (info = {msg[1]}: {meaning}): {msg[2]}")

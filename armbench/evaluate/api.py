@@ -28,6 +28,9 @@ from armbench.evaluate.runner import (
 from armbench.evaluate.scenarios import Case, Scenario, select, suite
 
 DEFAULT_OUT = Path("armbench-results")
+#: Evaluation seeds are FIRST_SEED, FIRST_SEED + 1, ...: away from the seeds training uses
+#: (0 .. n_envs - 1 for the first episodes of a run seeded 0).
+FIRST_SEED = 1000
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,13 @@ class Evaluation:
     def controller_steps(self) -> int:
         """Controller decisions simulated for the results (stored units included)."""
         return sum(u.controller_steps for u in self.units)
+
+
+def _available_cpus() -> int:
+    """CPUs this process may run on (the affinity mask, not the machine's count)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def _check_out_dir(out_dir: Path) -> None:
@@ -79,6 +89,8 @@ def plan(
         env = envs.setdefault(key, design_env(scenario.design_config(case)))
         for ctrl in controllers:
             if ctrl.applies_to(scenario.task, env):
+                if ctrl.kind == "agent" and not used[ctrl.name]:
+                    ctrl.build(env)  # the observation layout must match, checked up front
                 used[ctrl.name] = True
                 run_seeds = tuple(seeds) if scenario.kind == "episode" else (0,)
                 units.append(Unit(ctrl, scenario, case, run_seeds))
@@ -95,7 +107,7 @@ def plan(
 
 
 def evaluate(
-    suite_name: str | None = "quick",
+    suite_name: str | None = None,
     scenarios: Sequence[str] | None = None,
     controllers: Sequence[str] | None = None,
     seeds: int | None = None,
@@ -111,14 +123,15 @@ def evaluate(
     Parameters
     ----------
     suite_name : str, optional
-        ``quick``, ``standard`` or ``robustness`` (ignored when ``scenarios`` is given).
+        ``quick`` (the default when no scenarios are given), ``standard`` or ``robustness``.
     scenarios : sequence of str, optional
         Scenario names (every case) or ``name/case`` entries.
     controllers : sequence of str, optional
         Registry names, aliases, shipped agents or agent directories; default every classical
         baseline and every shipped agent, each where it applies.
     seeds : int, optional
-        Seeds ``0 .. seeds-1`` per case (default: the suite's).
+        Number of seeds per case, ``FIRST_SEED`` (1000) onwards (default: the suite's, 10 for
+        a list of scenarios).
     out_dir : path
         Results directory; finished units there are reused (resumable).
     jobs : int, optional
@@ -129,23 +142,29 @@ def evaluate(
         Address of a Dask ``distributed`` scheduler to run the units on (``armbench[dist]``).
     """
     start = time.perf_counter()
+    if scenarios and suite_name is not None:
+        raise ValueError("give either a suite or a list of scenarios, not both")
     if scenarios:
         cases = select(list(scenarios))
         default_seeds = 10
         selection = ",".join(scenarios)
     else:
-        if suite_name is None:
-            raise ValueError("give a suite name or a list of scenarios")
-        cases, default_seeds = suite(suite_name)
-        selection = f"suite {suite_name}"
+        cases, default_seeds = suite(suite_name or "quick")
+        selection = f"suite {suite_name or 'quick'}"
     n_seeds = default_seeds if seeds is None else seeds
     if not isinstance(n_seeds, int) or n_seeds < 1:
         raise ValueError(f"seeds must be an integer >= 1, got {seeds!r}")
-    n_jobs = (os.cpu_count() or 1) if jobs is None else jobs
+    n_jobs = _available_cpus() if jobs is None else jobs
     if not isinstance(n_jobs, int) or n_jobs < 1:
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
+    if controllers and len(set(controllers)) != len(controllers):
+        twice = sorted({c for c in controllers if list(controllers).count(c) > 1})
+        raise ValueError(f"controller(s) {twice} named more than once; name each once")
     specs = [resolve(c) for c in controllers] if controllers else default_controllers()
-    units = plan(cases, specs, range(n_seeds), explicit=bool(controllers))
+    if len({s.base for s in specs}) != len(specs):
+        raise ValueError("two controller entries name the same agent or controller")
+    seed_list = range(FIRST_SEED, FIRST_SEED + n_seeds)
+    units = plan(cases, specs, seed_list, explicit=bool(controllers))
     out = Path(out_dir)
     _check_out_dir(out)
     reused = len(load_finished(out / "units", units))
@@ -157,12 +176,12 @@ def evaluate(
     else:
         results = run_units(units, out, n_jobs, progress, executor)
     rows = sort_rows(r for res in results for r in res.rows)
-    write_tables(rows, out)
     meta = {
         "command": command,
         "armbench_version": armbench.__version__,
         "selection": selection,
         "seeds": n_seeds,
+        "first_seed": FIRST_SEED,
         "controllers": [c.name for c in specs],
         "units": len(units),
         "unit_keys": [u.key for u in units],
@@ -170,6 +189,7 @@ def evaluate(
         "executor": scheduler or ("custom" if executor is not None else f"{n_jobs} processes"),
     }
     write_atomic(out / "run.json", json.dumps(meta, indent=1) + "\n")
+    write_tables(rows, out)
     text = build_report(out, rows, meta)
     return Evaluation(out, rows, results, text, time.perf_counter() - start, reused)
 

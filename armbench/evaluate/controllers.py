@@ -70,15 +70,29 @@ class ControllerSpec:
         return f"{self.kind}:{self.base}:{sorted(self.design_kwargs.items())!r}:{self.digest}"
 
 
+def _task_name(task_or_env_id: str) -> str:
+    """An agent's training task: a task name, or the task of a registered env id."""
+    from armbench.envs.registration import env_entries
+
+    for e in env_entries():
+        if e.id == task_or_env_id and e.task is not None:
+            return e.task
+    return task_or_env_id
+
+
 def _agent_spec(entry: str) -> ControllerSpec:
     policy = load(entry)
-    root = Path(entry) if Path(entry).exists() else None
+    root = Path(entry).resolve() if Path(entry).exists() else None
     sha = hashlib.sha256(repr(policy.meta).encode())
     for layer in policy.layers:
         sha.update(layer.kind.encode() + layer.w.tobytes() + layer.b.tobytes())
-    name = entry if root is None else str(root)
+    base = entry if root is None else str(root)  # absolute: workers may run elsewhere
     return ControllerSpec(
-        name, "agent", entry, agent_task=str(policy.meta.get("task")), digest=sha.hexdigest()
+        entry,
+        "agent",
+        base,
+        agent_task=_task_name(str(policy.meta.get("task"))),
+        digest=sha.hexdigest(),
     )
 
 

@@ -32,6 +32,7 @@ from armbench.envs.vector import ArmVectorEnv
 from armbench.evaluate.metrics import (
     Trajectory,
     disturbance_attenuation,
+    disturbance_error_rms,
     recovery_time,
     step_metrics,
     tracking_metrics,
@@ -114,6 +115,7 @@ def _simulate_batch(
     ys, rs, us = np.zeros((horizon, b, n)), np.zeros((horizon, b, n)), np.zeros((horizon, b, n))
     length = np.full(b, horizon)
     alive = np.ones(b, dtype=bool)
+    lost = np.zeros(b, dtype=bool)  # left the safe region or went non-finite
     ctrl_div = np.zeros(b, dtype=bool)
     cost = np.zeros(b)
     history: deque[npt.NDArray[np.float32]] = deque([obs] * (delay_steps + 1))
@@ -132,7 +134,9 @@ def _simulate_batch(
             length[alive] = k
             break
         start = np.zeros(b, dtype=bool)
-        obs, reward, terminated, _, info = venv.step(np.asarray(action).reshape(b, n))
+        u = np.array(action, dtype=np.float32).reshape(b, n)
+        u[~alive] = 0.0  # rows whose episode ended are parked (their actions are not used)
+        obs, reward, terminated, _, info = venv.step(u)
         steps += int(alive.sum())
         y, r = sim.true_output_and_reference()
         ys[k], rs[k], us[k] = y, r, info["u_applied"]
@@ -141,6 +145,7 @@ def _simulate_batch(
         history.popleft()
         ended = alive & terminated
         length[ended] = k + 1
+        lost |= ended
         alive &= ~terminated
         if not alive.any():
             break
@@ -158,7 +163,7 @@ def _simulate_batch(
                 u_max=sim.umax,
                 dt=dt,
                 y0=y0[i],
-                diverged=bool(length[i] < horizon),
+                diverged=bool(lost[i] or ctrl_div[i]),
             )
         )
     return Episodes(seeds, tuple(trajectories), cost, ctrl_div, steps)
@@ -181,8 +186,9 @@ def score(
 ) -> list[tuple[int, str, int | None, float]]:
     """``(seed, metric, joint, value)`` rows of every episode (``joint`` None: whole loop).
 
-    A diverged episode gets its whole-loop rows and ``nan`` for every per-joint metric (a
-    truncated record has no comparable IAE); nothing is left out.
+    A diverged episode gets its whole-loop rows, ``cost = inf`` (a lost arm is worse than any
+    finished episode: a truncated record must not look cheap) and ``nan`` for every per-joint
+    metric (a truncated record has no comparable IAE); nothing is left out.
     """
     band = scenario.band(case)
     if band is None:
@@ -196,7 +202,7 @@ def score(
             (seed, "success", None, float(ok)),
             (seed, "diverged", None, float(traj.diverged)),
             (seed, "controller_diverged", None, float(episodes.controller_diverged[i])),
-            (seed, "cost", None, float(episodes.cost[i])),
+            (seed, "cost", None, math.inf if traj.diverged else float(episodes.cost[i])),
         ]
         per_joint = _joint_metrics(scenario, traj, band, twin.trajectories[i] if twin else None)
         for metric, values in per_joint.items():
@@ -211,7 +217,7 @@ def joint_metric_names(scenario: Scenario, disturbed: bool) -> list[str]:
     names = list(TRACKING_METRICS)
     names += STEP_METRICS if scenario.step_time is not None else ["steady_state_error"]
     if disturbed:
-        names.append("disturbance_attenuation")
+        names += ["disturbance_attenuation", "disturbance_error_rms"]
     if scenario.push_end is not None:
         names.append("recovery_time_s")
     return names
@@ -231,10 +237,12 @@ def _joint_metrics(
         n_ss = -(-traj.t.size // 10)
         out["steady_state_error"] = np.mean(traj.error[-n_ss:], axis=0)
     if twin is not None:
+        comparable = not twin.diverged and twin.t.size == traj.t.size
         out["disturbance_attenuation"] = (
-            disturbance_attenuation(traj, twin)
-            if not twin.diverged and twin.t.size == traj.t.size
-            else np.full(n, math.nan)
+            disturbance_attenuation(traj, twin) if comparable else np.full(n, math.nan)
+        )
+        out["disturbance_error_rms"] = (
+            disturbance_error_rms(traj, twin) if comparable else np.full(n, math.nan)
         )
     if scenario.push_end is not None:
         out["recovery_time_s"] = recovery_time(traj, scenario.push_end, band)

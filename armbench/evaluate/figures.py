@@ -139,6 +139,8 @@ def cost_heatmap(path: Path, rows: Sequence[Row]) -> Path | None:
                 st = stats[c]
                 if best > 0 and math.isfinite(st.cost_mean):
                     ratio[i, j] = st.cost_mean / best
+                elif math.isinf(st.cost_mean):
+                    ratio[i, j] = 1e3  # lost episodes: the darkest colour
                 text[i][j] = f"{st.successes}/{st.episodes}"
     plt = _plt()
     fig, ax = plt.subplots(figsize=(1.0 * len(ctrls) + 3, 0.32 * len(labels) + 2))

@@ -26,7 +26,7 @@ Worst = Literal["high", "low"]
 _ERROR_METRICS = ("iae", "ise", "itae", "rms_error", "max_error")
 TRACKING_METRICS = (*_ERROR_METRICS, "control_energy", "peak_input", "saturated_fraction")
 STEP_METRICS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error")
-DISTURBANCE_METRICS = ("disturbance_attenuation", "recovery_time_s")
+DISTURBANCE_METRICS = ("disturbance_attenuation", "disturbance_error_rms", "recovery_time_s")
 METRIC_NAMES: tuple[str, ...] = TRACKING_METRICS + STEP_METRICS + DISTURBANCE_METRICS
 WHOLE_LOOP_METRICS = ("success", "diverged")
 SATURATION_RTOL = 1e-9  # |u| >= (1 - SATURATION_RTOL) u_max counts as saturated
@@ -236,7 +236,10 @@ def step_metrics(
             continue
         x = (ys[:, j] - y_initial[j]) / step
         out["overshoot_pct"][j] = 100.0 * max(0.0, float(x.max()) - 1.0)
-        out["rise_time_s"][j] = _first_crossing(times, x, 0.9) - _first_crossing(times, x, 0.1)
+        t90 = _first_crossing(times, x, 0.9)  # inf if never reached (then 0.1 may not be)
+        out["rise_time_s"][j] = (
+            math.inf if math.isinf(t90) else t90 - _first_crossing(times, x, 0.1)
+        )
         dev = np.abs(ys[:, j] - r_f[j])
         out["settling_time_s"][j] = _time_to_stay_within(times, dev, band * abs(step))
     return out
@@ -255,6 +258,17 @@ def disturbance_attenuation(traj_with: Trajectory, traj_without: Trajectory) -> 
     den = np.sqrt(np.mean(traj_without.error**2, axis=0))
     safe = np.where(den > 0, den, 1.0)
     return np.where(den > 0, num / safe, np.where(num > 0, np.inf, np.nan))
+
+
+def disturbance_error_rms(traj_with: Trajectory, traj_without: Trajectory) -> FloatArray:
+    """``RMS(e_with - e_without)`` per joint [output units]: the tracking error the disturbance
+    adds. With the same seed (same noise and reference) everything else cancels, so it is
+    defined even where the undisturbed error is zero (where the ratio of
+    `disturbance_attenuation` is ``inf``). 0 means the disturbance is fully rejected."""
+    if traj_with.y.shape != traj_without.y.shape or not np.allclose(traj_with.t, traj_without.t):
+        shapes = f"{traj_with.y.shape} and {traj_without.y.shape}"
+        raise ValueError(f"traj_with and traj_without must share t and joints; y shapes {shapes}")
+    return np.sqrt(np.mean((traj_with.error - traj_without.error) ** 2, axis=0))
 
 
 def recovery_time(traj: Trajectory, push_end_time: float, band: npt.ArrayLike) -> FloatArray:

@@ -25,7 +25,7 @@ from armbench.evaluate.results import (
     sweep_stats,
     wilson,
 )
-from armbench.evaluate.runner import Row
+from armbench.evaluate.runner import Row, write_atomic
 from armbench.evaluate.scenarios import SCENARIOS
 
 CATEGORIES = ("tracking", "disturbance", "robustness")
@@ -92,9 +92,11 @@ def leaderboard(rows: Sequence[Row]) -> list[Leader]:
         by_case[label].append((ctrl, st))
     ranks: dict[str, list[float]] = defaultdict(list)
     for entries in by_case.values():
-        order = sorted(entries, key=lambda e: (_cost_key(e[1]), e[0]))
-        for k, (ctrl, _) in enumerate(order):
-            ranks[ctrl].append(k + 1.0)
+        keys = [_cost_key(st) for _, st in entries]
+        for ctrl, key in zip((c for c, _ in entries), keys, strict=True):
+            better = sum(k < key for k in keys)
+            ties = sum(k == key for k in keys)
+            ranks[ctrl].append(better + (ties + 1) / 2)  # tied controllers share the mean rank
     leaders = []
     for ctrl in sorted({c for c, _ in cells}):
         mine = [(label, st) for (c, label), st in cells.items() if c == ctrl]
@@ -118,8 +120,8 @@ def leaderboard(rows: Sequence[Row]) -> list[Leader]:
 
 
 def _cost_key(st: CellStats) -> tuple[float, float]:
-    """Rank: fewer failures first, then lower mean cost."""
-    cost = st.cost_mean if math.isfinite(st.cost_mean) else math.inf
+    """Rank: higher success rate first, then lower mean cost (lost or failed: inf)."""
+    cost = st.cost_mean if not math.isnan(st.cost_mean) else math.inf
     return (-st.success_rate if math.isfinite(st.success_rate) else 0.0, cost)
 
 
@@ -151,15 +153,15 @@ def _scenario_tables(rows: Sequence[Row]) -> list[str]:
             "",
             desc,
             "",
-            "| controller | success | cost [95 % CI] | IAE | overshoot % | settling s | "
-            "ss error | peak input | saturated | attenuation | recovery s |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+            "| controller | success | lost | cost [95 % CI] | IAE | overshoot % | settling s | "
+            "ss error | peak input | saturated | dist. error RMS | recovery s |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         ]
         entries = [(c, cell_stats(v)) for (c, lb), v in groups.items() if lb == label]
         for ctrl, st in sorted(entries, key=lambda e: (_cost_key(e[1]), e[0])):
             m = st.metrics
             out.append(
-                f"| {ctrl} | {st.successes}/{st.episodes} | {_fmt(st.cost_mean)} "
+                f"| {ctrl} | {st.successes}/{st.episodes} | {st.diverged} | {_fmt(st.cost_mean)} "
                 f"[{_fmt(st.cost_ci[0])}, {_fmt(st.cost_ci[1])}] "
                 + " ".join(
                     f"| {_fmt(m.get(k, math.nan))}"
@@ -170,7 +172,7 @@ def _scenario_tables(rows: Sequence[Row]) -> list[str]:
                         "steady_state_error",
                         "peak_input",
                         "saturated_fraction",
-                        "disturbance_attenuation",
+                        "disturbance_error_rms",
                         "recovery_time_s",
                     )
                 )
@@ -296,7 +298,10 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
         "",
         "## Scenarios",
         "",
-        "Per-joint metrics: mean over seeds of the worst joint (absolute values).",
+        "Per-joint metrics: mean over the episodes that were not lost of the worst joint "
+        "(absolute values); `lost`: episodes that left the safe region or whose controller "
+        "diverged (their cost is ∞). Scenarios without sensor noise or random draws "
+        "(`block-coulomb-disturbance`) repeat the same episode for every seed.",
         "",
         *_scenario_tables(rows),
     ]
@@ -317,7 +322,7 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
         lines += ["## Errors", ""] + [f"- `{k}`: {m}" for k, m in errors] + [""]
     lines += ["## Figures", ""] + [f"- [{p.name}](figures/{p.name})" for p in figures] + [""]
     text = "\n".join(lines)
-    (out_dir / "report.md").write_text(text)
+    write_atomic(out_dir / "report.md", text)
     return text
 
 

@@ -151,6 +151,7 @@ SUMMARY_METRICS = (
     "peak_input",
     "saturated_fraction",
     "disturbance_attenuation",
+    "disturbance_error_rms",
     "recovery_time_s",
 )
 
@@ -174,9 +175,14 @@ def cell_stats(rows: Sequence[Row]) -> CellStats:
     div = sum(by_seed[s].get(("diverged", None), 0.0) == 1.0 for s in seeds)
     err = sum(by_seed[s].get(("error", None), 0.0) == 1.0 for s in seeds)
     costs = np.array([by_seed[s].get(("cost", None), math.nan) for s in seeds])
-    finite = costs[np.isfinite(costs)]
-    cost_mean = float(np.mean(finite)) if finite.size else math.nan
-    ci = bootstrap_ci(finite, n_resamples=500) if finite.size > 1 else (cost_mean, cost_mean)
+    known = costs[~np.isnan(costs)]  # nan: the unit failed (error rows)
+    if known.size == 0:
+        cost_mean, ci = math.nan, (math.nan, math.nan)
+    elif not np.all(np.isfinite(known)):  # a lost episode costs inf: so does the mean
+        cost_mean, ci = math.inf, (math.inf, math.inf)
+    else:
+        cost_mean = float(np.mean(known))
+        ci = bootstrap_ci(known, n_resamples=500) if known.size > 1 else (cost_mean, cost_mean)
     metrics = {}
     for name in SUMMARY_METRICS:
         worst = []
@@ -198,8 +204,14 @@ def linear_values(rows: Sequence[Row]) -> dict[str, float]:
 
 
 def sweep_stats(costs_by_case: dict[str, list[float]]) -> dict[str, float]:
-    """Worst case and CVaR (10 %) of the cost over every (case, seed) of a sweep."""
-    allc = [c for cs in costs_by_case.values() for c in cs if math.isfinite(c)]
-    if not allc:
+    """Worst case and CVaR (10 %) of the cost over every (case, seed) of a sweep.
+
+    Lost episodes (``inf``) count: one makes both the worst case and the CVaR ``inf`` (it is
+    in the worst 10 %). Failed units (``nan``) are left out.
+    """
+    allc = np.array([c for cs in costs_by_case.values() for c in cs if not math.isnan(c)])
+    if allc.size == 0:
         return {"worst_cost": math.nan, "cvar10_cost": math.nan}
+    if not np.all(np.isfinite(allc)):  # the worst of the tail is a lost episode
+        return {"worst_cost": math.inf, "cvar10_cost": math.inf}
     return {"worst_cost": worst_case(allc), "cvar10_cost": cvar(allc, 0.1)}

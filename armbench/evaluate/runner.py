@@ -5,15 +5,18 @@ written atomically (a temporary file renamed into place) to ``OUT/units/<key>.js
 killed at any moment (Ctrl-C or SIGKILL) loses at most the units in flight; running the same
 command again loads the finished units whose definition (scenario version, controller, seeds,
 armbench version) is unchanged and computes only the rest. A unit whose controller cannot be
-designed or raises is stored with ``status="error"`` and its message, and still gets its
-``success``/``diverged`` rows (0 and 1 per seed): nothing disappears from the table.
+designed or raises is stored with ``status="error"`` and its message, and still gets every row
+an episode would have had (``error = 1``, ``success = 0``, the others ``nan``): nothing
+disappears from the table.
 
 Every unit is a pure function of its definition, so the results do not depend on ``--jobs``
-or on the order in which units finish.
+or on the order in which units finish. Units that ended in an error are stored (for the report)
+but computed again on the next run: an error may be transient.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -31,13 +34,31 @@ from typing import Any
 import numpy as np
 
 import armbench
+from armbench.envs.signals import Disturbance
 from armbench.evaluate.controllers import ControllerSpec
-from armbench.evaluate.episodes import EPISODE_METRICS, design_env, run_case
+from armbench.evaluate.episodes import (
+    EPISODE_METRICS,
+    design_env,
+    joint_metric_names,
+    run_case,
+    task_band,
+)
 from armbench.evaluate.scenarios import Case, Scenario
 
 Row = dict[str, Any]
 COLUMNS = ("controller", "scenario", "seed", "metric", "joint", "value")
 TRACE_SEEDS = 1  # time responses of the first seed are kept for the report's figures
+SCHEMA = "units-v2"  # bumped when what a unit stores changes
+
+
+@functools.cache
+def source_digest() -> str:
+    """SHA-256 over the package's Python sources (any code change invalidates stored units)."""
+    root = Path(armbench.__file__).parent
+    sha = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        sha.update(str(path.relative_to(root)).encode() + path.read_bytes())
+    return sha.hexdigest()
 
 
 @dataclass(frozen=True)
@@ -55,12 +76,20 @@ class Unit:
         return self.scenario.label(self.case)
 
     def fingerprint(self) -> str:
-        """Hash of everything the unit's numbers depend on."""
+        """Hash of everything the unit's numbers depend on: the scenario's definition and the
+        task configurations it runs and designs on, the success band, delay and seeds, the
+        controller (agent weights included) and the source code of the package."""
+        sc, case = self.scenario, self.case
         text = "|".join(
             (
                 armbench.__version__,
-                self.scenario.fingerprint(),
-                repr(self.case),
+                SCHEMA,
+                source_digest(),
+                sc.fingerprint(),
+                repr(case),
+                repr(sc.config(case)),
+                repr(sc.design_config(case)),
+                repr((sc.band(case), task_band(sc.task), sc.success_window_s, case.delay_steps)),
                 self.controller.fingerprint(),
                 repr(self.seeds),
             )
@@ -193,23 +222,25 @@ def run_unit(unit: Unit) -> UnitResult:
         )
     except Exception as exc:  # any failure of a controller is a result of its unit
         message = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"
-        seeds: Sequence[int | None] = unit.seeds if unit.scenario.kind != "linear" else (None,)
-        raw: list[tuple[int | None, str, int | None, float]] = []
-        for s in seeds:
-            raw += [(s, "error", None, 1.0)]
-            if s is not None:
-                raw += [(s, "success", None, 0.0)]
-                raw += [(s, m, None, math.nan) for m in EPISODE_METRICS if m != "success"]
-        return UnitResult(
-            unit.key,
-            unit.fingerprint(),
-            "error",
-            message,
-            _rows(unit, raw),
-            time.perf_counter() - start,
-            0,
-            None,
-        )
+        return error_result(unit, message, time.perf_counter() - start)
+
+
+def error_result(unit: Unit, message: str, wall_time_s: float = 0.0) -> UnitResult:
+    """The result of a unit that failed: every row an episode would have had, undefined."""
+    seeds: Sequence[int | None] = unit.seeds if unit.scenario.kind != "linear" else (None,)
+    config = unit.scenario.config(unit.case)
+    n_joints = len(config.q_bounds)
+    per_joint = joint_metric_names(unit.scenario, config.disturbance != Disturbance())
+    raw: list[tuple[int | None, str, int | None, float]] = []
+    for s in seeds:
+        raw += [(s, "error", None, 1.0)]
+        if s is not None:
+            raw += [(s, "success", None, 0.0)]
+            raw += [(s, m, None, math.nan) for m in EPISODE_METRICS if m != "success"]
+            raw += [(s, m, j + 1, math.nan) for m in per_joint for j in range(n_joints)]
+    return UnitResult(
+        unit.key, unit.fingerprint(), "error", message, _rows(unit, raw), wall_time_s, 0, None
+    )
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -220,6 +251,7 @@ def write_atomic(path: Path, text: str) -> None:
             handle.write(text)
             handle.flush()
             os.fsync(handle.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are ordinary readable files
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -237,8 +269,8 @@ def load_finished(units_dir: Path, units: Sequence[Unit]) -> dict[str, UnitResul
             result = UnitResult.from_json(json.loads(path.read_text()))
         except (json.JSONDecodeError, KeyError, TypeError, ValueError):
             continue  # a damaged file (it cannot be a partial write) is recomputed
-        if result.fingerprint == unit.fingerprint():
-            done[unit.key] = result
+        if result.fingerprint == unit.fingerprint() and result.status == "ok":
+            done[unit.key] = result  # errors are retried: they may be transient
     return done
 
 
@@ -273,9 +305,14 @@ def run_units(
     if todo and (jobs > 1 or executor is not None):
         pool = executor if executor is not None else make_executor(jobs)
         try:
-            futures = [pool.submit(run_unit, u) for u in todo]
+            futures = {pool.submit(run_unit, u): u for u in todo}
             for fut in as_completed(futures):
-                finish(fut.result())
+                try:
+                    result = fut.result()
+                except Exception as exc:  # a worker crash is this unit's error, not the run's
+                    unit = futures[fut]
+                    result = error_result(unit, f"the worker running it failed: {exc!r}")
+                finish(result)
         finally:
             if executor is None:
                 pool.shutdown(cancel_futures=True)

@@ -53,7 +53,9 @@ class Case:
     """One variant of a scenario: a label and task-field overrides on top of the scenario's.
 
     ``delay_steps`` delays the observation the controller sees by that many control periods
-    (a measurement/transport delay; 0 = none). ``success_band`` replaces the scenario's.
+    (0 = none): the whole observation vector (measurements, reference and the env's error
+    integral) arrives late, a transport delay between the sensing side and the controller.
+    ``success_band`` replaces the scenario's.
     """
 
     label: str
@@ -204,7 +206,9 @@ def _marques_walk(step: float, seconds: float = 24.0) -> dict[str, Any]:
     return {
         "initial": InitialState(q=0.0),
         "reference": RandomWalk(step=step, interval=3.0, low=-3.0, high=3.0, start=0.0),
-        "max_episode_steps": round(seconds / 0.001),
+        # one step short of a multiple of the 3 s interval: the episode ends before the
+        # setpoint switches (else the last sample, inside every metric, sees a new step)
+        "max_episode_steps": round(seconds / 0.001) - 1,
     }
 
 
@@ -337,7 +341,7 @@ def _document() -> list[Scenario]:
             {
                 "initial": InitialState(q=0.0),
                 "reference": SquareWave(amplitude=2.0, period=6.0),
-                "max_episode_steps": 12000,
+                "max_episode_steps": 11999,  # ends before the switch at 12 s
             },
             success_window_s=0.5,
             tags=("document",),
@@ -397,7 +401,8 @@ def _beyond() -> list[Scenario]:
         Scenario(
             "bhadra-noise",
             "bhadra-upright",
-            "the theta1 step with 10x and 100x the sensor noise (0.1 and 1 deg position std)",
+            "the theta1 step with 10x and 100x the sensor noise (0.1 and 1 deg position std); "
+            "success band 0.2 deg (the task's: 2 % of the step is below the noise)",
             "armbench ([Bhadra]'s goal of sensor-noise attenuation)",
             bhadra_step,
             cases=tuple(Case(f"{f:g}x", {"noise": noisier(bh_noise, f)}) for f in (10, 100)),
@@ -422,6 +427,7 @@ def _beyond() -> list[Scenario]:
             marques_2v,
             cases=(Case("10x", {"noise": noisier(mq_noise, 10)}),),
             step_time=0.5,
+            success_band=0.04,  # 2 % of the step, as marques-steps-stable/2V
             success_window_s=0.5,
             tags=("noise",),
         ),
@@ -453,6 +459,7 @@ def _beyond() -> list[Scenario]:
             marques_2v,
             cases=tuple(Case(f"{k}ms", {}, k) for k in (5, 10, 20)),
             step_time=0.5,
+            success_band=0.04,
             success_window_s=0.5,
             tags=("delay",),
         ),
@@ -549,11 +556,14 @@ def _sweeps(bhadra_step: dict[str, Any], marques_2v: dict[str, Any]) -> list[Sce
         Scenario(
             "marques-interval-vertices",
             "marques-stable",
-            "the 2 V step on the 8 vertices of the identified interval model (Km, J, B at limits)",
+            "the 2 V step on the nominal plant and the 8 vertices of the identified interval "
+            "model (Km, J, B at their limits)",
             "[Marques] interval model (models.md section 3)",
             marques_2v,
-            cases=tuple(vertices),
+            cases=(Case("nominal"), *vertices),
+            nominal_case="nominal",
             step_time=0.5,
+            success_band=0.04,
             success_window_s=0.5,
             tags=("sweep",),
         ),
@@ -569,7 +579,8 @@ def _sweeps(bhadra_step: dict[str, Any], marques_2v: dict[str, Any]) -> list[Sce
         Scenario(
             "bhadra-heldout-payload",
             "bhadra-upright",
-            "the theta1 step carrying 10 kg at the tip (twice the largest training payload)",
+            "the theta1 step carrying 10 kg at the tip (twice the largest randomised payload); "
+            "success band 0.2 deg (the task's)",
             "armbench",
             bhadra_step,
             cases=(Case("10kg", {"params": {"m3": 10.0}}),),
@@ -585,6 +596,7 @@ def _sweeps(bhadra_step: dict[str, Any], marques_2v: dict[str, Any]) -> list[Sce
             marques_2v,
             cases=(Case("MgLx1.3", {"params": _scaled("marques", {"MgL": 1.3})}),),
             step_time=0.5,
+            success_band=0.04,
             success_window_s=0.5,
             tags=("held-out",),
         ),
@@ -637,10 +649,7 @@ SUITES: dict[str, tuple[tuple[str, ...], int]] = {
         ),
         2,
     ),
-    "standard": (
-        tuple(n for n, s in SCENARIOS.items() if not {"sweep", "held-out"} & set(s.tags)),
-        10,
-    ),
+    "standard": (tuple(SCENARIOS), 10),
     "robustness": (
         tuple(n for n, s in SCENARIOS.items() if {"sweep", "held-out"} & set(s.tags)),
         10,

@@ -6,6 +6,7 @@ import multiprocessing as mp
 import time
 import warnings
 from collections.abc import Callable, Iterator
+from typing import Any
 
 import control as ct
 import numpy as np
@@ -336,3 +337,23 @@ def test_argument_validation(design_plant: ct.StateSpace) -> None:
         hinf.mixsyn_design(khan, W1_LEAD, 0.01)
     with pytest.raises(DesignError, match="bandwidth"):
         hinf.arm_mixsyn(ct.ss(make_model("khan").linearize([0.0, 0.0])), -1.0)
+
+
+def _design_in_daemon(queue: Any) -> None:
+    import gymnasium as gym
+
+    from armbench.baselines import make
+
+    queue.put(make("hinf-mixsyn", gym.make("armbench/KhanTracking-v0")).name)
+
+
+def test_synthesis_runs_in_a_daemonic_process() -> None:
+    # Dask workers and multiprocessing.Pool workers are daemonic and may not start the killable
+    # child the synthesis normally runs in: there it solves in-process
+    ctx = mp.get_context("fork")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_design_in_daemon, args=(queue,), daemon=True)
+    proc.start()
+    name = queue.get(timeout=120)
+    proc.join(30)
+    assert name == "hinf-mixsyn" and proc.exitcode == 0

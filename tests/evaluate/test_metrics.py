@@ -24,6 +24,7 @@ from armbench.evaluate.metrics import (
     bootstrap_ci,
     cvar,
     disturbance_attenuation,
+    disturbance_error_rms,
     recovery_time,
     step_metrics,
     tracking_metrics,
@@ -209,6 +210,21 @@ def test_disturbance_attenuation():
     assert ratio[1] == math.inf and math.isnan(ratio[2])
     with pytest.raises(ValueError, match="share t"):
         disturbance_attenuation(make_traj(t, e[:, :1], 0.0), make_traj(t, e[:, :2], 0.0))
+
+
+def test_disturbance_error_rms_is_the_rms_of_the_added_error():
+    t = grid(500)
+    e = np.column_stack([np.sin(5 * t), np.zeros_like(t)])
+    e_d = np.column_stack([np.sin(5 * t) + 0.5, 0.1 * np.cos(3 * t)])
+    rms = disturbance_error_rms(make_traj(t, -e_d, np.zeros(2)), make_traj(t, -e, np.zeros(2)))
+    assert rms[0] == pytest.approx(0.5, rel=1e-12)  # a constant offset of 0.5
+    assert rms[1] == pytest.approx(0.1 * np.sqrt(np.mean(np.cos(3 * t) ** 2)), rel=1e-12)
+
+
+def test_flat_response_has_infinite_rise_time():
+    t = grid(200, start=0.0)
+    m = step_metrics(make_traj(t, np.zeros(t.size), 1.0))
+    assert m["rise_time_s"][0] == math.inf  # neither 10 % nor 90 % is reached (not nan)
 
 
 def test_recovery_time():

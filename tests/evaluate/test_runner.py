@@ -147,3 +147,75 @@ def test_kill_and_resume_completes_only_what_is_missing(tmp_path: Path) -> None:
         jobs=2,
     )
     assert to_csv(res.rows) == to_csv(fresh.rows)
+
+
+def test_lost_episodes_cost_infinity_and_error_units_keep_every_row(tmp_path: Path) -> None:
+    sc = get_scenario("khan-quintic")
+    bad = ControllerSpec("ct-bad", "classical", "computed-torque", {"bogus_option": 1.0})
+    ok, err = run_units(
+        [Unit(resolve("pd"), sc, sc.cases[0], (0,)), Unit(bad, sc, sc.cases[0], (0,))], tmp_path
+    )
+    assert {(r["metric"], r["joint"]) for r in ok.rows} == {
+        (r["metric"], r["joint"]) for r in err.rows
+    }
+    # a constant full-scale input throws the arm out of its safe region: cost inf
+    sc2 = get_scenario("marques-steps-stable")
+    env = design_env(sc2.design_config(sc2.cases[0]))
+    obs_map = ObservationMap.from_env(env)
+    kick = DiscreteLTIPolicy(obs_map, [[0.0]], [[0.0]], [[0.0]], [[0.0]], u_ff=np.array([10.0]))
+    from armbench.evaluate.episodes import score
+
+    ep = simulate(kick, sc2.config(sc2.cases[0]), [0])
+    rows = {(m, j): v for _, m, j, v in score(sc2, sc2.cases[0], ep, None)}
+    assert ep.trajectories[0].diverged and rows[("cost", None)] == float("inf")
+    assert rows[("success", None)] == 0.0 and np.isnan(rows[("iae", 1)])
+
+
+def test_error_units_are_retried_and_ok_units_reused(tmp_path: Path) -> None:
+    sc = get_scenario("khan-quintic")
+    bad = ControllerSpec("ct-bad", "classical", "computed-torque", {"bogus_option": 1.0})
+    units = [Unit(resolve("pd"), sc, sc.cases[0], (0,)), Unit(bad, sc, sc.cases[0], (0,))]
+    run_units(units, tmp_path)
+    stamps = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "units").glob("*.json")}
+    time.sleep(0.01)
+    run_units(units, tmp_path)
+    after = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "units").glob("*.json")}
+    assert after[f"{units[0].key}.json"] == stamps[f"{units[0].key}.json"]  # reused
+    assert after[f"{units[1].key}.json"] != stamps[f"{units[1].key}.json"]  # retried
+
+
+def test_a_crashed_worker_is_recorded_as_that_units_error(tmp_path: Path) -> None:
+    from concurrent.futures import Executor, Future
+
+    class Crashing(Executor):
+        def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def, override]
+            fut: Future[object] = Future()
+            fut.set_exception(RuntimeError("worker killed"))
+            return fut
+
+    sc = get_scenario("khan-quintic")
+    (res,) = run_units(
+        [Unit(resolve("pd"), sc, sc.cases[0], (0, 1))], tmp_path, executor=Crashing()
+    )
+    assert res.status == "error" and "worker killed" in res.message
+    assert sum(r["metric"] == "success" for r in res.rows) == 2
+
+
+def test_selection_errors(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="named more than once"):
+        evaluate(scenarios=SMALL, controllers=["pd", "pd"], out_dir=tmp_path)
+    with pytest.raises(ValueError, match="not both"):
+        evaluate(suite_name="quick", scenarios=SMALL, out_dir=tmp_path)
+    with pytest.raises(ValueError, match="jobs must be"):
+        evaluate(scenarios=SMALL, jobs=0, out_dir=tmp_path)
+
+
+def test_episodes_end_before_a_setpoint_switch() -> None:
+    # the square wave and the random steps switch every 3 s; the last sample must not see one
+    for name in ("marques-square", "marques-random-steps", "marques-uncertainty"):
+        sc = get_scenario(name)
+        cfg = sc.config(sc.cases[0])
+        pol = resolve("lqr").build(design_env(sc.design_config(sc.cases[0])))
+        traj = simulate(pol, cfg, [0])
+        r = traj.trajectories[0].r
+        assert r[-1, 0] == r[-2, 0], name
