@@ -96,7 +96,7 @@ def _progress_printer(enabled: bool) -> Callable[[int, int, Any], None] | None:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from armbench.evaluate.api import evaluate
-    from armbench.evaluate.report import leaderboard_markdown
+    from armbench.evaluate.report import leaderboards_by_task
     from armbench.evaluate.results import to_csv, to_json_list
 
     result = evaluate(
@@ -115,7 +115,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     elif args.format == "csv":
         print(to_csv(result.rows), end="")
     else:
-        print(leaderboard_markdown(result.rows))
+        print(leaderboards_by_task(result.rows))
         print(
             f"\nreport: {result.out_dir / 'report.md'} ({len(result.rows)} rows, "
             f"{result.wall_time_s:.1f} s)"
@@ -136,7 +136,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from armbench.evaluate.api import report
 
     text = report(args.dir)
-    print(text if args.full else text.split("## Scenarios")[0].rstrip())
+    print(text if args.full else text.split("## All tasks pooled")[0].rstrip())
     return 0
 
 

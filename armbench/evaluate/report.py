@@ -40,6 +40,12 @@ LINEAR_COLUMNS = (
 )
 
 
+def task_of(label: str) -> str:
+    """The registered task a scenario label runs on (``?`` for an unknown scenario)."""
+    scenario = SCENARIOS.get(label.partition("/")[0])
+    return scenario.task if scenario is not None else "?"
+
+
 def category(label: str) -> str:
     """``tracking``, ``disturbance``, ``robustness`` or ``linear`` for a scenario label."""
     base, _, case_label = label.partition("/")
@@ -123,6 +129,16 @@ def _cost_key(st: CellStats) -> tuple[float, float]:
     """Rank: higher success rate first, then lower mean cost (lost or failed: inf)."""
     cost = st.cost_mean if not math.isnan(st.cost_mean) else math.inf
     return (-st.success_rate if math.isfinite(st.success_rate) else 0.0, cost)
+
+
+def leaderboards_by_task(rows: Sequence[Row]) -> str:
+    """One leaderboard per task: every controller there ran on the same cases and seeds."""
+    tasks = sorted({task_of(r["scenario"]) for r in rows if category(r["scenario"]) != "linear"})
+    parts = []
+    for task in tasks:
+        sel = [r for r in rows if task_of(r["scenario"]) == task]
+        parts += [f"### {task}", "", leaderboard_markdown(sel), ""]
+    return "\n".join(parts).rstrip()
 
 
 def leaderboard_markdown(rows: Sequence[Row]) -> str:
@@ -286,7 +302,17 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
         "rates, bootstrap 95 % for mean costs. Mean rank: average over cases of the "
         "controller's rank (success rate, then cost) among the controllers run on that case.",
         "",
-        "## Leaderboard",
+        "## Leaderboard by task",
+        "",
+        "Within a task every controller listed ran the same cases and seeds, so its success "
+        "rate and mean rank compare directly.",
+        "",
+        leaderboards_by_task(rows),
+        "",
+        "## All tasks pooled",
+        "",
+        "Controllers that apply to several tasks ran more (and different) cases than the agents, "
+        "which run on their own task only: compare within a task above.",
         "",
         leaderboard_markdown(rows),
         "",
