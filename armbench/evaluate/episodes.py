@@ -12,6 +12,7 @@ sees the noisy, quantised, possibly delayed measurement). Definitions of the met
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Sequence
@@ -258,4 +259,7 @@ def run_case(
     twin = None
     if config.disturbance != Disturbance():
         twin = simulate(policy, config.replace(disturbance=Disturbance()), seeds, case.delay_steps)
-    return score(scenario, case, episodes, twin), episodes
+    rows = score(scenario, case, episodes, twin)
+    if twin is not None:  # count the twin's simulated steps too
+        episodes = dataclasses.replace(episodes, steps=episodes.steps + twin.steps)
+    return rows, episodes

@@ -294,8 +294,15 @@ def run_units(
     todo = [u for u in units if u.key not in done]
     total, count = len(units), len(done)
 
+    expected = {u.key: u.fingerprint() for u in todo}
+
     def finish(result: UnitResult) -> None:
         nonlocal count
+        if result.fingerprint != expected[result.key]:
+            raise RuntimeError(
+                f"unit {result.key} came back with another fingerprint: the worker runs a "
+                "different armbench (code or version); install the same one everywhere"
+            )
         write_atomic(units_dir / f"{result.key}.json", json.dumps(result.to_json()))
         done[result.key] = result
         count += 1

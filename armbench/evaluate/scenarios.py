@@ -141,7 +141,26 @@ class Scenario:
                 f"scenario {self.name!r}: nominal_case {self.nominal_case!r} is not one of {labels}"
             )
         for case in self.cases:
-            self.config(case)  # every case must build a valid TaskConfig
+            self._check_timing(self.config(case))  # every case must build a valid TaskConfig
+
+    def _check_timing(self, cfg: TaskConfig) -> None:
+        """``step_time`` and ``push_end`` must match the reference and disturbance they score."""
+        if self.step_time is not None and not (
+            isinstance(cfg.reference, Step) and cfg.reference.time == self.step_time
+        ):
+            raise ValueError(
+                f"scenario {self.name!r}: step_time={self.step_time} needs a Step reference "
+                f"at that time, got {cfg.reference!r}"
+            )
+        d = cfg.disturbance
+        if self.push_end is not None and self.push_end not in (
+            d.push_time + d.push_duration,
+            d.step_time,
+        ):
+            raise ValueError(
+                f"scenario {self.name!r}: push_end={self.push_end} s is neither the end of the "
+                "disturbance's push nor the time of its step"
+            )
 
     def case_names(self) -> list[str]:
         """Reported names of the cases: ``name`` or ``name/label``."""

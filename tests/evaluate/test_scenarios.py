@@ -136,3 +136,17 @@ def test_random_walk_reference_moves_by_plus_minus_step_within_bounds() -> None:
         gym.make(
             "armbench/MarquesStable-v0", reference=RandomWalk(1.0, 3.0, 1.0, 4.0, start=0.0)
         ).reset()
+
+
+def test_step_and_push_times_must_match_the_signals() -> None:
+    from armbench.envs.signals import Disturbance, Step
+    from armbench.evaluate.scenarios import Scenario
+
+    ok = {"reference": Step(final=1.0, time=0.5)}
+    Scenario("s", "marques-stable", "d", "armbench", ok, step_time=0.5)
+    with pytest.raises(ValueError, match="needs a Step reference at that time"):
+        Scenario("s", "marques-stable", "d", "armbench", ok, step_time=0.4)
+    push = {"disturbance": Disturbance(push_amplitude=1.0, push_time=1.0, push_duration=0.2)}
+    Scenario("s", "marques-stable", "d", "armbench", push, push_end=1.2)
+    with pytest.raises(ValueError, match="push_end"):
+        Scenario("s", "marques-stable", "d", "armbench", push, push_end=1.0)
