@@ -82,7 +82,10 @@ def design_lqg_ltr(
     shift : float, optional
         Match the low-frequency singular values at ``s0 = shift`` instead of ``s = 0``; needed
         when ``Ap`` is singular (e.g. the ``khan`` arm at horizontal, where the gravity Jacobian
-        vanishes). Default: 0 when ``Ap`` is invertible, else ``1e-3``.
+        vanishes). Default: 0 when ``Ap`` is invertible, else ``0.1 / sqrt(mu)``, a decade
+        below the target crossover (matching much lower, e.g. at ``1e-3`` rad/s, leaves a
+        closed-loop pole near ``-shift`` that a constant input disturbance excites: the
+        ``textbook-rr`` arm then drifts for minutes).
 
     Raises
     ------
@@ -97,7 +100,7 @@ def design_lqg_ltr(
         raise DesignError(f"mu and rho must be > 0, got mu={mu}, rho={rho}")
     n = ap.shape[0]
     if shift is None:
-        shift = 0.0 if np.linalg.matrix_rank(ap) == n else 1e-3
+        shift = 0.0 if np.linalg.matrix_rank(ap) == n else 0.1 / float(np.sqrt(mu))
     l_low, l_high = _low_frequency_inverse(ap, bp, cp, shift)
     a = np.block([[np.zeros((m, m)), np.zeros((m, n))], [bp, ap]])
     b = np.vstack([np.eye(m), np.zeros((n, m))])

@@ -183,8 +183,25 @@ def lti_policy_from_continuous(
     return policy
 
 
-def _build_lqg_ltr(env: Any, mu: float = 0.1, rho: float = 1e-8, **kw: Any) -> ControllerPolicy:
+#: LQG/LTR bandwidth parameter ``mu`` per plant (target crossover near ``1 / sqrt(mu)`` rad/s in
+#: the design's units). [Bhadra]'s 0.1 on its arm and on the slow blocks; elsewhere the value
+#: that puts the crossover above the PD designs' bandwidth (at 0.1 the ``khan`` and
+#: ``textbook-rr`` loops are too slow to finish their moves or reject their disturbances).
+LQG_LTR_MU = {
+    "bhadra": 0.1,
+    "khan": 1e-3,
+    "textbook-rr": 1e-3,
+    "marques": 1e-4,
+    "cs223a-block": 0.1,
+    "cs223a-block-coulomb": 0.1,
+}
+
+
+def _build_lqg_ltr(
+    env: Any, mu: float | None = None, rho: float = 1e-8, **kw: Any
+) -> ControllerPolicy:
     obs_map, model, q_op, plant = _env_parts(env)
+    mu = LQG_LTR_MU[plant] if mu is None else mu
     scale = _design_scale(plant)
     lin = model.linearize(q_op)
     # design units: [Bhadra] rescales states and outputs to degrees (A unchanged, B and C scaled)
@@ -200,10 +217,13 @@ def _build_lqg_ltr(env: Any, mu: float = 0.1, rho: float = 1e-8, **kw: Any) -> C
 
 
 #: Loop-shaping crossover [rad/s] of the PI weights used where no document gives weights.
+#: ``marques`` and ``textbook-rr``: 40 rad/s (measured on the 1 and 2 V steps and the RR hold:
+#: at 5-10 rad/s the hanging-pose design lets the 2 V step fall over the top and the RR arm
+#: drifts 0.06 rad under its 2/4 N m disturbance; at 40 rad/s both settle well inside the band).
 LOOPSHAPING_CROSSOVER = {
     "bhadra": 5.0,
-    "textbook-rr": 5.0,
-    "marques": 10.0,
+    "textbook-rr": 40.0,
+    "marques": 40.0,
     "cs223a-block": 5.0,
     "cs223a-block-coulomb": 5.0,
 }

@@ -161,8 +161,12 @@ def evaluate(
         twice = sorted({c for c in controllers if list(controllers).count(c) > 1})
         raise ValueError(f"controller(s) {twice} named more than once; name each once")
     specs = [resolve(c) for c in controllers] if controllers else default_controllers()
-    if len({s.base for s in specs}) != len(specs):
-        raise ValueError("two controller entries name the same agent or controller")
+    identities = {(s.base, repr(sorted(s.design_kwargs.items()))) for s in specs}
+    if len(identities) != len(specs):
+        raise ValueError(
+            "two controller entries name the same agent or the same controller with the same "
+            "design options; name each once"
+        )
     seed_list = range(FIRST_SEED, FIRST_SEED + n_seeds)
     units = plan(cases, specs, seed_list, explicit=bool(controllers))
     out = Path(out_dir)

@@ -204,6 +204,18 @@ def test_a_crashed_worker_is_recorded_as_that_units_error(tmp_path: Path) -> Non
 def test_selection_errors(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="named more than once"):
         evaluate(scenarios=SMALL, controllers=["pd", "pd"], out_dir=tmp_path)
+    # two variants of one registry controller differ by their design options: both run
+    variants = evaluate(
+        scenarios=["marques-steps-stable/1V"],
+        controllers=["marques-hinf-perturbed", "marques-hinf-continuous"],
+        seeds=1,
+        out_dir=tmp_path / "variants",
+        progress=None,
+    )
+    assert {r["controller"] for r in variants.rows} == {
+        "marques-hinf-perturbed",
+        "marques-hinf-continuous",
+    }
     with pytest.raises(ValueError, match="not both"):
         evaluate(suite_name="quick", scenarios=SMALL, out_dir=tmp_path)
     with pytest.raises(ValueError, match="jobs must be"):
