@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -10,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from armbench.evaluate.results import cell_stats, index
-from armbench.evaluate.runner import Row
+from armbench.evaluate.runner import Row, write_atomic
 from armbench.evaluate.scenarios import SCENARIOS
 
 MAX_RESPONSE_FIGURES = 120
@@ -23,6 +24,13 @@ def _plt() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _save(fig: Any, path: Path, dpi: int) -> None:
+    """Render ``fig`` as PNG and write it atomically (an interrupted report leaves no torn file)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    write_atomic(path, buf.getvalue())
 
 
 def _safe(label: str) -> str:
@@ -50,7 +58,7 @@ def leaderboard_figure(path: Path, rows: Sequence[Row]) -> Path:
     ax.set_xlabel("success rate")
     ax.legend(loc="lower right", fontsize="small")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    _save(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -81,7 +89,7 @@ def response_figure(path: Path, label: str, curves: Mapping[str, Mapping[str, An
     axes[0, 0].legend(fontsize="x-small", ncol=2)
     fig.suptitle(f"{label} (first seed)")
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    _save(fig, path, 80)
     plt.close(fig)
     return path
 
@@ -113,7 +121,7 @@ def robustness_figure(path: Path, name: str, rows: Sequence[Row]) -> Path | None
     a1.legend(fontsize="x-small")
     fig.suptitle(name)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    _save(fig, path, 80)
     plt.close(fig)
     return path
 
@@ -155,7 +163,7 @@ def cost_heatmap(path: Path, rows: Sequence[Row]) -> Path | None:
     fig.colorbar(im, ax=ax, label="log10(mean cost / best on the case)")
     ax.set_title("cost relative to the best controller per case; text: successes/episodes")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    _save(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -183,7 +191,7 @@ def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
     a1.invert_yaxis()
     fig.suptitle(label)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    _save(fig, path, 80)
     plt.close(fig)
     return path
 

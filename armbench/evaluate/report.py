@@ -245,7 +245,7 @@ def _sweep_tables(rows: Sequence[Row]) -> list[str]:
             "",
             "| controller | "
             + " | ".join(lb.partition("/")[2] or lb for lb in labels)
-            + " | success [95 % CI] | worst cost | CVaR10 cost |",
+            + " | success [95 % CI] | worst cost | CVaR10 cost [95 % CI] |",
             "|---|" + "---:|" * (len(labels) + 3),
         ]
         for ctrl in ctrls:
@@ -265,15 +265,16 @@ def _sweep_tables(rows: Sequence[Row]) -> list[str]:
                     else _fmt(st.cost_mean)
                 )
                 cells.append(f"{st.successes}/{st.episodes}, {cost}")
-                costs[lb] = [
-                    float(r["value"])
+                costs[lb] = {
+                    int(r["seed"]): float(r["value"])
                     for r in grp
                     if r["metric"] == "cost" and r["seed"] is not None
-                ]
+                }
             ss = sweep_stats(costs)
             out.append(
                 f"| {ctrl} | {' | '.join(cells)} | {_pct(succ, eps)} | {_fmt(ss['worst_cost'])} "
-                f"| {_fmt(ss['cvar10_cost'])} |"
+                f"| {_fmt(ss['cvar10_cost'])} [{_fmt(ss['cvar10_ci_low'])}, "
+                f"{_fmt(ss['cvar10_ci_high'])}] |"
             )
         out.append("")
     return out
@@ -337,7 +338,9 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
             "## Robustness",
             "",
             "Per case: successes/episodes and the mean cost (relative to the nominal case where "
-            "the sweep has one). Worst case and CVaR 10 % of the cost over every case and seed.",
+            "the sweep has one). Worst case and CVaR 10 % of the cost over every case and seed; "
+            "the CVaR's 95 % interval is a bootstrap over seeds (a seed brings its episode of "
+            "every case).",
             "",
             *sweeps,
         ]

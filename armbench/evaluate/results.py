@@ -203,15 +203,45 @@ def linear_values(rows: Sequence[Row]) -> dict[str, float]:
     }
 
 
-def sweep_stats(costs_by_case: dict[str, list[float]]) -> dict[str, float]:
-    """Worst case and CVaR (10 %) of the cost over every (case, seed) of a sweep.
+def sweep_stats(
+    costs_by_case: dict[str, dict[int, float]], n_resamples: int = 500
+) -> dict[str, float]:
+    """Worst case and CVaR (10 %) of the cost over every (case, seed) of a sweep, with a 95 %
+    interval of the CVaR over seeds.
 
-    Lost episodes (``inf``) count: one makes both the worst case and the CVaR ``inf`` (it is
-    in the worst 10 %). Failed units (``nan``) are left out.
+    The interval is a percentile bootstrap over seeds (``np.random.default_rng(0)``,
+    ``n_resamples`` draws): a resampled seed brings its episode of every case, because a seed
+    fixes the noise and draws of all the sweep's cases, so seeds, not episodes, are the
+    independent units. Lost episodes (``inf``) count: one makes the worst case, the CVaR and
+    its interval ``inf`` (it is in the worst 10 %). Failed units (``nan``) are left out.
+
+    Parameters
+    ----------
+    costs_by_case : dict
+        ``{case label: {seed: cost}}``.
+    n_resamples : int
+        Bootstrap draws.
     """
-    allc = np.array([c for cs in costs_by_case.values() for c in cs if not math.isnan(c)])
+    per_seed: dict[int, list[float]] = defaultdict(list)
+    for costs in costs_by_case.values():
+        for seed, c in costs.items():
+            if not math.isnan(c):
+                per_seed[seed].append(c)
+    allc = np.array([c for cs in per_seed.values() for c in cs])
+    keys = ("worst_cost", "cvar10_cost", "cvar10_ci_low", "cvar10_ci_high")
     if allc.size == 0:
-        return {"worst_cost": math.nan, "cvar10_cost": math.nan}
+        return dict.fromkeys(keys, math.nan)
     if not np.all(np.isfinite(allc)):  # the worst of the tail is a lost episode
-        return {"worst_cost": math.inf, "cvar10_cost": math.inf}
-    return {"worst_cost": worst_case(allc), "cvar10_cost": cvar(allc, 0.1)}
+        return dict.fromkeys(keys, math.inf)
+    point = cvar(allc, 0.1)
+    groups = [np.array(per_seed[s]) for s in sorted(per_seed)]
+    if len(groups) < 2:
+        lo, hi = point, point
+    else:
+        rng = np.random.default_rng(0)
+        draws = [
+            cvar(np.concatenate([groups[i] for i in rng.integers(0, len(groups), len(groups))]))
+            for _ in range(int(n_resamples))
+        ]
+        lo, hi = (float(v) for v in np.quantile(draws, [0.025, 0.975]))
+    return dict(zip(keys, (worst_case(allc), point, lo, hi), strict=True))

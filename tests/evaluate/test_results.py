@@ -5,8 +5,11 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
+import scipy.stats
 
+from armbench.evaluate.metrics import cvar
 from armbench.evaluate.report import category, leaderboard, leaderboard_markdown
 from armbench.evaluate.results import (
     cell_stats,
@@ -97,5 +100,43 @@ def test_categories_and_sweep_statistics() -> None:
     assert category("khan-sine-disturbance") == "disturbance"
     assert category("khan-noise/10x") == "robustness"
     assert category("khan-tracking-linear") == "linear"
-    stats = sweep_stats({"a": [1.0, 2.0, 3.0, 4.0, 5.0], "b": [6.0, 7.0, 8.0, 9.0, 10.0]})
-    assert stats == {"worst_cost": 10.0, "cvar10_cost": 10.0}
+    one_seed = sweep_stats({"a": {0: 1.0}, "b": {0: 6.0}})
+    assert one_seed == dict.fromkeys(
+        ("worst_cost", "cvar10_cost", "cvar10_ci_low", "cvar10_ci_high"), 6.0
+    )
+    costs = {
+        "a": dict(enumerate([1.0, 2.0, 3.0, 4.0, 5.0])),
+        "b": dict(enumerate([6.0, 7.0, 8.0, 9.0, 10.0])),
+    }
+    stats = sweep_stats(costs)
+    assert (stats["worst_cost"], stats["cvar10_cost"]) == (10.0, 10.0)  # ceil(0.1 * 10) = 1 value
+    assert stats["cvar10_ci_low"] <= 10.0 <= stats["cvar10_ci_high"]
+    lost = sweep_stats({"a": {0: 1.0, 1: math.inf}, "b": {0: 2.0, 1: 3.0}})
+    assert set(lost.values()) == {math.inf}
+
+
+def test_sweep_cvar_interval_matches_scipy_bootstrap_over_seeds() -> None:
+    # independent oracle: scipy's percentile bootstrap resampling seed indices, each seed
+    # carrying its costs in all three cases; only the random draws differ
+    rng = np.random.default_rng(7)
+    seeds = range(40)
+    costs = {
+        lb: {s: float(v) for s, v in zip(seeds, rng.lognormal(scale, 0.5, 40), strict=True)}
+        for lb, scale in (("m-", 0.0), ("nominal", 0.3), ("m+", 1.0))
+    }
+    ours = sweep_stats(costs, n_resamples=4000)
+
+    def stat(idx: np.ndarray) -> float:
+        return cvar([costs[lb][int(i)] for i in idx for lb in costs], 0.1)
+
+    ref = scipy.stats.bootstrap(
+        (np.arange(40),),
+        stat,
+        vectorized=False,
+        n_resamples=4000,
+        method="percentile",
+        random_state=np.random.default_rng(1),
+    ).confidence_interval
+    assert ours["cvar10_ci_low"] == pytest.approx(ref.low, rel=0.05)
+    assert ours["cvar10_ci_high"] == pytest.approx(ref.high, rel=0.05)
+    assert ours["cvar10_ci_low"] < ours["cvar10_cost"] < ours["cvar10_ci_high"]
