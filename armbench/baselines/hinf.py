@@ -566,9 +566,13 @@ def arm_mixsyn(
 
     W1 = diag((s/M + ωb)/(s + ωb·A)) with M = ``peak``, A = ``steady_state``; W2 = ``effort``·I
     (in 1/(input unit): the effort bound is |K S| ≲ γ/effort).  If G has jω-axis poles (the
-    joint-angle integrators), the design uses A − εI with ε = ``pole_shift`` (default 1 % of the
-    bandwidth); the controller is then checked on the true G.  Like any S/KS design it cancels
-    the (shifted) plant poles, so the true loop keeps a slow, nearly cancelled mode near −ε.
+    joint-angle integrators), the design uses A − εI with ε = ``pole_shift`` (default 20 % of
+    the bandwidth); the controller is then checked on the true G.  Like any S/KS design it
+    cancels the (shifted) plant poles, so the true loop keeps a nearly cancelled mode near −ε
+    that input disturbances and moves excite: with ε at 1 % of the bandwidth the ``khan`` arm
+    was still 0.11 rad off at the end of its 5 s quintic move; at 20 % every ``khan`` scenario
+    meets its 0.03 rad band, with all-channel margins 17 dB / 52 deg (disk margin 0.95) and
+    ``|S|`` peak 3 dB on the tangent loop (50 %: 31 deg, 6 dB).
     """
     if not (bandwidth_rad_s > 0 and peak >= 1 and 0 < steady_state < 1 and effort > 0):
         raise DesignError("need bandwidth_rad_s > 0, peak ≥ 1, 0 < steady_state < 1, effort > 0")
@@ -576,7 +580,7 @@ def arm_mixsyn(
     A, B, C, D = _mats(G)
     eps = 0.0
     if G.nstates and any(_on_axis(p) for p in G.poles()):
-        eps = 0.01 * bandwidth_rad_s if pole_shift is None else pole_shift
+        eps = 0.2 * bandwidth_rad_s if pole_shift is None else pole_shift
         if not eps > 0:
             raise DesignError(f"G has jω-axis poles: pole_shift must be > 0 (got {eps})")
         A = A - eps * np.eye(A.shape[0])

@@ -155,7 +155,7 @@ def test_arm_mixsyn_stabilises_khan() -> None:
     design = hinf.arm_mixsyn(G, 5.0)
     poles = ct.feedback(G * design.K, np.eye(2)).poles()
     assert np.max(poles.real) < 0
-    assert design.report["pole_shift"] == pytest.approx(0.05)  # joint integrators shifted
+    assert design.report["pole_shift"] == pytest.approx(1.0)  # joint integrators shifted
     S, T, _ = hinf.loops(G, design.K)
     assert np.linalg.norm(ct.evalfr(S, 0.1j), 2) < 0.1
     assert np.linalg.norm(ct.evalfr(T, 0.1j) - np.eye(2), 2) < 0.1

@@ -1,10 +1,12 @@
 """The generic (non-document) classical designs are tuned well enough to do their task.
 
-The thresholds are the evaluator's own success criteria (the task's band over the last 0.5 s),
-not numbers from the code: with the earlier defaults (LQG/LTR ``mu = 0.1`` with the singular
-plant matched at 1e-3 rad/s; loop-shaping crossover 5-10 rad/s) every case below failed, the
-RR arm drifting 2.6 rad (LQG/LTR) and 0.06 rad (loop shaping) under its 2/4 N m disturbance
-and the hanging ``marques`` loop-shaping design falling over the top on the 2 V step.
+The thresholds are the evaluator's own success criteria (the task's band over the scenario's
+final window), not numbers from the code: with the earlier defaults (LQG/LTR ``mu = 0.1`` with
+the singular plant matched at 1e-3 rad/s; loop-shaping crossover 5-10 rad/s; the S/KS design's
+integrators shifted by 1 % of its bandwidth) every case below failed: the RR arm drifted
+2.6 rad (LQG/LTR) and 0.06 rad (loop shaping) under its 2/4 N m disturbance, the hanging
+``marques`` loop-shaping design fell over the top on the 2 V step, and the S/KS design ended
+the Khan move 0.11 rad off.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ CASES = [
     ("hinf-loopshaping", "rr-hold-disturbance"),
     ("hinf-loopshaping", "marques-steps-stable/2V"),
     ("hinf-loopshaping", "marques-steps-inverted/1V"),
+    ("hinf-mixsyn", "khan-quintic"),
+    ("hinf-mixsyn", "khan-sine-disturbance"),
 ]
 
 
