@@ -6,6 +6,7 @@ leaderboard shows) and compares with the figure the source document reports.
 
 from __future__ import annotations
 
+import control as ct
 import numpy as np
 import pytest
 
@@ -80,3 +81,33 @@ def test_marques_perturbed_controller_behaves_like_the_nominal_one() -> None:
     assert np.max(np.abs(perturbed.y - nominal.y)) < 0.1  # V, over the whole 24 s
     rms = [np.sqrt(np.mean(t.error**2)) for t in (nominal, perturbed)]
     assert rms[1] == pytest.approx(rms[0], rel=0.05)
+
+
+def test_khan_design_recovers_from_the_constant_disturbance_in_tens_of_seconds() -> None:
+    # scenarios.md: [Khan]'s loop-shaping controller brings the error back to zero about 30 s
+    # after a persistent 100 N m at both joints (and the 100 sin(100 t) error decays). On the
+    # linearisation the scenario's design env uses, the reproduced controller (the document's
+    # weights) does the same within the same order: 1 % of the peak by 5-45 s, against about
+    # 1 s for lqg-ltr. The peak excursion (about 9 rad) is why the nonlinear
+    # khan-constant-disturbance episode leaves the safe region for this controller.
+    sc = get_scenario("khan-constant-disturbance")
+    env = design_env(sc.design_config(sc.cases[0]))
+    base = env.unwrapped
+    lin = base.sim.model.linearize(np.asarray(base.sim.q_op))
+    plant = ct.ss(lin.A, lin.B, lin.C, lin.D)
+    t = np.linspace(0.0, 120.0, 24001)
+
+    def recovery_s(name: str) -> tuple[float, float]:
+        K = resolve(name).build(env).design.controller
+        y = ct.forced_response(ct.feedback(plant, K), t, np.full((2, t.size), 100.0)).outputs
+        e = np.abs(y).max(axis=0)
+        return float(t[np.nonzero(e > 0.01 * e.max())[0][-1]]), float(e.max())
+
+    khan_s, khan_peak = recovery_s("hinf-loopshaping")
+    assert 5.0 < khan_s < 45.0
+    assert khan_peak > 1.0  # rad: far outside the task's band
+    assert recovery_s("lqg-ltr")[0] < 0.2 * khan_s
+    K = resolve("hinf-loopshaping").build(env).design.controller
+    sine = np.vstack([100.0 * np.sin(100.0 * t)] * 2)
+    e = np.abs(ct.forced_response(ct.feedback(plant, K), t, sine).outputs).max(axis=0)
+    assert e[t > 90.0].max() < 0.5 * e.max()  # the sinusoidal error decays
