@@ -161,3 +161,17 @@ def test_design_marques_mixsyn(capsys: pytest.CaptureFixture[str]) -> None:
     data = json.loads(capsys.readouterr().out)
     assert 1.0 < data["gamma"] < 5.0
     assert all(re < 0 for re, _ in data["closed_loop_poles"])
+
+
+def test_readme_suite_sizes_match_the_registry() -> None:
+    from armbench.evaluate.scenarios import SCENARIOS, suite
+
+    text = " ".join((ROOT / "README.md").read_text().split())
+    quick, quick_seeds = suite("quick")
+    standard, standard_seeds = suite("standard")
+    robustness, _ = suite("robustness")
+    assert f"`quick` ({len(quick)} cases, {quick_seeds} seeds" in text
+    assert (
+        f"every scenario: {len(SCENARIOS)} scenarios, {len(standard)} cases, {standard_seeds} seeds"
+    ) in text
+    assert f"held-out perturbations: {len(robustness)} cases" in text
