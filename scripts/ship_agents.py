@@ -49,6 +49,7 @@ def ship(run: Path, final: bool = False) -> Path:
     source = best if best.is_dir() and not final else run / "agent"
     meta = json.loads((source / "agent.json").read_text())
     meta["wall_time_s"] = cfg["wall_time_s"]
+    meta["run_timesteps"] = cfg["timesteps"]
     env_id = meta["env_id"]
     agent_eval = evaluate(load(source, env=gym.make(env_id)), env_id)
     lqr_eval = evaluate(make("lqr", gym.make(env_id)), env_id)

@@ -74,6 +74,13 @@ def evaluate(policy: Any, env_id: str, seeds: int = 20, first_seed: int = 1000) 
     )
 
 
+def _best_of(meta: dict[str, Any]) -> str:
+    run = meta.get("run_timesteps")
+    if run is None or run == meta.get("timesteps"):
+        return ""
+    return f" (the best periodic evaluation of a {run}-step run)"
+
+
 def model_card(
     meta: dict[str, Any], agent_eval: Evaluation, lqr_eval: Evaluation, command: str
 ) -> str:
@@ -91,8 +98,8 @@ def model_card(
             f"{meta.get('action_repeat', 1)}",
             f"- algorithm: {meta['algo'].upper()} (Stable-Baselines3), MLP actor "
             f"{[layer['shape'] for layer in meta['layers'] if layer['kind'] == 'linear']}",
-            f"- timesteps: {meta.get('timesteps')}, seed {meta.get('seed')}, wall time "
-            f"{meta.get('wall_time_s', float('nan')):.0f} s on a 2-core machine",
+            f"- timesteps: {meta.get('timesteps')}{_best_of(meta)}, seed {meta.get('seed')}, "
+            f"wall time {meta.get('wall_time_s', float('nan')):.0f} s on a 2-core machine",
             f"- hyperparameters: `{params}`",
             "",
             "## Evaluation (20 seeds, nominal scenario)",
