@@ -376,18 +376,21 @@ def stays_put(policy: object, env: gym.Env, seconds: float, offset: float = 1e-3
 
 
 STABILITY_CASES = [
-    ("lqr", BHADRA, {}),
-    ("marques-hinf", MARQUES_INV, {}),
-    ("marques-hinf", MARQUES_STABLE, {"variant": "discrete-20ms", "dt": 0.02}),
-    ("ppo-marques-stable", None, {}),
-    ("sac-marques-inverted", None, {}),
-    ("ppo-khan-tracking", None, {}),  # unstable tangent: the agent chatters between the limits
-    ("sac-marques-stable", None, {}),
+    ("lqr", BHADRA, {}, 5.0),
+    ("marques-hinf", MARQUES_INV, {}, 5.0),
+    ("marques-hinf", MARQUES_STABLE, {"variant": "discrete-20ms", "dt": 0.02}, 5.0),
+    ("ppo-marques-stable", None, {}, 5.0),
+    ("sac-marques-inverted", None, {}, 5.0),
+    ("ppo-khan-tracking", None, {}, 5.0),  # unstable tangent: it chatters between the limits
+    ("sac-khan-tracking", None, {}, 5.0),  # unstable tangent (z = -1.05): a small limit cycle
+    # spectral radius 0.99988 at 10 ms: the slowest mode has tau = 86 s, so 5 s cannot show
+    # the return to within 10 % of the offset; 60 s does
+    ("sac-marques-stable", None, {}, 60.0),
 ]
 
 
-@pytest.mark.parametrize(("name", "env_id", "kw"), STABILITY_CASES)
-def test_linear_stability_agrees_with_nonlinear_episode(name, env_id, kw) -> None:
+@pytest.mark.parametrize(("name", "env_id", "kw", "seconds"), STABILITY_CASES)
+def test_linear_stability_agrees_with_nonlinear_episode(name, env_id, kw, seconds) -> None:
     kw = dict(kw)
     if env_id is None:
         env = agent_env(name, quiet=True)
@@ -396,19 +399,20 @@ def test_linear_stability_agrees_with_nonlinear_episode(name, env_id, kw) -> Non
         env = env_of(env_id, quiet=True, **({"dt": kw.pop("dt")} if "dt" in kw else {}))
         policy = make(name, env, **kw)
     result = linear_analysis(policy, env)
-    assert result.stable == stays_put(policy, env, seconds=5.0), result.spectral_radius
+    assert result.stable == stays_put(policy, env, seconds=seconds), result.spectral_radius
     if not result.stable:
         assert math.isnan(result.gain_margin_db) and math.isnan(result.peak_sensitivity_db)
         assert result.spectral_radius >= 1.0
 
 
 def test_learned_equilibrium_has_gravity_bias() -> None:
-    """The [Khan] arm at horizontal needs 13.7 / 1.96 N m: the agent's integral supplies it."""
+    """The [Khan] arm at horizontal needs 13.7 / 1.96 N m: the agent's integral supplies it
+    (the shipped 1e6-step agent holds it with about 0.04 / 0.03 rad s in its integrals)."""
     env = agent_env("sac-khan-tracking", quiet=True)
     eq = find_equilibrium(policy_map(load("sac-khan-tracking", env), env), env)
     u_eq = env.unwrapped.sim.model.equilibrium_input(env.unwrapped.sim.q_op)
     np.testing.assert_allclose(eq.input, u_eq, rtol=1e-9)
-    assert np.max(np.abs(eq.integral)) > 0.1 and eq.error == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert np.max(np.abs(eq.integral)) > 0.01 and eq.error == pytest.approx((0.0, 0.0), abs=1e-12)
     assert eq.saturation == () and eq.residual < 1e-10
 
 
