@@ -20,6 +20,15 @@ def test_agents_are_shipped_for_the_headline_tasks() -> None:
     assert {"bhadra-upright", "khan-tracking"} <= tasks
 
 
+def test_every_headline_task_has_ppo_and_sac_agents_that_meet_the_bar() -> None:
+    # issue 4 / README: >= 90 % of 20 seeds on the nominal scenario; each card's verdict is
+    # checked against a re-run of its seeds by test_card_reports_what_the_agent_does
+    for task in ("bhadra-upright", "khan-tracking", "marques-stable", "marques-inverted"):
+        for algo in ("ppo", "sac"):
+            card = (pretrained_dir() / f"{algo}-{task}" / "card.md").read_text()
+            assert "The agent meets the shipping bar" in card, f"{algo}-{task}"
+
+
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_agent_loads_and_runs_under_evaluate_policy(name: str) -> None:
     from stable_baselines3.common.evaluation import evaluate_policy
