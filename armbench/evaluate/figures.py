@@ -151,7 +151,10 @@ def cost_heatmap(path: Path, rows: Sequence[Row]) -> Path | None:
                     ratio[i, j] = 1e3  # lost episodes: the darkest colour
                 text[i][j] = f"{st.successes}/{st.episodes}"
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(1.0 * len(ctrls) + 3, 0.32 * len(labels) + 2))
+    # constrained layout: room for the rotated controller names and the colour bar at any size
+    fig, ax = plt.subplots(
+        figsize=(0.6 * len(ctrls) + 4, 0.3 * len(labels) + 3), layout="constrained"
+    )
     im = ax.imshow(np.log10(ratio), aspect="auto", cmap="YlOrRd", vmin=0.0, vmax=2.0)
     for i in range(len(labels)):
         for j in range(len(ctrls)):
@@ -162,7 +165,6 @@ def cost_heatmap(path: Path, rows: Sequence[Row]) -> Path | None:
     ax.set_yticklabels(labels, fontsize="x-small")
     fig.colorbar(im, ax=ax, label="log10(mean cost / best on the case)")
     ax.set_title("cost relative to the best controller per case; text: successes/episodes")
-    fig.tight_layout()
     _save(fig, path, 90)
     plt.close(fig)
     return path
