@@ -570,9 +570,11 @@ def arm_mixsyn(
     the bandwidth); the controller is then checked on the true G.  Like any S/KS design it
     cancels the (shifted) plant poles, so the true loop keeps a nearly cancelled mode near −ε
     that input disturbances and moves excite: with ε at 1 % of the bandwidth the ``khan`` arm
-    was still 0.11 rad off at the end of its 5 s quintic move; at 20 % every ``khan`` scenario
-    meets its 0.03 rad band, with all-channel margins 17 dB / 52 deg (disk margin 0.95) and
-    ``|S|`` peak 3 dB on the tangent loop (50 %: 31 deg, 6 dB).
+    was still 0.11 rad off at the end of its 5 s quintic move; at 20 % the nominal-plant
+    ``khan`` scenarios (the move, the sinusoidal and constant disturbances, 10x noise) meet
+    their 0.03 rad band, with all-channel margins 17 dB / 52 deg (disk margin 0.95) and ``|S|``
+    peak 3 dB on the tangent loop (50 %: 31 deg, 6 dB); the friction x2/x4, 2 kg payload and
+    25 N m saturation cases still fail.
     """
     if not (bandwidth_rad_s > 0 and peak >= 1 and 0 < steady_state < 1 and effort > 0):
         raise DesignError("need bandwidth_rad_s > 0, peak ≥ 1, 0 < steady_state < 1, effort > 0")

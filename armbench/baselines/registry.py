@@ -184,14 +184,16 @@ def lti_policy_from_continuous(
 
 
 #: LQG/LTR bandwidth parameter ``mu`` per plant (target crossover near ``1 / sqrt(mu)`` rad/s in
-#: the design's units). [Bhadra]'s 0.1 on its arm and on the slow blocks; elsewhere the value
-#: that puts the crossover above the PD designs' bandwidth (at 0.1 the ``khan`` and
-#: ``textbook-rr`` loops are too slow to finish their moves or reject their disturbances).
+#: the design's units). [Bhadra]'s 0.1 on its arm, the blocks and ``marques``; 1e-3 on ``khan``
+#: and ``textbook-rr``, where at 0.1 the loops are too slow to finish their moves or reject
+#: their disturbances. On ``marques`` every value from 0.1 to 1e-4 passes the inverted steps and
+#: the 60 s hold (2 seeds), and only 0.1 passes the 1 V hanging step: LTR cancels the lightly
+#: damped hanging poles (-1.46 +- 8.39j), so larger hanging-region moves fail at every ``mu``.
 LQG_LTR_MU = {
     "bhadra": 0.1,
     "khan": 1e-3,
     "textbook-rr": 1e-3,
-    "marques": 1e-4,
+    "marques": 0.1,
     "cs223a-block": 0.1,
     "cs223a-block-coulomb": 0.1,
 }

@@ -161,7 +161,14 @@ def evaluate(
         twice = sorted({c for c in controllers if list(controllers).count(c) > 1})
         raise ValueError(f"controller(s) {twice} named more than once; name each once")
     specs = [resolve(c) for c in controllers] if controllers else default_controllers()
-    identities = {(s.base, repr(sorted(s.design_kwargs.items()))) for s in specs}
+    # an agent is its weights (a shipped name and its directory are the same agent); a
+    # classical controller is its registry name and design options
+    identities = {
+        ("agent", s.digest)
+        if s.kind == "agent"
+        else (s.base, repr(sorted(s.design_kwargs.items())))
+        for s in specs
+    }
     if len(identities) != len(specs):
         raise ValueError(
             "two controller entries name the same agent or the same controller with the same "

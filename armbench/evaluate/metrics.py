@@ -24,7 +24,13 @@ BoolArray = npt.NDArray[np.bool_]
 Worst = Literal["high", "low"]
 
 _ERROR_METRICS = ("iae", "ise", "itae", "rms_error", "max_error")
-TRACKING_METRICS = (*_ERROR_METRICS, "control_energy", "peak_input", "saturated_fraction")
+TRACKING_METRICS = (
+    *_ERROR_METRICS,
+    "control_energy",
+    "peak_input",
+    "saturated_fraction",
+    "input_variation_per_s",
+)
 STEP_METRICS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error")
 DISTURBANCE_METRICS = ("disturbance_attenuation", "disturbance_error_rms", "recovery_time_s")
 METRIC_NAMES: tuple[str, ...] = TRACKING_METRICS + STEP_METRICS + DISTURBANCE_METRICS
@@ -124,8 +130,11 @@ def tracking_metrics(
     integrals over the window's samples (module docstring): ``iae = ∫|e| dt`` [unit·s],
     ``ise = ∫e² dt`` [unit²·s], ``itae = ∫tau|e| dt`` [unit·s²], ``rms_error = sqrt(mean e²)``,
     ``max_error = max|e|`` [unit]; ``control_energy = ∫u² dt`` [input²·s],
-    ``peak_input = max|u|`` and ``saturated_fraction`` = fraction of samples with
-    ``|u| >= (1 - 1e-9) u_max`` (in [0, 1]).
+    ``peak_input = max|u|``, ``saturated_fraction`` = fraction of samples with
+    ``|u| >= (1 - 1e-9) u_max`` (in [0, 1]) and ``input_variation_per_s = sum|u[k+1] - u[k]| /
+    T`` [input/s], the input's total variation per second: small for a smooth input, about
+    ``2 u_max / dt`` for one that chatters between its limits every sample (a held input, e.g.
+    an agent's action repeat, counts only its jumps).
 
     Parameters
     ----------
@@ -155,6 +164,7 @@ def tracking_metrics(
         "control_energy": _trapezoid(u**2, traj.dt),
         "peak_input": np.abs(u).max(axis=0),
         "saturated_fraction": np.mean(np.abs(u) >= (1 - SATURATION_RTOL) * traj.u_max, axis=0),
+        "input_variation_per_s": np.abs(np.diff(u, axis=0)).sum(axis=0) / (t[-1] - t[0]),
     }
 
 

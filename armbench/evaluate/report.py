@@ -170,8 +170,8 @@ def _scenario_tables(rows: Sequence[Row]) -> list[str]:
             desc,
             "",
             "| controller | success | lost | cost [95 % CI] | IAE | overshoot % | settling s | "
-            "ss error | peak input | saturated | dist. error RMS | recovery s |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+            "ss error | peak input | saturated | input TV/s | dist. error RMS | recovery s |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         ]
         entries = [(c, cell_stats(v)) for (c, lb), v in groups.items() if lb == label]
         for ctrl, st in sorted(entries, key=lambda e: (_cost_key(e[1]), e[0])):
@@ -188,6 +188,7 @@ def _scenario_tables(rows: Sequence[Row]) -> list[str]:
                         "steady_state_error",
                         "peak_input",
                         "saturated_fraction",
+                        "input_variation_per_s",
                         "disturbance_error_rms",
                         "recovery_time_s",
                     )

@@ -150,6 +150,7 @@ SUMMARY_METRICS = (
     "steady_state_error",
     "peak_input",
     "saturated_fraction",
+    "input_variation_per_s",
     "disturbance_attenuation",
     "disturbance_error_rms",
     "recovery_time_s",
@@ -210,10 +211,13 @@ def sweep_stats(
     interval of the CVaR over seeds.
 
     The interval is a percentile bootstrap over seeds (``np.random.default_rng(0)``,
-    ``n_resamples`` draws): a resampled seed brings its episode of every case, because a seed
-    fixes the noise and draws of all the sweep's cases, so seeds, not episodes, are the
-    independent units. Lost episodes (``inf``) count: one makes the worst case, the CVaR and
-    its interval ``inf`` (it is in the worst 10 %). Failed units (``nan``) are left out.
+    ``n_resamples`` draws, quantiles without interpolation so that lost episodes stay
+    ordered): a resampled seed brings its episode of every case, because a seed fixes the
+    noise and draws of all the sweep's cases, so seeds, not episodes, are the independent
+    units. Lost episodes (``inf``) count: one makes the worst case and the CVaR ``inf`` (it is
+    in the worst 10 %), and the interval's upper end ``inf`` unless resamples without it are
+    rarer than 2.5 %. With a single seed there is no interval (``nan``). Failed units (``nan``)
+    are left out.
 
     Parameters
     ----------
@@ -231,17 +235,19 @@ def sweep_stats(
     keys = ("worst_cost", "cvar10_cost", "cvar10_ci_low", "cvar10_ci_high")
     if allc.size == 0:
         return dict.fromkeys(keys, math.nan)
-    if not np.all(np.isfinite(allc)):  # the worst of the tail is a lost episode
-        return dict.fromkeys(keys, math.inf)
-    point = cvar(allc, 0.1)
     groups = [np.array(per_seed[s]) for s in sorted(per_seed)]
-    if len(groups) < 2:
-        lo, hi = point, point
-    else:
+    lo, hi = math.nan, math.nan
+    if len(groups) > 1:
         rng = np.random.default_rng(0)
         draws = [
-            cvar(np.concatenate([groups[i] for i in rng.integers(0, len(groups), len(groups))]))
+            _cvar10(np.concatenate([groups[i] for i in rng.integers(0, len(groups), len(groups))]))
             for _ in range(int(n_resamples))
         ]
-        lo, hi = (float(v) for v in np.quantile(draws, [0.025, 0.975]))
-    return dict(zip(keys, (worst_case(allc), point, lo, hi), strict=True))
+        lo, hi = (float(v) for v in np.quantile(draws, [0.025, 0.975], method="inverted_cdf"))
+    worst = worst_case(allc) if np.all(np.isfinite(allc)) else math.inf
+    return dict(zip(keys, (worst, _cvar10(allc), lo, hi), strict=True))
+
+
+def _cvar10(costs: np.ndarray) -> float:
+    """CVaR 10 % of costs that may hold lost episodes (``inf`` is always in the worst tail)."""
+    return cvar(costs, 0.1) if np.all(np.isfinite(costs)) else math.inf

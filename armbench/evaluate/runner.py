@@ -48,7 +48,7 @@ from armbench.evaluate.scenarios import Case, Scenario
 Row = dict[str, Any]
 COLUMNS = ("controller", "scenario", "seed", "metric", "joint", "value")
 TRACE_SEEDS = 1  # time responses of the first seed are kept for the report's figures
-SCHEMA = "units-v2"  # bumped when what a unit stores changes
+SCHEMA = "units-v3"  # bumped when what a unit stores changes
 
 
 @functools.cache

@@ -85,7 +85,9 @@ def test_marques_perturbed_controller_behaves_like_the_nominal_one() -> None:
 
 def test_khan_design_recovers_from_the_constant_disturbance_in_tens_of_seconds() -> None:
     # scenarios.md: [Khan]'s loop-shaping controller brings the error back to zero about 30 s
-    # after a persistent 100 N m at both joints (and the 100 sin(100 t) error decays). On the
+    # after a persistent 100 N m at both joints. (The paper's sinusoidal case is not asserted:
+    # at 100 rad/s, far above any of these loops' bandwidth, the steady error is the open-loop
+    # response |G(j100)| 100 N m, 0.004 / 0.014 rad, whatever the controller.) On the
     # linearisation the scenario's design env uses, the reproduced controller (the document's
     # weights) does the same within the same order: 1 % of the peak by 5-45 s, against about
     # 1 s for lqg-ltr. The peak excursion (about 9 rad) is why the nonlinear
@@ -107,7 +109,3 @@ def test_khan_design_recovers_from_the_constant_disturbance_in_tens_of_seconds()
     assert 5.0 < khan_s < 45.0
     assert khan_peak > 1.0  # rad: far outside the task's band
     assert recovery_s("lqg-ltr")[0] < 0.2 * khan_s
-    K = resolve("hinf-loopshaping").build(env).design.controller
-    sine = np.vstack([100.0 * np.sin(100.0 * t)] * 2)
-    e = np.abs(ct.forced_response(ct.feedback(plant, K), t, sine).outputs).max(axis=0)
-    assert e[t > 90.0].max() < 0.5 * e.max()  # the sinusoidal error decays

@@ -84,6 +84,21 @@ def test_linear_error_integrals():
     np.testing.assert_allclose(m["rms_error"], np.sqrt(np.mean((a * t) ** 2)), rtol=1e-12)
 
 
+def test_input_variation_of_a_sinusoid_a_chatter_and_a_held_input():
+    # analytic: a sine A sin(w t) over whole periods varies by 4 A per period, i.e. 2 A w / pi
+    # per second; +-A alternating every sample varies by 2 A per dt; a 10-sample hold of the
+    # same alternation by 2 A per 10 dt
+    t = grid(20001, start=0.0)  # 20 s at 1 ms
+    A, w = 3.0, 2 * math.pi  # 1 Hz
+    alt = A * (-1.0) ** np.arange(t.size)
+    held = A * (-1.0) ** (np.arange(t.size) // 10)
+    u = np.column_stack([A * np.sin(w * t), alt, held])
+    m = tracking_metrics(make_traj(t, np.zeros((t.size, 3)), 0.0, u=u, u_max=np.full(3, A)))
+    np.testing.assert_allclose(m["input_variation_per_s"][0], 2 * A * w / math.pi, rtol=1e-4)
+    np.testing.assert_allclose(m["input_variation_per_s"][1], 2 * A / DT, rtol=1e-3)
+    np.testing.assert_allclose(m["input_variation_per_s"][2], 2 * A / (10 * DT), rtol=1e-3)
+
+
 def test_window_selects_samples_and_restarts_itae_clock():
     t = grid(1000)  # 0.001 .. 1.0
     err = np.where(t < 0.5, 1.0, 2.0)

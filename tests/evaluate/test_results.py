@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from armbench.evaluate.metrics import cvar
+from armbench.evaluate.metrics import bootstrap_ci, cvar
 from armbench.evaluate.report import category, leaderboard, leaderboard_markdown
 from armbench.evaluate.results import (
     cell_stats,
@@ -101,9 +101,8 @@ def test_categories_and_sweep_statistics() -> None:
     assert category("khan-noise/10x") == "robustness"
     assert category("khan-tracking-linear") == "linear"
     one_seed = sweep_stats({"a": {0: 1.0}, "b": {0: 6.0}})
-    assert one_seed == dict.fromkeys(
-        ("worst_cost", "cvar10_cost", "cvar10_ci_low", "cvar10_ci_high"), 6.0
-    )
+    assert (one_seed["worst_cost"], one_seed["cvar10_cost"]) == (6.0, 6.0)
+    assert math.isnan(one_seed["cvar10_ci_low"]) and math.isnan(one_seed["cvar10_ci_high"])
     costs = {
         "a": dict(enumerate([1.0, 2.0, 3.0, 4.0, 5.0])),
         "b": dict(enumerate([6.0, 7.0, 8.0, 9.0, 10.0])),
@@ -111,32 +110,46 @@ def test_categories_and_sweep_statistics() -> None:
     stats = sweep_stats(costs)
     assert (stats["worst_cost"], stats["cvar10_cost"]) == (10.0, 10.0)  # ceil(0.1 * 10) = 1 value
     assert stats["cvar10_ci_low"] <= 10.0 <= stats["cvar10_ci_high"]
-    lost = sweep_stats({"a": {0: 1.0, 1: math.inf}, "b": {0: 2.0, 1: 3.0}})
-    assert set(lost.values()) == {math.inf}
+
+
+def test_sweep_interval_with_a_lost_episode() -> None:
+    # one lost seed out of 40: the point CVaR is inf, but (39/40)^40 = 36 % of the resamples
+    # leave that seed out, so the interval's lower end stays finite and its upper end is inf
+    costs = {"a": {s: 1.0 + s for s in range(40)}, "b": {s: 2.0 + s for s in range(40)}}
+    costs["a"][7] = math.inf
+    stats = sweep_stats(costs, n_resamples=2000)
+    assert stats["worst_cost"] == stats["cvar10_cost"] == stats["cvar10_ci_high"] == math.inf
+    assert math.isfinite(stats["cvar10_ci_low"])
 
 
 def test_sweep_cvar_interval_matches_scipy_bootstrap_over_seeds() -> None:
     # independent oracle: scipy's percentile bootstrap resampling seed indices, each seed
-    # carrying its costs in all three cases; only the random draws differ
+    # carrying its costs in all three cases. Each seed has an effect shared by its cases (as
+    # a seed's noise is), so resampling episodes instead of seeds gives a narrower interval:
+    # the test tells the two apart
     rng = np.random.default_rng(7)
-    seeds = range(40)
+    n = 40
+    seed_effect = rng.lognormal(0.0, 0.8, n)
     costs = {
-        lb: {s: float(v) for s, v in zip(seeds, rng.lognormal(scale, 0.5, 40), strict=True)}
-        for lb, scale in (("m-", 0.0), ("nominal", 0.3), ("m+", 1.0))
+        lb: {s: float(seed_effect[s] * scale * rng.lognormal(0.0, 0.1)) for s in range(n)}
+        for lb, scale in (("m-", 1.0), ("nominal", 1.1), ("m+", 1.2))
     }
-    ours = sweep_stats(costs, n_resamples=4000)
+    ours = sweep_stats(costs, n_resamples=10000)
 
     def stat(idx: np.ndarray) -> float:
         return cvar([costs[lb][int(i)] for i in idx for lb in costs], 0.1)
 
     ref = scipy.stats.bootstrap(
-        (np.arange(40),),
+        (np.arange(n),),
         stat,
         vectorized=False,
-        n_resamples=4000,
+        n_resamples=10000,
         method="percentile",
         random_state=np.random.default_rng(1),
     ).confidence_interval
-    assert ours["cvar10_ci_low"] == pytest.approx(ref.low, rel=0.05)
-    assert ours["cvar10_ci_high"] == pytest.approx(ref.high, rel=0.05)
+    assert ours["cvar10_ci_low"] == pytest.approx(ref.low, rel=0.03)
+    assert ours["cvar10_ci_high"] == pytest.approx(ref.high, rel=0.03)
     assert ours["cvar10_ci_low"] < ours["cvar10_cost"] < ours["cvar10_ci_high"]
+    episodes = [c for cs in costs.values() for c in cs.values()]
+    lo_e, hi_e = bootstrap_ci(episodes, stat=lambda v: cvar(v, 0.1), n_resamples=2000)
+    assert ours["cvar10_ci_high"] - ours["cvar10_ci_low"] > 1.3 * (hi_e - lo_e)

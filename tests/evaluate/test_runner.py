@@ -216,6 +216,11 @@ def test_selection_errors(tmp_path: Path) -> None:
         "marques-hinf-perturbed",
         "marques-hinf-continuous",
     }
+    from armbench.agents import pretrained_dir
+
+    same_agent = ["sac-khan-tracking", str(pretrained_dir() / "sac-khan-tracking")]
+    with pytest.raises(ValueError, match="the same agent"):
+        evaluate(scenarios=["khan-quintic"], controllers=same_agent, out_dir=tmp_path / "dup")
     with pytest.raises(ValueError, match="not both"):
         evaluate(suite_name="quick", scenarios=SMALL, out_dir=tmp_path)
     with pytest.raises(ValueError, match="jobs must be"):
