@@ -6,7 +6,8 @@ the singular plant matched at 1e-3 rad/s; loop-shaping crossover 5-10 rad/s; the
 integrators shifted by 1 % of its bandwidth) every case below failed: the RR arm drifted
 2.6 rad (LQG/LTR) and 0.06 rad (loop shaping) under its 2/4 N m disturbance, the hanging
 ``marques`` loop-shaping design fell over the top on the 2 V step, and the S/KS design ended
-the Khan move 0.11 rad off.
+the Khan move 0.11 rad off. The last case guards the other direction: a faster LQG/LTR on
+``marques`` (mu = 1e-4) lost the 1 V hanging step that [Bhadra]'s mu = 0.1 holds.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ CASES = [
     ("hinf-loopshaping", "marques-steps-inverted/1V"),
     ("hinf-mixsyn", "khan-quintic"),
     ("hinf-mixsyn", "khan-sine-disturbance"),
+    # not lost by the retuning: LQG/LTR at mu = 1e-4 on marques failed this one
+    ("lqg-ltr", "marques-steps-stable/1V"),
 ]
 
 
