@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from armbench.evaluate.results import cell_stats, index
+from armbench.evaluate.results import cell_stats, index, wilson
 from armbench.evaluate.runner import Row, write_atomic
 from armbench.evaluate.scenarios import SCENARIOS
 
@@ -94,6 +94,13 @@ def response_figure(path: Path, label: str, curves: Mapping[str, Mapping[str, An
     return path
 
 
+def _yerr(values: np.ndarray, ci: np.ndarray) -> np.ndarray:
+    """Asymmetric error bars ``(2, n)`` from intervals ``(n, 2)``; none where not finite."""
+    lo, hi = values - ci[:, 0], ci[:, 1] - values
+    ok = np.isfinite(lo) & np.isfinite(hi)
+    return np.where(ok, np.vstack([lo, hi]), 0.0).clip(min=0.0)
+
+
 def robustness_figure(path: Path, name: str, rows: Sequence[Row]) -> Path | None:
     """Success rate and mean cost along the cases of a sweep, per controller."""
     scenario = SCENARIOS.get(name)
@@ -109,14 +116,20 @@ def robustness_figure(path: Path, name: str, rows: Sequence[Row]) -> Path | None
     x = np.arange(len(labels))
     for ctrl in ctrls:
         stats = [cell_stats(groups[(ctrl, lb)]) if (ctrl, lb) in groups else None for lb in labels]
-        a1.plot(x, [s.success_rate if s else np.nan for s in stats], "o-", label=ctrl)
-        a2.plot(x, [s.cost_mean if s else np.nan for s in stats], "o-", label=ctrl)
+        rate = np.array([s.success_rate if s else np.nan for s in stats])
+        ci = np.array([wilson(s.successes, s.episodes) if s else (np.nan,) * 2 for s in stats])
+        a1.errorbar(x, rate, yerr=_yerr(rate, ci), fmt="o-", capsize=2, elinewidth=0.7, label=ctrl)
+        cost = np.array([s.cost_mean if s else np.nan for s in stats])
+        cost_ci = np.array([s.cost_ci if s else (np.nan,) * 2 for s in stats])
+        a2.errorbar(
+            x, cost, yerr=_yerr(cost, cost_ci), fmt="o-", capsize=2, elinewidth=0.7, label=ctrl
+        )
     for ax in (a1, a2):
         ax.set_xticks(x)
         ax.set_xticklabels([lb.partition("/")[2] for lb in labels], rotation=30, fontsize="small")
-    a1.set_ylabel("success rate")
+    a1.set_ylabel("success rate (Wilson 95 %)")
     a1.set_ylim(-0.05, 1.05)
-    a2.set_ylabel("mean cost")
+    a2.set_ylabel("mean cost (bootstrap 95 %)")
     a2.set_yscale("log")
     a1.legend(fontsize="x-small")
     fig.suptitle(name)
