@@ -24,6 +24,7 @@ mu = 0.001 gives a 9 % / 6.5 % target-loop overshoot.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import control
@@ -100,7 +101,7 @@ def design_lqg_ltr(
         raise DesignError(f"mu and rho must be > 0, got mu={mu}, rho={rho}")
     n = ap.shape[0]
     if shift is None:
-        shift = 0.0 if np.linalg.matrix_rank(ap) == n else 0.1 / float(np.sqrt(mu))
+        shift = 0.0 if np.linalg.matrix_rank(ap) == n else 0.1 / math.sqrt(mu)
     l_low, l_high = _low_frequency_inverse(ap, bp, cp, shift)
     a = np.block([[np.zeros((m, m)), np.zeros((m, n))], [bp, ap]])
     b = np.vstack([np.eye(m), np.zeros((n, m))])

@@ -22,6 +22,7 @@ import numpy.typing as npt
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 Worst = Literal["high", "low"]
+QuantileMethod = Literal["linear", "inverted_cdf"]
 
 _ERROR_METRICS = ("iae", "ise", "itae", "rms_error", "max_error")
 TRACKING_METRICS = (
@@ -339,10 +340,13 @@ def bootstrap_ci(
     confidence: float = 0.95,
     n_resamples: int = 2000,
     seed: int = 0,
+    quantile_method: QuantileMethod = "linear",
 ) -> tuple[float, float]:
     """Percentile bootstrap interval of ``stat``: resample the N values with replacement
     ``n_resamples`` times (``np.random.default_rng(seed)``, so deterministic for a seed) and
-    return the ``(1 - confidence)/2`` and ``(1 + confidence)/2`` quantiles of the statistic."""
+    return the ``(1 - confidence)/2`` and ``(1 + confidence)/2`` quantiles of the statistic
+    (``np.quantile`` with ``method=quantile_method``; ``"inverted_cdf"`` interpolates nothing,
+    so a statistic that can be ``inf`` keeps its order)."""
     arr = _values(values)
     if not (0 < float(confidence) < 1):
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
@@ -355,5 +359,7 @@ def bootstrap_ci(
         if s.size != 1:
             raise ValueError(f"stat must return a scalar, got shape {s.shape}")
         stats[i] = s.item()
-    lo, hi = np.quantile(stats, [(1 - confidence) / 2, (1 + confidence) / 2])
+    lo, hi = np.quantile(
+        stats, [(1 - confidence) / 2, (1 + confidence) / 2], method=quantile_method
+    )
     return float(lo), float(hi)

@@ -237,13 +237,13 @@ def sweep_stats(
         return dict.fromkeys(keys, math.nan)
     groups = [np.array(per_seed[s]) for s in sorted(per_seed)]
     lo, hi = math.nan, math.nan
-    if len(groups) > 1:
-        rng = np.random.default_rng(0)
-        draws = [
-            _cvar10(np.concatenate([groups[i] for i in rng.integers(0, len(groups), len(groups))]))
-            for _ in range(int(n_resamples))
-        ]
-        lo, hi = (float(v) for v in np.quantile(draws, [0.025, 0.975], method="inverted_cdf"))
+    if len(groups) > 1:  # resample seed indices; each brings its costs in every case
+        lo, hi = bootstrap_ci(
+            np.arange(len(groups)),
+            stat=lambda idx: _cvar10(np.concatenate([groups[int(i)] for i in idx])),
+            n_resamples=n_resamples,
+            quantile_method="inverted_cdf",
+        )
     worst = worst_case(allc) if np.all(np.isfinite(allc)) else math.inf
     return dict(zip(keys, (worst, _cvar10(allc), lo, hi), strict=True))
 
