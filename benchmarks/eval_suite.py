@@ -3,8 +3,8 @@
 Prints the suite's wall time against its budget (10 min for ``standard`` on the 2-core
 machines), controller-steps/s of the evaluator, and the same measure of an anchor run in the
 same process: SB3's ``evaluate_policy`` on a single env with a classical baseline (what a user
-would write by hand). Usage: ``python benchmarks/eval_suite.py [--suite S] [--jobs J]
-[--seeds N]``.
+would write by hand). Exits with 1 when the suite overruns its budget. Usage:
+``python benchmarks/eval_suite.py [--suite S] [--jobs J] [--seeds N]``.
 """
 
 from __future__ import annotations
@@ -64,6 +64,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"evaluator: {rate:,.0f} controller-steps/s ({result.controller_steps:,} steps)")
     print(f"anchor, SB3 evaluate_policy (LQR, one env): {anchor:,.0f} steps/s")
     print(f"ratio evaluator / anchor: {rate / anchor:.1f}x")
+    if budget is not None and wall > budget:
+        print(f"OVER BUDGET: {wall:.1f} s > {budget:.0f} s")
+        return 1
     return 0
 
 
