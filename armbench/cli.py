@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -290,13 +292,124 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_controllers(args: argparse.Namespace) -> int:
+    from armbench.evaluate.listing import controller_listing
+
+    entries = controller_listing()
+    if args.json:
+        print(json.dumps([e.to_dict() for e in entries], indent=2))
+        return 0
+    width = max(len(e.name) for e in entries)
+    for e in entries:
+        tasks = ", ".join(e.tasks) if e.tasks else "(none of the registered tasks)"
+        print(f"{e.name:<{width}}  {e.kind:<10}  {e.source}")
+        print(f"{'':<{width}}  tasks: {tasks}")
+    return 0
+
+
+def _cmd_agents_import(args: argparse.Namespace) -> int:
+    from armbench.agents.zoo import import_agent
+
+    path = import_agent(
+        args.path,
+        args.out,
+        trust=args.trust,
+        vecnormalize=args.vecnormalize,
+        task=args.task,
+        env_id=args.env_id,
+        env_kwargs=parse_kwargs(args.env_kwargs),
+        algo=args.algo,
+        model=args.model,
+        name=args.name,
+    )
+    meta = json.loads((path / "agent.json").read_text())
+    check = meta["import_check"]
+    print(
+        f"imported {meta['algo']} on {meta['task']} into {path} (actions match model.predict "
+        f"to {check['max_abs_diff_of_half_range']:.2g} of the action range on "
+        f"{check['observations']} observations); evaluate it with: armbench evaluate "
+        f"--controllers {path}"
+    )
+    return 0
+
+
+def _cmd_agents_hyperparams(args: argparse.Namespace) -> int:
+    from armbench.agents.config import hyperparameter_file
+
+    print(hyperparameter_file(args.algo))
+    return 0
+
+
+def _cmd_agents_list(args: argparse.Namespace) -> int:
+    from armbench.agents import load, shipped_agents
+
+    for name in shipped_agents():
+        meta = load(name).meta
+        print(f"{name:<22}  {meta.get('algo')} on {meta.get('env_id')}")
+    return 0
+
+
+def _add_agents_parser(sub: Any) -> None:
+    p_agents = sub.add_parser("agents", help="learned agents: list, import, hyperparameters")
+    agents = p_agents.add_subparsers(dest="agents_command", required=True)
+    p_list = agents.add_parser("list", help="the shipped agents")
+    p_list.set_defaults(func=_cmd_agents_list)
+    p_imp = agents.add_parser(
+        "import",
+        help="import an SB3 model.zip or an rl_zoo3 experiment into the safe agent format",
+        description="Reads an SB3 model.zip (PPO, A2C, SAC, TD3, DDPG with MLP policies) or an "
+        "rl_zoo3 experiment folder (its best or last model, vecnormalize.pkl, env id and env "
+        "kwargs) and writes the pickle-free agent format that `armbench evaluate` loads. The "
+        "exported actions are checked against model.predict on 1,000 observations (within 1e-6 "
+        "of the action range) before anything is written. SB3 .zip and .pkl files are pickles: "
+        "loading one runs code from the file, so the import needs --trust; only import files "
+        "you made or whose origin you trust. The imported agent is evaluated without "
+        "unpickling.",
+    )
+    p_imp.add_argument("path", help="an SB3 .zip or an rl_zoo3 folder logs/<algo>/<env>_<n>")
+    p_imp.add_argument("--out", required=True, help="agent directory to write")
+    p_imp.add_argument(
+        "--trust",
+        action="store_true",
+        help="allow unpickling the model and statistics files (required; see above)",
+    )
+    p_imp.add_argument("--vecnormalize", metavar="PKL", help="vecnormalize.pkl of a plain zip")
+    target = p_imp.add_mutually_exclusive_group()
+    target.add_argument("--task", help="task the model was trained on (e.g. khan-tracking)")
+    target.add_argument("--env-id", help="env id it was trained on (armbench/KhanTracking-v0)")
+    p_imp.add_argument("--env-kwargs", nargs="*", metavar="KEY=VALUE", help="training env kwargs")
+    p_imp.add_argument("--algo", help="algorithm, when it cannot be read from the zip")
+    p_imp.add_argument(
+        "--model", choices=("best", "last"), default="best", help="which model of an rl_zoo3 run"
+    )
+    p_imp.add_argument("--name", help="agent name (default: the --out directory's name)")
+    p_imp.set_defaults(func=_cmd_agents_import)
+    p_hp = agents.add_parser(
+        "hyperparams",
+        help="print the path of the installed hyperparameter file of ALGO (for rl_zoo3 "
+        "--conf-file)",
+    )
+    p_hp.add_argument("algo", help="ppo, sac or td3")
+    p_hp.set_defaults(func=_cmd_agents_hyperparams)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``armbench``."""
     parser = argparse.ArgumentParser(
         prog="armbench",
         description="Robot-arm benchmark: classical controllers and learned agents.",
     )
+    from armbench import __version__
+
+    parser.add_argument("--version", action="version", version=f"armbench {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+    p_ctrl = sub.add_parser(
+        "controllers",
+        help="list every controller name: shipped, registered and plugin (entry points)",
+    )
+    p_ctrl.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p_ctrl.set_defaults(func=_cmd_controllers)
+    _add_agents_parser(sub)
     p_envs = sub.add_parser("envs", help="list the registered environment ids")
     p_envs.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p_envs.set_defaults(func=_cmd_envs)
@@ -316,8 +429,12 @@ def build_parser() -> argparse.ArgumentParser:
     p_ev.add_argument("--scenarios", help="comma-separated scenario names or name/case entries")
     p_ev.add_argument(
         "--controllers",
-        help="comma-separated registry names, aliases, shipped agents or agent directories "
-        "(default: every classical baseline and shipped agent, each where it applies)",
+        help="comma-separated entries: registry names and aliases (shipped, registered and "
+        "plugin controllers; see `armbench controllers`), shipped agents, agent directories "
+        "(`armbench agents import` makes one from an SB3 zip or rl_zoo3 run), or import paths "
+        "module:attr / path/file.py:attr of a factory env -> controller, a class taking the env, "
+        "or a controller object; NAME=ENTRY sets the display name (my-mpc=mylab.mpc:make). "
+        "Default: every classical baseline, plugin and shipped agent, each where it applies",
     )
     p_ev.add_argument(
         "--seeds",
@@ -391,11 +508,36 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``armbench`` console script."""
+    """Entry point of the ``armbench`` console script.
+
+    Bad input (``ValueError`` and its subclasses, a missing file) is reported in one line with
+    exit status 2; anything else is an internal error and keeps its traceback (exit 1). Output
+    into a closed pipe (``armbench ... | head``) ends quietly.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args))
-    except (ValueError, TypeError) as e:
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_notice
+            return int(args.func(args))
+    except (ValueError, FileNotFoundError) as e:
         print(f"armbench: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader went away (| head): no traceback; stop writing to the closed pipe
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+
+
+def _show_notice(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
+    """Warnings as one line on stderr (``armbench: notice: ...``)."""
+    label = "notice" if issubclass(category, UserWarning) else category.__name__
+    print(f"armbench: {label}: {message}", file=sys.stderr)

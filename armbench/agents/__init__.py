@@ -3,6 +3,8 @@
 ``armbench.agents.train(TrainConfig(...)) -> Path`` trains; ``armbench.agents.load(name_or_path,
 env=None)`` returns an object with the policy protocol's ``predict`` (normalisation applied),
 reading only plain JSON and a NumPy archive whose SHA-256 is checked against a manifest.
+``armbench.agents.import_agent(path, out, trust=True)`` brings an SB3 ``model.zip`` or an
+rl_zoo3 experiment into that format.
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ from typing import Any
 from armbench._names import unknown_name
 from armbench.agents.artifact import AgentFileError, read_agent
 from armbench.agents.config import AGENT_TASKS, TrainConfig, load_hyperparameters
+from armbench.agents.importing import ImportRefusedError, SB3Model
 from armbench.agents.policy import LearnedPolicy
+from armbench.agents.zoo import UntrustedFileError, import_agent, is_zoo_experiment
 
 
 def pretrained_dir() -> Path:
@@ -40,6 +44,15 @@ def load(name_or_path: str | Path, env: Any | None = None) -> LearnedPolicy:
     """
     path = Path(name_or_path)
     looks_like_path = isinstance(name_or_path, Path) or "/" in str(name_or_path)
+    if path.is_file() or is_zoo_experiment(path):
+        what = "an rl_zoo3 experiment folder" if path.is_dir() else "a file, not an agent directory"
+        if path.suffix == ".zip":
+            what = "a Stable-Baselines3 model file"
+        raise AgentFileError(
+            f"{path} is {what}. SB3 and rl_zoo3 files are pickles, which load() never opens; "
+            f"import it into the safe format first: armbench agents import {path} --out DIR "
+            "--trust (or armbench.agents.import_agent), then load DIR"
+        )
     if not path.exists() and looks_like_path:
         raise AgentFileError(f"agent directory {path} does not exist")
     if not path.exists():
@@ -67,8 +80,12 @@ def train(config: TrainConfig) -> Path:
 __all__ = [
     "AGENT_TASKS",
     "AgentFileError",
+    "ImportRefusedError",
     "LearnedPolicy",
+    "SB3Model",
     "TrainConfig",
+    "UntrustedFileError",
+    "import_agent",
     "load",
     "load_hyperparameters",
     "shipped_agents",

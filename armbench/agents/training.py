@@ -11,8 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from armbench.agents.artifact import export_actor_layers, write_agent
+from armbench.agents.artifact import write_agent
 from armbench.agents.config import TrainConfig, load_hyperparameters, parse_hyperparameters
+from armbench.agents.importing import actor_layers, obs_normalization
 
 
 def _algo_class(algo: str) -> Any:
@@ -43,26 +44,17 @@ def make_train_env(config: TrainConfig, n_envs: int, seed: int) -> Any:
     return VecMonitor(venv)
 
 
-def _actor(model: Any, algo: str) -> tuple[Any, str]:
-    import torch.nn as nn
-
-    if algo == "ppo":
-        pol = model.policy
-        return nn.Sequential(pol.mlp_extractor.policy_net, pol.action_net), "clip"
-    if algo == "sac":  # mean action then tanh squashing (SquashedDiagGaussian)
-        return nn.Sequential(model.actor.latent_pi, model.actor.mu), "tanh"
-    return model.actor.mu, "clip"  # TD3: the actor ends in its own Tanh layer
-
-
 def export_model(
     model: Any, vecnorm: Any, config: TrainConfig, out: Path, extra: dict[str, Any]
 ) -> Path:
-    """Write the trained actor and frozen observation statistics in the safe format."""
+    """Write the trained actor and frozen observation statistics in the safe format.
 
-    actor, squash = _actor(model, config.algo)
-    layers = export_actor_layers(actor)
+    The actor is exported as :func:`armbench.agents.importing.actor_layers` does for imported
+    models: a model acting in a box other than ``[-1, 1]`` gets its box mapped onto the
+    actuator limits (no silent rescaling).
+    """
+    layers, squash = actor_layers(model)
     vec = vecnorm.venv.venv.venv  # VecNormalize -> VecMonitor -> ArmSB3VecEnv -> ArmVectorEnv
-    rms = vecnorm.obs_rms if vecnorm.norm_obs else None
     meta = {
         "name": extra.pop("name"),
         "algo": config.algo,
@@ -73,14 +65,7 @@ def export_model(
         "obs_names": list(vec.obs_names),
         "u_max": vec.sim.umax.tolist(),
         "squash": squash,
-        "obs_normalization": None
-        if rms is None
-        else {
-            "mean": rms.mean.tolist(),
-            "var": rms.var.tolist(),
-            "epsilon": float(vecnorm.epsilon),
-            "clip": float(vecnorm.clip_obs),
-        },
+        "obs_normalization": obs_normalization(vecnorm),
         **extra,
     }
     return write_agent(out, meta, layers)

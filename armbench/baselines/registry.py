@@ -1,4 +1,4 @@
-"""``armbench.baselines.make(name, env, **design_kwargs)``: design a controller for an env.
+"""The shipped classical baselines: a builder per name (``armbench.baselines.make`` looks them up).
 
 Each name pairs a builder with its defaults; the builder reads the env's model, operating
 point, limits and control period, calls the pure design functions and wraps the result in a
@@ -17,7 +17,6 @@ from typing import Any
 import control
 import numpy as np
 
-from armbench._names import unknown_name
 from armbench.baselines.design import (
     critically_damped_gains,
     design_pd,
@@ -309,24 +308,5 @@ BUILDERS: dict[str, Callable[..., ControllerPolicy]] = {
     "hinf-mixsyn": _build_mixsyn,
 }
 
-
-def available(env: Any | None = None) -> list[str]:
-    """Registered controller names (those applicable to ``env`` if given)."""
-    names = list(BUILDERS)
-    if env is None:
-        return names
-    plant = env.unwrapped.task.plant
-    return [nm for nm in names if nm != "marques-hinf" or plant == "marques"]
-
-
-def make(name: str, env: Any, **design_kwargs: Any) -> ControllerPolicy:
-    """Design controller ``name`` for ``env`` and return it as an SB3-compatible policy.
-
-    Raises
-    ------
-    ValueError
-        Unknown name (with a suggestion), or a :class:`DesignError` from the design.
-    """
-    if name not in BUILDERS:
-        raise ValueError(unknown_name("controller", name, BUILDERS))
-    return BUILDERS[name](env, **design_kwargs)
+#: Where a shipped baseline applies (absent: every task); see ``catalog.applies``.
+BUILTIN_APPLIES_TO: dict[str, tuple[str, ...]] = {"marques-hinf": ("marques",)}

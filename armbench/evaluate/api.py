@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import armbench
-from armbench.evaluate.controllers import ControllerSpec, default_controllers, resolve
+from armbench.baselines.targets import ControllerSpecError
+from armbench.evaluate.controllers import ControllerSpec, default_controllers, probe, resolve
 from armbench.evaluate.episodes import design_env
+from armbench.evaluate.notices import notify
 from armbench.evaluate.report import build_report, leaderboard_markdown
 from armbench.evaluate.results import sort_rows, write_tables
 from armbench.evaluate.runner import (
@@ -78,38 +81,78 @@ def plan(
 ) -> list[Unit]:
     """Every applicable (controller, case) pair as a unit, in a stable order.
 
-    With ``explicit`` controllers (named by the user), one that applies to none of the cases
-    is an error (e.g. an agent trained for another task).
+    User code is checked against the controller contract on the design env of each task it
+    applies to (the first case of the task), and its actions there join its identity. With
+    ``explicit`` controllers (named by the user), a failed check and a controller that applies
+    to none of the cases are errors; a default (plugin) controller that fails is left out of
+    that task with a notice.
     """
-    units = []
-    used = dict.fromkeys((c.name for c in controllers), False)
     envs: dict[tuple[str, str], Any] = {}
     for scenario, case in cases:
-        key = (scenario.name, case.label)
-        env = envs.setdefault(key, design_env(scenario.design_config(case)))
-        for ctrl in controllers:
-            if ctrl.applies_to(scenario.task, env):
-                if ctrl.kind == "agent" and not used[ctrl.name]:
-                    ctrl.build(env)  # the observation layout must match, checked up front
-                used[ctrl.name] = True
-                run_seeds = tuple(seeds) if scenario.kind == "episode" else (0,)
-                units.append(Unit(ctrl, scenario, case, run_seeds))
+        envs.setdefault((scenario.name, case.label), design_env(scenario.design_config(case)))
+    specs, skip = [], {}
+    for ctrl in controllers:
+        checked, skip[ctrl.name] = _check_user_code(ctrl, cases, envs, explicit)
+        specs.append(checked)
+    units = []
+    used = dict.fromkeys((c.name for c in specs), False)
+    for scenario, case in cases:
+        env = envs[(scenario.name, case.label)]
+        for ctrl in specs:
+            if scenario.task in skip[ctrl.name] or not ctrl.applies(scenario.task, env):
+                continue
+            if ctrl.kind == "agent" and not used[ctrl.name]:
+                ctrl.build(env)  # the observation layout must match, checked up front
+            used[ctrl.name] = True
+            run_seeds = tuple(seeds) if scenario.kind == "episode" else (0,)
+            units.append(Unit(ctrl, scenario, case, run_seeds))
     unused = [name for name, ok in used.items() if not ok]
     if explicit and unused:
         tasks = sorted({s.task for s, _ in cases})
-        detail = {c.name: c.agent_task for c in controllers if c.name in unused}
+        detail = {c.name: c.agent_task for c in specs if c.name in unused and c.agent_task}
         raise ValueError(
             f"controller(s) {unused} apply to none of the selected scenarios (tasks {tasks}); "
-            f"agents run only on their training task's scenarios ({detail}). Choose scenarios "
-            "of that task or drop the controller"
+            f"agents run only on their training task's scenarios ({detail}), user code where "
+            "its applies_to says. Choose scenarios of that task or drop the controller"
         )
     return units
+
+
+def _check_user_code(
+    ctrl: ControllerSpec,
+    cases: Sequence[tuple[Scenario, Case]],
+    envs: dict[tuple[str, str], Any],
+    explicit: bool,
+) -> tuple[ControllerSpec, set[str]]:
+    """Probe user code once per task; its spec with the probes in its digest, and the tasks it
+    is left out of."""
+    if ctrl.kind != "user":
+        return ctrl, set()
+    first: dict[str, Any] = {}
+    for scenario, case in cases:
+        env = envs[(scenario.name, case.label)]
+        if scenario.task not in first and ctrl.applies(scenario.task, env):
+            first[scenario.task] = env
+    digests, batched, skipped = [ctrl.digest], True, set()
+    for task, env in sorted(first.items()):
+        try:
+            digest, ok = probe(ctrl, env)
+        except ControllerSpecError as exc:
+            if explicit:
+                raise
+            notify(f"controller {ctrl.name!r} is left out of task {task!r}: {exc}")
+            skipped.add(task)
+            continue
+        digests.append(f"{task}:{digest}")
+        batched &= ok
+    identity = hashlib.sha256("|".join(digests).encode()).hexdigest()
+    return replace(ctrl, digest=identity, batched=batched), skipped
 
 
 def evaluate(
     suite_name: str | None = None,
     scenarios: Sequence[str] | None = None,
-    controllers: Sequence[str] | None = None,
+    controllers: Sequence[Any] | None = None,
     seeds: int | None = None,
     out_dir: str | Path = DEFAULT_OUT,
     jobs: int | None = None,
@@ -126,9 +169,15 @@ def evaluate(
         ``quick`` (the default when no scenarios are given), ``standard`` or ``robustness``.
     scenarios : sequence of str, optional
         Scenario names (every case) or ``name/case`` entries.
-    controllers : sequence of str, optional
-        Registry names, aliases, shipped agents or agent directories; default every classical
-        baseline and every shipped agent, each where it applies.
+    controllers : sequence, optional
+        Freely mixed: registry names and aliases (shipped baselines, registered and plugin
+        controllers), shipped agents, agent directories, ``module:attr`` import paths,
+        controller objects (SB3's ``predict``), factories ``env -> controller``, SB3 models or
+        :class:`armbench.agents.SB3Model`; each optionally as a ``(display_name, entry)`` pair
+        (or ``"NAME=SPEC"``). Default: every classical baseline, every registered or plugin
+        controller and every shipped agent, each where it applies. See
+        :mod:`armbench.evaluate.controllers` and the contract in
+        :mod:`armbench.baselines.catalog`.
     seeds : int, optional
         Number of seeds per case, ``FIRST_SEED`` (1000) onwards (default: the suite's, 10 for
         a list of scenarios).
@@ -157,27 +206,27 @@ def evaluate(
     n_jobs = _available_cpus() if jobs is None else jobs
     if not isinstance(n_jobs, int) or n_jobs < 1:
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
-    if controllers and len(set(controllers)) != len(controllers):
-        twice = sorted({c for c in controllers if list(controllers).count(c) > 1})
+    texts = [c for c in controllers or () if isinstance(c, str)]
+    if len(set(texts)) != len(texts):
+        twice = sorted({c for c in texts if texts.count(c) > 1})
         raise ValueError(f"controller(s) {twice} named more than once; name each once")
-    specs = [resolve(c) for c in controllers] if controllers else default_controllers()
-    # an agent is its weights (a shipped name and its directory are the same agent); a
-    # classical controller is its registry name and design options
-    identities = {
-        ("agent", s.digest)
-        if s.kind == "agent"
-        else (s.base, repr(sorted(s.design_kwargs.items())))
-        for s in specs
-    }
-    if len(identities) != len(specs):
-        raise ValueError(
-            "two controller entries name the same agent or the same controller with the same "
-            "design options; name each once"
-        )
+    out = Path(out_dir)
+    specs = (
+        [resolve(c, out / "imported") for c in controllers]
+        if controllers
+        else default_controllers()
+    )
+    _check_unique(specs)
     seed_list = range(FIRST_SEED, FIRST_SEED + n_seeds)
     units = plan(cases, specs, seed_list, explicit=bool(controllers))
-    out = Path(out_dir)
     _check_out_dir(out)
+    specs = _planned_specs(specs, units)
+    unversioned = sorted({c.name for c in specs if not c.reusable})
+    if unversioned:
+        notify(
+            f"controller(s) {unversioned} have neither a version nor a source file: their "
+            "results are recomputed on every run (give them a version attribute to reuse them)"
+        )
     reused = len(load_finished(out / "units", units))
     if scheduler is not None:
         from armbench.evaluate.distributed import dask_executor
@@ -194,6 +243,8 @@ def evaluate(
         "seeds": n_seeds,
         "first_seed": FIRST_SEED,
         "controllers": [c.name for c in specs],
+        "controller_sources": {c.name: c.source for c in specs},
+        "unversioned": unversioned,
         "units": len(units),
         "unit_keys": [u.key for u in units],
         "python": sys.version.split()[0],
@@ -203,6 +254,36 @@ def evaluate(
     write_tables(rows, out)
     text = build_report(out, rows, meta)
     return Evaluation(out, rows, results, text, time.perf_counter() - start, reused)
+
+
+def _check_unique(specs: Sequence[ControllerSpec]) -> None:
+    """Each controller once, and each display name once."""
+    # an agent is its weights (a shipped name and its directory are the same agent); a
+    # classical controller is its registry name and design options; user code is its code
+    identities = {
+        ("agent", s.digest)
+        if s.kind == "agent"
+        else (s.kind, s.base, repr(sorted(s.design_kwargs.items())), s.digest, id(s.obj))
+        for s in specs
+    }
+    if len(identities) != len(specs):
+        raise ValueError(
+            "two controller entries name the same agent or the same controller with the same "
+            "design options; name each once"
+        )
+    names = [s.name for s in specs]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(
+            f"controller name(s) {twice} named more than once; name each entry once, or give "
+            "one a display name: (name, entry) in Python, NAME=SPEC on the command line"
+        )
+
+
+def _planned_specs(specs: Sequence[ControllerSpec], units: Sequence[Unit]) -> list[ControllerSpec]:
+    """The specs as planned (user code with its probed identity)."""
+    planned = {u.controller.name: u.controller for u in units}
+    return [planned.get(s.name, s) for s in specs]
 
 
 def report(out_dir: str | Path) -> str:

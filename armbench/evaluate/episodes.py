@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -60,6 +61,7 @@ class Episodes:
     cost: FloatArray
     controller_diverged: npt.NDArray[np.bool_]
     steps: int
+    decision_time_s: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(0))
 
 
 def design_env(config: TaskConfig) -> Any:
@@ -94,6 +96,7 @@ def simulate(
         np.concatenate([p.cost for p in parts]),
         np.concatenate([p.controller_diverged for p in parts]),
         sum(p.steps for p in parts),
+        np.concatenate([p.decision_time_s for p in parts]),
     )
 
 
@@ -124,8 +127,10 @@ def _simulate_batch(
     start = np.ones(b, dtype=bool)
     seen = obs.copy()
     steps = 0
+    decision_s = np.zeros(horizon)
     for k in range(horizon):
         seen[alive] = history[0][alive]  # finished rows keep their last observation
+        tick = time.perf_counter()
         try:
             action, state = policy.predict(seen, state, episode_start=start, deterministic=True)
         except ControllerDivergedError:
@@ -134,6 +139,7 @@ def _simulate_batch(
             ctrl_div[:] = True
             length[alive] = k
             break
+        decision_s[k] = (time.perf_counter() - tick) / b
         start = np.zeros(b, dtype=bool)
         u = np.array(action, dtype=np.float32).reshape(b, n)
         u[~alive] = 0.0  # rows whose episode ended are parked (their actions are not used)
@@ -167,7 +173,8 @@ def _simulate_batch(
                 diverged=bool(lost[i] or ctrl_div[i]),
             )
         )
-    return Episodes(seeds, tuple(trajectories), cost, ctrl_div, steps)
+    timed = decision_s[: max(int(length.max()), 0)]
+    return Episodes(seeds, tuple(trajectories), cost, ctrl_div, steps, timed)
 
 
 def episode_success(traj: Trajectory, band: float, window_s: float) -> bool:
@@ -260,6 +267,10 @@ def run_case(
     if config.disturbance != Disturbance():
         twin = simulate(policy, config.replace(disturbance=Disturbance()), seeds, case.delay_steps)
     rows = score(scenario, case, episodes, twin)
-    if twin is not None:  # count the twin's simulated steps too
-        episodes = dataclasses.replace(episodes, steps=episodes.steps + twin.steps)
+    if twin is not None:  # count the twin's simulated steps (and decisions) too
+        episodes = dataclasses.replace(
+            episodes,
+            steps=episodes.steps + twin.steps,
+            decision_time_s=np.concatenate([episodes.decision_time_s, twin.decision_time_s]),
+        )
     return rows, episodes

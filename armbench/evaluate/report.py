@@ -27,6 +27,7 @@ from armbench.evaluate.results import (
 )
 from armbench.evaluate.runner import Row, write_atomic
 from armbench.evaluate.scenarios import SCENARIOS
+from armbench.evaluate.timing import decision_time_markdown, decision_times
 
 CATEGORIES = ("tracking", "disturbance", "robustness")
 _ROBUST_TAGS = {"noise", "delay", "saturation", "sweep", "held-out"}
@@ -344,6 +345,27 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
             "every case).",
             "",
             *sweeps,
+        ]
+    timing = decision_time_markdown(
+        decision_times(unit_files(out_dir, meta.get("unit_keys")), task_of)
+    )
+    if timing:
+        lines += [
+            "## Decision time",
+            "",
+            "Wall time of the controller's `predict` per step on this machine, per episode "
+            "(a batched call is divided by its episodes); a controller whose p99 exceeds the "
+            "control period is not real-time at that period (the simulation holds the plant "
+            "while it decides).",
+            "",
+            *timing,
+            "",
+        ]
+    if meta.get("unversioned"):
+        lines += [
+            f"Recomputed on every run (neither a version nor a source file): "
+            f"{', '.join(meta['unversioned'])}.",
+            "",
         ]
     linear = _linear_tables(rows)
     if linear:

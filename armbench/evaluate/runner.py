@@ -26,7 +26,7 @@ import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -43,6 +43,7 @@ from armbench.evaluate.episodes import (
     run_case,
     task_band,
 )
+from armbench.evaluate.notices import notify
 from armbench.evaluate.scenarios import Case, Scenario
 
 Row = dict[str, Any]
@@ -116,6 +117,7 @@ class UnitResult:
     wall_time_s: float
     controller_steps: int
     trace: dict[str, list[Any]] | None
+    timing: dict[str, float] | None = None
 
     def to_json(self) -> dict[str, Any]:
         """JSON-ready dict (non-finite values as strings, see :func:`encode_value`)."""
@@ -128,6 +130,7 @@ class UnitResult:
             "controller_steps": self.controller_steps,
             "rows": [{**r, "value": encode_value(r["value"])} for r in self.rows],
             "trace": self.trace,
+            "timing": self.timing,
         }
 
     @classmethod
@@ -143,6 +146,7 @@ class UnitResult:
             float(data["wall_time_s"]),
             int(data["controller_steps"]),
             data.get("trace"),
+            data.get("timing"),
         )
 
 
@@ -219,10 +223,25 @@ def run_unit(unit: Unit) -> UnitResult:
             time.perf_counter() - start,
             episodes.steps,
             _trace(episodes),
+            decision_timing(episodes.decision_time_s, unit.scenario.config(unit.case).dt),
         )
     except Exception as exc:  # any failure of a controller is a result of its unit
         message = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"
         return error_result(unit, message, time.perf_counter() - start)
+
+
+def decision_timing(times_s: np.ndarray, period_s: float) -> dict[str, float] | None:
+    """Median and 99th percentile of the controller's decision time per step [us], and the
+    control period [us] (None when nothing was timed)."""
+    if times_s.size == 0:
+        return None
+    median, p99 = np.percentile(times_s, [50.0, 99.0]) * 1e6
+    return {
+        "decision_time_us_median": float(median),
+        "decision_time_us_p99": float(p99),
+        "control_period_us": float(period_s * 1e6),
+        "decisions_timed": int(times_s.size),
+    }
 
 
 def error_result(unit: Unit, message: str, wall_time_s: float = 0.0) -> UnitResult:
@@ -263,6 +282,8 @@ def load_finished(units_dir: Path, units: Sequence[Unit]) -> dict[str, UnitResul
     """Stored results of ``units`` whose fingerprint still matches (others are recomputed)."""
     done: dict[str, UnitResult] = {}
     for unit in units:
+        if not unit.controller.reusable:
+            continue  # user code with neither a version nor a source file: always recomputed
         path = units_dir / f"{unit.key}.json"
         if not path.is_file():
             continue
@@ -310,10 +331,21 @@ def run_units(
         if progress is not None:
             progress(count, total, result)
 
+    local = list(todo)
     if todo and (jobs > 1 or executor is not None):
+        remote = [u for u in todo if u.controller.sendable()]
+        local = [u for u in todo if u not in remote]
+        for name in sorted({u.controller.name for u in local}):
+            notify(
+                f"controller {name!r} cannot be sent to a worker process (it is neither "
+                "importable as module:attr nor picklable): its units run in the main process"
+            )
         pool = executor if executor is not None else make_executor(jobs)
         try:
-            futures = {pool.submit(run_unit, u): u for u in todo}
+            futures = {
+                pool.submit(run_unit, replace(u, controller=u.controller.for_worker())): u
+                for u in remote
+            }
             for fut in as_completed(futures):
                 try:
                     result = fut.result()
@@ -324,7 +356,6 @@ def run_units(
         finally:
             if executor is None:
                 pool.shutdown(cancel_futures=True)
-    else:
-        for unit in todo:
-            finish(run_unit(unit))
+    for unit in local:
+        finish(run_unit(unit))
     return [done[u.key] for u in units]

@@ -231,35 +231,7 @@ def test_cli_train_and_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 
 
 @pytest.mark.slow
-def test_rl_zoo3_trains_on_the_shipped_hyperparameters(tmp_path: Path) -> None:
-    """README: ``rl_zoo3 train --gym-packages armbench ... --conf-file .../ppo.yml`` works."""
-    import subprocess
-    import sys
-
-    from armbench.agents.config import hyperparameter_file
-
-    pytest.importorskip("rl_zoo3", reason="pip install 'armbench[zoo]'")
-    cmd = [
-        sys.executable,
-        "-m",
-        "rl_zoo3.train",
-        "--gym-packages",
-        "armbench",
-        "--algo",
-        "ppo",
-        "--env",
-        "armbench/KhanTracking-v0",
-        "--conf-file",
-        str(hyperparameter_file("ppo")),
-        "--env-kwargs",
-        "normalize_actions:True",
-        "-n",
-        "2000",
-        "--eval-freq",
-        "-1",
-        "--log-folder",
-        str(tmp_path),
-    ]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert list(tmp_path.glob("ppo/armbench-KhanTracking-v0_*/armbench-KhanTracking-v0.zip"))
+def test_rl_zoo3_trains_on_the_shipped_hyperparameters(zoo_run: Path) -> None:
+    """README: ``rl_zoo3 train --gym-packages armbench ... --conf-file .../ppo.yml`` works (the
+    training itself is the ``zoo_run`` fixture, shared with the import tests)."""
+    assert (zoo_run / "armbench-KhanTracking-v0.zip").is_file()

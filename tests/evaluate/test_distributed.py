@@ -36,3 +36,23 @@ def test_units_on_a_dask_cluster_give_the_local_numbers(tmp_path: Path) -> None:
 def test_unreachable_scheduler_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="cannot reach the Dask scheduler"):
         evaluate(out_dir=tmp_path, scheduler="tcp://127.0.0.1:9", **KW)  # type: ignore[arg-type]
+
+
+def test_user_code_runs_on_dask_workers_by_import_path(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A ``module:attr`` entry is imported by the Dask workers and gives the local numbers."""
+    monkeypatch.chdir(Path(__file__).resolve().parents[2])  # user modules import from here
+    kw = {"scenarios": ["khan-quintic"], "controllers": ["tests.evaluate.user_code:make_lqr"]}
+    local = evaluate(out_dir=tmp_path / "local", jobs=1, seeds=1, **kw)  # type: ignore[arg-type]
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        remote = evaluate(
+            out_dir=tmp_path / "dask", scheduler=cluster.scheduler_address, seeds=1, **kw
+        )  # type: ignore[arg-type]
+    assert [u.status for u in remote.units] == ["ok"]
+    assert (tmp_path / "dask" / "results.csv").read_bytes() == (
+        tmp_path / "local" / "results.csv"
+    ).read_bytes()
+    assert len(local.units) == 1
