@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
+from gymnasium.core import RenderFrame
 
 from armbench._names import unknown_name
+from armbench.envs import rendering
 from armbench.envs.core import ArmSimulator
 from armbench.envs.kernels import STATUS_NONFINITE, STATUS_OK
-from armbench.envs.params import KIND_TWO_LINK, TwoLinkParams
 from armbench.envs.tasks import DEFAULT_TASK_OF_PLANT, TaskConfig, get_task
 
 ObsType = npt.NDArray[np.float32]
@@ -42,6 +43,12 @@ def resolve_task(
     return cfg
 
 
+def _frame_rate(frame_interval: float) -> float:
+    """``1 / frame_interval`` [Hz], as an exact int when it is one (50, not 50.000000000001)."""
+    fps = 1.0 / frame_interval
+    return round(fps) if abs(fps - round(fps)) < 1e-9 * fps else fps
+
+
 def plant_family(plant: str) -> str:
     """``"two-link"`` or ``"single-axis"``."""
     from armbench.envs.params import get_params
@@ -52,7 +59,12 @@ def plant_family(plant: str) -> str:
 class ArmEnv(gym.Env[ObsType, ActType]):
     """Base class of the arm environments; see :class:`TwoLinkArmEnv` and :class:`OneLinkArmEnv`."""
 
-    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012
+    # render_fps here is the aim (one frame per FRAME_INTERVAL_S); each instance sets its own,
+    # 1 / (render_every * dt), from its control period
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "render_modes": ["human", "rgb_array", "rgb_array_list"],
+        "render_fps": round(1.0 / rendering.FRAME_INTERVAL_S),
+    }
     family: ClassVar[str | None] = None
 
     def __init__(
@@ -84,11 +96,13 @@ class ArmEnv(gym.Env[ObsType, ActType]):
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.sim.obs_dim,), np.float32)
         self.obs_names = self.sim.obs_names
         self.dt = cfg.dt
-        # "human" mode draws every k-th control step, about 50 frames per simulated second
-        self._render_every = max(1, round(0.02 / cfg.dt))
-        self.metadata = {**self.metadata, "render_fps": round(1.0 / (self._render_every * cfg.dt))}
+        #: control steps per frame: "human" and "rgb_array_list" draw every k-th step (about 50
+        #: frames per simulated second); in "rgb_array" the caller takes the frames (1 per step)
+        self.render_every = 1 if render_mode == "rgb_array" else rendering.render_every(cfg.dt)
+        self.metadata = {**self.metadata, "render_fps": _frame_rate(self.render_every * cfg.dt)}
         self._scale = self.sim.umax if self.normalize_actions else np.ones(n)
         self._renderer: Any = None
+        self._frames: list[RenderFrame] = []  # "rgb_array_list" frames since render()
 
     # ------------------------------------------------------------------ API
     def reset(
@@ -98,8 +112,9 @@ class ArmEnv(gym.Env[ObsType, ActType]):
         ``disturbance`` and ``params`` (see :meth:`ArmSimulator.reset_row`)."""
         super().reset(seed=seed)
         self.sim.reset_rows(_ROW0, [self.np_random], options)
-        if self.render_mode == "human":
-            self.render()
+        self._frames = []
+        if self.render_mode in ("human", "rgb_array_list"):
+            self._draw_frame()
         return self.sim.obs[0].copy(), self._info()
 
     def step(self, action: ActType) -> tuple[ObsType, float, bool, bool, dict[str, Any]]:
@@ -116,8 +131,9 @@ class ArmEnv(gym.Env[ObsType, ActType]):
         sim.u_cmd[0] = a * self._scale
         sim.step()
         status = int(sim.status[0])
-        if self.render_mode == "human" and sim.steps[0] % self._render_every == 0:
-            self.render()
+        drawing = self.render_mode in ("human", "rgb_array_list")
+        if drawing and sim.steps[0] % self.render_every == 0:
+            self._draw_frame()
         return sim.obs[0].copy(), float(sim.reward[0]), status != STATUS_OK, False, self._info()
 
     def _info(self) -> dict[str, Any]:
@@ -133,26 +149,32 @@ class ArmEnv(gym.Env[ObsType, ActType]):
             "nonfinite": status == STATUS_NONFINITE,
         }
 
-    def render(self) -> npt.NDArray[np.uint8] | None:
-        """Draw the links, the reference pose and the applied input."""
+    def render(self) -> RenderFrame | list[RenderFrame] | None:
+        """Draw the plant, the reference pose and the applied input (Gymnasium's contract).
+
+        ``"rgb_array"``: the frame now; ``"rgb_array_list"``: the frames drawn since the last
+        call (at reset and every ``render_every``-th step), then forgotten; ``"human"``: the
+        window is drawn on its own, this returns None.
+        """
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
-        if self._renderer is None:
-            from armbench.envs.rendering import ArmRenderer
+        if self.render_mode == "rgb_array_list":
+            frames, self._frames = self._frames, []
+            return frames
+        if self.render_mode == "human":
+            self._draw_frame()
+            return None
+        return self._draw_frame()
 
-            p = self.model.params
-            two = self.model.kind == KIND_TWO_LINK
-            lengths = (
-                (p.a1, p.a2) if isinstance(p, TwoLinkParams) else ((1.0, 1.0) if two else (1.0,))
+    def _draw_frame(self) -> npt.NDArray[np.uint8] | None:
+        """Draw the current state (kept for ``"rgb_array_list"``, returned for ``"rgb_array"``)."""
+        if self._renderer is None:
+            mode: Literal["human", "rgb_array"] = (
+                "human" if self.render_mode == "human" else "rgb_array"
             )
-            self._renderer = ArmRenderer(
-                "two-link" if two else "single-axis",
-                lengths,
-                self.render_mode,  # type: ignore[arg-type]
-                fps=self.metadata["render_fps"],
-                title=f"armbench {self.task.name}",
-                input_unit="V" if self.task.plant == "marques" else "N m",
+            self._renderer = rendering.plant_renderer(
+                self.task, mode, fps=self.metadata["render_fps"]
             )
         sim = self.sim
         frame: npt.NDArray[np.uint8] | None = self._renderer.draw(
@@ -162,6 +184,8 @@ class ArmEnv(gym.Env[ObsType, ActType]):
             sim.umax,
             float(sim.time[0]),
         )
+        if frame is not None and self.render_mode == "rgb_array_list":
+            self._frames.append(frame)
         return frame
 
     def close(self) -> None:
@@ -224,6 +248,20 @@ class TwoLinkArmEnv(ArmEnv):
     ``info["nonfinite"]``; the observation keeps the last finite state). Truncated by
     ``max_episode_steps`` (``TimeLimit``; 500 steps = 5 s for both document arms).
 
+    ## Rendering
+    ``render_mode="human"`` (a pygame window), ``"rgb_array"`` (the frame now, a
+    ``(500, 500, 3)`` uint8 image) or ``"rgb_array_list"`` (the frames since the last
+    ``render()``), with ``pip install "armbench[render]"``. The arm is drawn to scale (unit links
+    for ``textbook-rr``), its reference pose as a light ghost, each joint torque as an arc at its
+    joint and a bar labelled in N m (red when saturated). Frames play in real time at
+    ``metadata["render_fps"] = 1 / (render_every * dt)``: ``"human"`` and ``"rgb_array_list"``
+    draw at reset and every ``render_every = max(1, round(20 ms / dt))``-th step (10 ms tasks:
+    every 2nd step, 5 ms ``textbook-rr``: every 4th; 50 fps), while in ``"rgb_array"`` the caller
+    takes the frames (Gymnasium's ``RecordVideo`` one per step), so ``render_every = 1`` and
+    ``render_fps = 1 / dt`` (100 fps at 10 ms). ``RecordVideo(gym.make(id,
+    render_mode="rgb_array_list"), folder)`` records at 50 fps (it warns once, on the first step
+    without a frame, that ``render()`` "has just been called": expected).
+
     ## Arguments
     ``arm`` (``"bhadra"``, ``"khan"``, ``"textbook-rr"``), ``task`` (a task name or
     :class:`~armbench.envs.tasks.TaskConfig`), ``render_mode``, ``normalize_actions`` and any
@@ -242,7 +280,8 @@ class OneLinkArmEnv(ArmEnv):
     r"""Single-axis plant: the [Marques] voltage-driven one-link arm or the [CS223A] block.
 
     ## Description
-    ``J thdd + B thd + Fc sign(thd) + k th + MgL sin th = Km (u + d)`` (models.md §3). For
+    ``J thdd + B thd + Fc sign(thd) + k th + MgL sin th = Km (u + d)`` (models.md §3); for the
+    blocks ``th`` is the position ``x`` [m] of a 4 kg mass sliding on a spring. For
     ``marques`` the angle is measured from hanging straight down; the arm is open-loop stable about
     ``th = 0`` and unstable about ``th = 180°``. The input is the motor voltage and the output the
     potentiometer voltage ``y = A th`` with ``A = 6.96 V / 2π rad`` (a continuous angle: the
@@ -274,6 +313,16 @@ class OneLinkArmEnv(ArmEnv):
     Terminated when ``|thd| > 60 rad/s``, the angle leaves ``q_bounds`` (inverted task:
     ±162° about inverted, i.e. the arm has fallen) or the state is non-finite. Truncated after
     ``max_episode_steps`` (6000 steps = 6 s: two 3 s setpoints).
+
+    ## Rendering
+    Modes and frame timing as for :class:`TwoLinkArmEnv`. ``marques``: a link with a weight at
+    its tip, the angle from hanging straight down, the voltage as an arc and a bar in V. The
+    blocks: a block on a rail marked in m (``x`` to the right, the rail's half-length at least
+    1 m and twice the farthest starting position), tied to the wall by its spring, the reference
+    as an outlined block, ``x`` and ``r`` written in m, the force as a horizontal arrow and a bar
+    in N. At the default 1 ms a frame is drawn every 20th step in ``"human"`` and
+    ``"rgb_array_list"`` (50 fps); ``"rgb_array"`` gives one frame per step, so
+    ``render_fps = 1000``: record the 1 ms tasks with ``render_mode="rgb_array_list"``.
 
     ## Arguments
     ``arm`` (``"marques"``, ``"cs223a-block"``, ``"cs223a-block-coulomb"``), ``task``,

@@ -15,7 +15,7 @@ import numpy.typing as npt
 
 from armbench.envs import kernels as K
 from armbench.envs.models import ArmModel, make_model
-from armbench.envs.params import replace_params, scale_params
+from armbench.envs.params import plant_quantities, replace_params, scale_params
 from armbench.envs.signals import Disturbance, Randomization, Reference, per_joint
 from armbench.envs.stepper import (
     init_rows,
@@ -36,8 +36,8 @@ _ANGLE_MODES = {"raw": 0, "wrapped": 1, "sincos": 2}
 
 def observation_names(task: TaskConfig, n: int) -> tuple[str, ...]:
     """Names of the observation entries, in order (see the env docstrings for the layout)."""
-    units = "V" if task.plant == "marques" else ""
-    y = "y" if units else "q"
+    # a measured voltage is named y, a directly measured position q
+    y = "y" if plant_quantities(task.plant).output_unit == "V" else "q"
     joints = [str(j + 1) for j in range(n)]
     names: list[str] = []
     for j in joints:

@@ -356,6 +356,51 @@ PARAMETER_SETS: dict[str, Params] = {
 }
 
 
+@dataclass(frozen=True)
+class PlantQuantities:
+    """What a plant's coordinates, input and output physically are (for labels and drawings).
+
+    Attributes
+    ----------
+    motion : {"rotary", "linear"}
+        ``"rotary"``: the joints turn (positions in rad, drawn as links); ``"linear"``: the axis
+        slides (position in m, drawn as a block on a rail).
+    input_unit : str
+        Unit of the actuator input: ``"N m"`` (joint torque), ``"N"`` (force) or ``"V"``
+        (motor voltage).
+    output_unit : str
+        Unit of the measured output: ``"rad"``, ``"m"`` or ``"V"`` (potentiometer).
+    """
+
+    motion: Literal["rotary", "linear"]
+    input_unit: str
+    output_unit: str
+
+
+#: The physical quantities of every parameter set of :data:`PARAMETER_SETS` (same keys).
+PLANT_QUANTITIES: dict[str, PlantQuantities] = {
+    "bhadra": PlantQuantities("rotary", "N m", "rad"),
+    "khan": PlantQuantities("rotary", "N m", "rad"),
+    "textbook-rr": PlantQuantities("rotary", "N m", "rad"),
+    "marques": PlantQuantities("rotary", "V", "V"),
+    "cs223a-block": PlantQuantities("linear", "N", "m"),
+    "cs223a-block-coulomb": PlantQuantities("linear", "N", "m"),
+}
+
+
+def plant_quantities(name: str) -> PlantQuantities:
+    """The :class:`PlantQuantities` of parameter set ``name``.
+
+    Examples
+    --------
+    >>> plant_quantities("cs223a-block").input_unit
+    'N'
+    """
+    if name not in PLANT_QUANTITIES:
+        raise ValueError(_unknown("parameter set", name, PLANT_QUANTITIES))
+    return PLANT_QUANTITIES[name]
+
+
 def get_params(name: str, **overrides: float) -> Params:
     """Return the named parameter set with fields overridden.
 
