@@ -109,6 +109,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         progress=_progress_printer(not args.no_progress),
         command="armbench " + " ".join(sys.argv[1:]),
+        video=args.video,
     )
     if args.format == "json":
         print(json.dumps(to_json_list(result.rows)))
@@ -335,6 +336,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--format", choices=("table", "json", "csv"), default="table", help="what to print"
     )
     p_ev.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_ev.add_argument(
+        "--video",
+        action="store_true",
+        help="also write videos/<case>.mp4 (first seed, controllers side by side), linked "
+        "from report.md (armbench[render])",
+    )
     p_ev.set_defaults(func=_cmd_evaluate)
     p_rep = sub.add_parser("report", help="rebuild report.md and figures from stored results")
     p_rep.add_argument("dir", help="a results directory of armbench evaluate")

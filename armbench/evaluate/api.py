@@ -117,6 +117,7 @@ def evaluate(
     executor: Executor | None = None,
     scheduler: str | None = None,
     command: str = "",
+    video: bool = False,
 ) -> Evaluation:
     """Run a comparison and write ``results.csv``, ``results.json``, ``report.md``, figures.
 
@@ -140,6 +141,10 @@ def evaluate(
         Run units on this executor instead of a local process pool.
     scheduler : str, optional
         Address of a Dask ``distributed`` scheduler to run the units on (``armbench[dist]``).
+    video : bool, optional
+        Also write ``videos/<case>.mp4``: the first seed of each episode case, every controller
+        side by side, drawn from the stored traces (:mod:`armbench.evaluate.video`;
+        ``armbench[render]``), linked from ``report.md``. Default False.
     """
     start = time.perf_counter()
     if scenarios and suite_name is not None:
@@ -199,6 +204,10 @@ def evaluate(
         "python": sys.version.split()[0],
         "executor": scheduler or ("custom" if executor is not None else f"{n_jobs} processes"),
     }
+    if video:
+        from armbench.evaluate.video import write_videos
+
+        meta["videos"] = [v.to_json() for v in write_videos(out, units, results, jobs=n_jobs)]
     write_atomic(out / "run.json", json.dumps(meta, indent=1) + "\n")
     write_tables(rows, out)
     text = build_report(out, rows, meta)

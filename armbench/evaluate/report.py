@@ -284,6 +284,7 @@ def _sweep_tables(rows: Sequence[Row]) -> list[str]:
 def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> str:
     """Write ``report.md`` and ``figures/*.png`` into ``out_dir``; return the markdown."""
     from armbench.evaluate.figures import write_figures
+    from armbench.evaluate.video import videos_markdown
 
     figures = write_figures(out_dir, rows, traces(out_dir, meta.get("unit_keys")))
     errors = [
@@ -350,6 +351,7 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
         lines += ["## Linearised closed loops", "", *linear]
     if errors:
         lines += ["## Errors", ""] + [f"- `{k}`: {m}" for k, m in errors] + [""]
+    lines += videos_markdown(meta.get("videos") or [])
     lines += ["## Figures", ""] + [f"- [{p.name}](figures/{p.name})" for p in figures] + [""]
     text = "\n".join(lines)
     write_atomic(out_dir / "report.md", text)
