@@ -335,11 +335,14 @@ class ArmRenderer:
         pg.draw.line(  # the index mark that reads the position on the rail's scale
             self._surf, _JOINT_COLOR, (centre[0], rect[1] + rect[3]), (centre[0], rect[1] + 4), 1
         )
-        if abs(frac) >= 1e-3:
+        if abs(frac) >= 1e-3:  # an arrow from the block's face, as long as the force
             color = _SATURATED_COLOR if saturated else _INPUT_COLOR
-            tip = (round(centre[0] + frac * _ARROW_FRACTION * self.screen_size), centre[1])
-            pg.draw.line(self._surf, color, centre, tip, max(2, self._width // 2))
-            head = 2 * self._width * (1 if frac > 0 else -1)
+            side = 1 if frac > 0 else -1
+            head = 2 * self._width * side
+            face = (rect[0] + rect[2] if side > 0 else rect[0], centre[1])
+            length = abs(frac) * _ARROW_FRACTION * self.screen_size
+            tip = (round(face[0] + side * max(length, abs(head))), centre[1])
+            pg.draw.line(self._surf, color, face, tip, max(2, self._width // 2))
             pg.draw.polygon(
                 self._surf,
                 color,
