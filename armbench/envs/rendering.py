@@ -190,7 +190,10 @@ class ArmRenderer:
         self._n = n_joints
         self._scale = _REACH_FRACTION * 0.5 * self.screen_size / sum(lengths)  # px per m
         self._width = max(3, self.screen_size // 60)  # link thickness, px
-        self._surf: Any = pygame.Surface((self.screen_size, self.screen_size))
+        # 24-bit with R, G, B in memory order: a frame is a copy of the pixel rows
+        self._surf: Any = pygame.Surface(
+            (self.screen_size, self.screen_size), 0, 24, (0xFF, 0xFF00, 0xFF0000, 0)
+        )
         self._window: Any = None
         self._clock: Any = None
         self._font: Any = None
@@ -434,9 +437,10 @@ class ArmRenderer:
             self._text(caption, (8, 8 + line))
 
         if self.render_mode == "rgb_array":
-            size = self.screen_size  # row-major RGB bytes: one fast copy, no strided transpose
-            data = pg.image.tobytes(self._surf, "RGB")
-            return np.frombuffer(data, dtype=np.uint8).reshape(size, size, 3).copy()
+            size = self.screen_size
+            raw = self._surf.get_buffer().raw  # the rows of RGB bytes, each padded to the pitch
+            rows = np.frombuffer(raw, dtype=np.uint8).reshape(size, self._surf.get_pitch())
+            return rows[:, : 3 * size].reshape(size, size, 3).copy()
 
         if self._window is None:
             pg.display.init()

@@ -179,6 +179,10 @@ def evaluate(
             "two controller entries name the same agent or the same controller with the same "
             "design options; name each once"
         )
+    if video:
+        from armbench.evaluate.video import require_video_dependencies
+
+        require_video_dependencies()
     seed_list = range(FIRST_SEED, FIRST_SEED + n_seeds)
     units = plan(cases, specs, seed_list, explicit=bool(controllers))
     out = Path(out_dir)

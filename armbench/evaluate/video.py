@@ -157,6 +157,21 @@ def file_name(label: str) -> str:
     return "".join(c if c.isalnum() or c in "._-+" else "_" for c in readable) + ".mp4"
 
 
+def require_video_dependencies() -> None:
+    """Raise ``DependencyNotInstalled`` unless pygame and moviepy (``armbench[render]``) import.
+
+    :func:`armbench.evaluate.evaluate` calls it before any unit runs when videos are asked for.
+    """
+    for module in ("pygame", "moviepy"):
+        try:
+            __import__(module)
+        except ImportError as e:
+            raise DependencyNotInstalled(
+                f"{module} is not installed and videos need it; run "
+                '`pip install "armbench[render]"`'
+            ) from e
+
+
 def write_case_video(
     path: Path,
     unit: Unit,

@@ -169,3 +169,15 @@ def test_missing_pygame(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "pygame", None)
     with pytest.raises(DependencyNotInstalled, match="pip install"):
         ArmRenderer("two-link", (1.0, 1.0), "rgb_array")
+
+
+@pytest.mark.parametrize("size", [200, 201, 203])
+def test_frame_is_the_surface_in_rgb_whatever_the_row_padding(size: int) -> None:
+    import pygame
+
+    r = ArmRenderer("two-link", (1.0, 1.0), "rgb_array", screen_size=size)
+    img = r.draw(np.array([0.4, 0.9]), np.array([0.0, 0.5]), np.array([0.5, -2.0]), np.ones(2))
+    assert img is not None and img.shape == (size, size, 3)
+    expected = np.frombuffer(pygame.image.tobytes(r._surf, "RGB"), np.uint8)  # pygame's own
+    assert np.array_equal(img, expected.reshape(size, size, 3))
+    assert len({tuple(p) for p in img.reshape(-1, 3)}) > 5  # a real picture, not one colour

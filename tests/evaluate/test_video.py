@@ -136,3 +136,27 @@ def test_write_videos_skips_traceless_units_and_names_them(tmp_path: Path) -> No
 def test_video_options_validation(kwargs: dict[str, float], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         VideoOptions(**kwargs)  # type: ignore[arg-type]
+
+
+def test_video_without_moviepy_fails_before_any_work(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sys
+
+    from gymnasium.error import DependencyNotInstalled
+
+    from armbench.evaluate import evaluate
+
+    monkeypatch.setitem(sys.modules, "moviepy", None)
+    with pytest.raises(
+        DependencyNotInstalled, match=r"moviepy is not installed.*armbench\[render\]"
+    ):
+        evaluate(
+            scenarios=["block-coulomb-disturbance"],
+            controllers=["pd"],
+            video=True,
+            seeds=1,
+            jobs=1,
+            out_dir=tmp_path,
+        )
+    assert not (tmp_path / "units").exists()
