@@ -118,12 +118,11 @@ def _panel(name: str, trace: dict[str, Any], output_gain: float, lost: bool) -> 
     )
 
 
-def _lost(result: UnitResult) -> bool:
-    """Whether the first seed's episode was lost (left the safe region, or diverged)."""
-    for row in result.rows:
-        if row["metric"] == "diverged" and row["joint"] is None:
-            return bool(row["value"] == 1.0)
-    return False
+def _lost(result: UnitResult, seed: int) -> bool:
+    """Whether the episode of ``seed`` was lost (left the safe region, or diverged)."""
+    return any(
+        r["metric"] == "diverged" and r["seed"] == seed and r["value"] == 1.0 for r in result.rows
+    )
 
 
 def _draw(
@@ -253,7 +252,7 @@ def write_videos(
     for label, pairs in cases.items():
         ok = [(u, r) for u, r in pairs if r.trace]
         if ok:
-            entries = [(u.controller.name, r.trace or {}, _lost(r)) for u, r in ok]
+            entries = [(u.controller.name, r.trace or {}, _lost(r, u.seeds[0])) for u, r in ok]
             todo.append((label, pairs, ok, folder / file_name(label), entries))
     if not todo:
         return []
