@@ -275,7 +275,9 @@ class ArmRenderer:
                 continue
             color = _SATURATED_COLOR if saturated[i] else _INPUT_COLOR
             phi = base + np.linspace(0.0, frac[i] * _ARC_SPAN, 24)
-            pts = [(joint[0] + radius * np.cos(a), joint[1] - radius * np.sin(a)) for a in phi]
+            pts = np.column_stack(
+                (joint[0] + radius * np.cos(phi), joint[1] - radius * np.sin(phi))
+            ).tolist()
             self._pg.draw.lines(self._surf, color, False, pts, max(2, self._width // 2))
             self._pg.draw.circle(self._surf, color, pts[-1], max(3, self._width // 2 + 2))
 
