@@ -111,6 +111,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         progress=_progress_printer(not args.no_progress),
         command="armbench " + " ".join(sys.argv[1:]),
+        video=args.video,
     )
     if args.format == "json":
         print(json.dumps(to_json_list(result.rows)))
@@ -452,6 +453,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--format", choices=("table", "json", "csv"), default="table", help="what to print"
     )
     p_ev.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_ev.add_argument(
+        "--video",
+        action="store_true",
+        help="also write videos/<case>.mp4 (first seed, controllers side by side), linked "
+        "from report.md (armbench[render])",
+    )
     p_ev.set_defaults(func=_cmd_evaluate)
     p_rep = sub.add_parser("report", help="rebuild report.md and figures from stored results")
     p_rep.add_argument("dir", help="a results directory of armbench evaluate")
@@ -510,24 +517,31 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``armbench`` console script.
 
-    Bad input (``ValueError`` and its subclasses, a missing file) is reported in one line with
-    exit status 2; anything else is an internal error and keeps its traceback (exit 1). Output
-    into a closed pipe (``armbench ... | head``) ends quietly.
+    Bad input (``ValueError`` and its subclasses, a missing file or optional dependency) is
+    reported in one line with exit status 2, a failing file system (``OSError``: a full disk,
+    a directory where a file goes) in one line naming the path with status 1; anything else is
+    an internal error and keeps its traceback. Output into a closed pipe (``armbench ... |
+    head``) ends quietly.
     """
+    from gymnasium.error import DependencyNotInstalled
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_notice
             return int(args.func(args))
-    except (ValueError, FileNotFoundError) as e:
-        print(f"armbench: error: {e}", file=sys.stderr)
-        return 2
     except BrokenPipeError:
         # the reader went away (| head): no traceback; stop writing to the closed pipe
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
+    except (ValueError, FileNotFoundError, DependencyNotInstalled) as e:
+        print(f"armbench: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # the file system failed us (a full disk, a directory in the way)
+        print(f"armbench: error: {e}", file=sys.stderr)
+        return 1
 
 
 def _show_notice(
