@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -24,16 +23,21 @@ from armbench.evaluate.runner import (
     Row,
     Unit,
     UnitResult,
-    load_finished,
+    available_cpus,
     run_units,
+    stored_results,
     write_atomic,
 )
 from armbench.evaluate.scenarios import Case, Scenario, select, suite
+from armbench.evaluate.storage import ResultsLock, check_writable
 
 DEFAULT_OUT = Path("armbench-results")
 #: Evaluation seeds are FIRST_SEED, FIRST_SEED + 1, ...: away from the seeds training uses
 #: (0 .. n_envs - 1 for the first episodes of a run seeded 0).
 FIRST_SEED = 1000
+#: Most seeds per case one run takes (memory and time grow with it; 10,000 episodes of a case
+#: is a Monte Carlo study's size).
+MAX_SEEDS = 10_000
 
 
 @dataclass(frozen=True)
@@ -51,26 +55,6 @@ class Evaluation:
     def controller_steps(self) -> int:
         """Controller decisions simulated for the results (stored units included)."""
         return sum(u.controller_steps for u in self.units)
-
-
-def _available_cpus() -> int:
-    """CPUs this process may run on (the affinity mask, not the machine's count)."""
-    if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1
-
-
-def _check_out_dir(out_dir: Path) -> None:
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        probe = out_dir / ".armbench-write-test"
-        probe.write_text("ok")
-        probe.unlink()
-    except OSError as exc:
-        raise ValueError(
-            f"cannot write the results directory {out_dir} ({exc.strerror}); pass a writable "
-            "--out DIR"
-        ) from exc
 
 
 def plan(
@@ -206,9 +190,14 @@ def evaluate(
         cases, default_seeds = suite(suite_name or "quick")
         selection = f"suite {suite_name or 'quick'}"
     n_seeds = default_seeds if seeds is None else seeds
-    if not isinstance(n_seeds, int) or n_seeds < 1:
+    if isinstance(n_seeds, bool) or not isinstance(n_seeds, int) or n_seeds < 1:
         raise ValueError(f"seeds must be an integer >= 1, got {seeds!r}")
-    n_jobs = _available_cpus() if jobs is None else jobs
+    if n_seeds > MAX_SEEDS:
+        raise ValueError(
+            f"seeds={n_seeds} is above the limit of {MAX_SEEDS} per case (each seed is an episode "
+            "of every case and controller); run several --out directories for more"
+        )
+    n_jobs = available_cpus() if jobs is None else jobs
     if not isinstance(n_jobs, int) or n_jobs < 1:
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     texts = [c for c in controllers or () if isinstance(c, str)]
@@ -228,7 +217,7 @@ def evaluate(
         require_video_dependencies()
     seed_list = range(FIRST_SEED, FIRST_SEED + n_seeds)
     units = plan(cases, specs, seed_list, explicit=bool(controllers))
-    _check_out_dir(out)
+    check_writable(out)
     specs = _planned_specs(specs, units)
     unversioned = sorted({c.name for c in specs if not c.reusable})
     if unversioned:
@@ -236,36 +225,44 @@ def evaluate(
             f"controller(s) {unversioned} have neither a version nor a source file: their "
             "results are recomputed on every run (give them a version attribute to reuse them)"
         )
-    reused = len(load_finished(out / "units", units))
-    if scheduler is not None:
-        from armbench.evaluate.distributed import dask_executor
+    with ResultsLock(out, command):
+        stored, rejected = stored_results(out / "units", units)
+        reused = len(stored)
+        if rejected:
+            notify(
+                f"{len(rejected)} stored unit(s) failed their integrity check and are recomputed "
+                f"(e.g. {next(iter(rejected))}: {next(iter(rejected.values()))})"
+            )
+        if scheduler is not None:
+            from armbench.evaluate.distributed import dask_executor
 
-        with dask_executor(scheduler) as remote:
-            results = run_units(units, out, n_jobs, progress, remote)
-    else:
-        results = run_units(units, out, n_jobs, progress, executor)
-    rows = sort_rows(r for res in results for r in res.rows)
-    meta = {
-        "command": command,
-        "armbench_version": armbench.__version__,
-        "selection": selection,
-        "seeds": n_seeds,
-        "first_seed": FIRST_SEED,
-        "controllers": [c.name for c in specs],
-        "controller_sources": {c.name: c.source for c in specs},
-        "unversioned": unversioned,
-        "units": len(units),
-        "unit_keys": [u.key for u in units],
-        "python": sys.version.split()[0],
-        "executor": scheduler or ("custom" if executor is not None else f"{n_jobs} processes"),
-    }
-    if video:
-        from armbench.evaluate.video import write_videos
+            with dask_executor(scheduler) as remote:
+                results = run_units(units, out, n_jobs, progress, remote)
+        else:
+            results = run_units(units, out, n_jobs, progress, executor)
+        rows = sort_rows(r for res in results for r in res.rows)
+        meta = {
+            "command": command,
+            "armbench_version": armbench.__version__,
+            "selection": selection,
+            "seeds": n_seeds,
+            "first_seed": FIRST_SEED,
+            "controllers": [c.name for c in specs],
+            "controller_sources": {c.name: c.source for c in specs},
+            "unversioned": unversioned,
+            "recomputed_invalid": sorted(rejected),
+            "units": len(units),
+            "unit_keys": [u.key for u in units],
+            "python": sys.version.split()[0],
+            "executor": scheduler or ("custom" if executor is not None else f"{n_jobs} processes"),
+        }
+        if video:
+            from armbench.evaluate.video import write_videos
 
-        meta["videos"] = [v.to_json() for v in write_videos(out, units, results, jobs=n_jobs)]
-    write_atomic(out / "run.json", json.dumps(meta, indent=1) + "\n")
-    write_tables(rows, out)
-    text = build_report(out, rows, meta)
+            meta["videos"] = [v.to_json() for v in write_videos(out, units, results, jobs=n_jobs)]
+        write_atomic(out / "run.json", json.dumps(meta, indent=1) + "\n")
+        write_tables(rows, out)
+        text = build_report(out, rows, meta)
     return Evaluation(out, rows, results, text, time.perf_counter() - start, reused)
 
 

@@ -300,6 +300,14 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
         f"- armbench {meta.get('armbench_version', '')}; suite/scenarios: "
         f"{meta.get('selection', '')}; seeds: {meta.get('seeds', '')}",
         f"- units: {meta.get('units', '')} ({len(errors)} with an error)",
+        *(
+            [
+                f"- {len(meta['recomputed_invalid'])} stored unit(s) failed their checksum or "
+                "schema check and were recomputed"
+            ]
+            if meta.get("recomputed_invalid")
+            else []
+        ),
         "",
         "Success: no divergence and every joint's true error within the scenario's band over "
         "the final window (see `armbench scenarios`). Intervals: Wilson 95 % for success "

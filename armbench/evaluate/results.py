@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 
 from armbench.evaluate.metrics import bootstrap_ci, cvar, worst_case
-from armbench.evaluate.runner import COLUMNS, Row, decode_value, encode_value
+from armbench.evaluate.runner import COLUMNS, Row
+from armbench.evaluate.storage import decode_value, encode_value
 
 Z95 = 1.959963984540054
 

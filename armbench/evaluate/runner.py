@@ -45,11 +45,17 @@ from armbench.evaluate.episodes import (
 )
 from armbench.evaluate.notices import notify
 from armbench.evaluate.scenarios import Case, Scenario
+from armbench.evaluate.storage import (
+    decode_value,
+    encode_value,
+    rows_digest,
+    validate_rows,
+)
 
 Row = dict[str, Any]
 COLUMNS = ("controller", "scenario", "seed", "metric", "joint", "value")
 TRACE_SEEDS = 1  # time responses of the first seed are kept for the report's figures
-SCHEMA = "units-v3"  # bumped when what a unit stores changes
+SCHEMA = "units-v4"  # bumped when what a unit stores changes
 
 
 @functools.cache
@@ -129,6 +135,7 @@ class UnitResult:
             "wall_time_s": self.wall_time_s,
             "controller_steps": self.controller_steps,
             "rows": [{**r, "value": encode_value(r["value"])} for r in self.rows],
+            "rows_sha256": rows_digest(self.rows),
             "trace": self.trace,
             "timing": self.timing,
         }
@@ -148,23 +155,6 @@ class UnitResult:
             data.get("trace"),
             data.get("timing"),
         )
-
-
-def encode_value(value: float) -> float | str | None:
-    """JSON encoding of a metric value: finite floats as numbers, ``nan`` as null, ``+-inf`` as
-    the strings ``"inf"``/``"-inf"`` (strict JSON has no infinities)."""
-    if math.isnan(value):
-        return None
-    if math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    return value
-
-
-def decode_value(value: float | str | None) -> float:
-    """Inverse of :func:`encode_value`."""
-    if value is None:
-        return math.nan
-    return float(value)
 
 
 def _rows(unit: Unit, raw: Iterable[tuple[int | None, str, int | None, float]]) -> list[Row]:
@@ -244,22 +234,37 @@ def decision_timing(times_s: np.ndarray, period_s: float) -> dict[str, float] | 
     }
 
 
-def error_result(unit: Unit, message: str, wall_time_s: float = 0.0) -> UnitResult:
-    """The result of a unit that failed: every row an episode would have had, undefined."""
-    seeds: Sequence[int | None] = unit.seeds if unit.scenario.kind != "linear" else (None,)
+def row_keys(unit: Unit) -> list[tuple[int | None, str, int | None]]:
+    """The ``(seed, metric, joint)`` of every row an episode unit's result holds."""
     config = unit.scenario.config(unit.case)
     n_joints = len(config.q_bounds)
     per_joint = joint_metric_names(unit.scenario, config.disturbance != Disturbance())
-    raw: list[tuple[int | None, str, int | None, float]] = []
-    for s in seeds:
-        raw += [(s, "error", None, 1.0)]
-        if s is not None:
-            raw += [(s, "success", None, 0.0)]
-            raw += [(s, m, None, math.nan) for m in EPISODE_METRICS if m != "success"]
-            raw += [(s, m, j + 1, math.nan) for m in per_joint for j in range(n_joints)]
+    keys: list[tuple[int | None, str, int | None]] = []
+    for s in unit.seeds:
+        keys += [(s, "error", None), (s, "success", None)]
+        keys += [(s, m, None) for m in EPISODE_METRICS if m != "success"]
+        keys += [(s, m, j + 1) for m in per_joint for j in range(n_joints)]
+    return keys
+
+
+def error_result(unit: Unit, message: str, wall_time_s: float = 0.0) -> UnitResult:
+    """The result of a unit that failed: every row an episode would have had, undefined."""
+    if unit.scenario.kind == "linear":
+        raw: list[tuple[int | None, str, int | None, float]] = [(None, "error", None, 1.0)]
+    else:
+        flags = {"error": 1.0, "success": 0.0}
+        raw = [(s, m, j, flags.get(m, math.nan)) for s, m, j in row_keys(unit)]
     return UnitResult(
         unit.key, unit.fingerprint(), "error", message, _rows(unit, raw), wall_time_s, 0, None
     )
+
+
+def validate_unit(unit: Unit, data: dict[str, Any], result: UnitResult) -> str | None:
+    """Why a stored unit cannot be reused (None: it can): checksum, then schema."""
+    if data.get("rows_sha256") != rows_digest(result.rows):
+        return "its rows do not match their checksum"
+    expected = None if unit.scenario.kind == "linear" else set(row_keys(unit))
+    return validate_rows(result.rows, unit.controller.name, unit.label, expected)
 
 
 def write_atomic(path: Path, text: str | bytes) -> None:
@@ -278,9 +283,18 @@ def write_atomic(path: Path, text: str | bytes) -> None:
         raise
 
 
-def load_finished(units_dir: Path, units: Sequence[Unit]) -> dict[str, UnitResult]:
-    """Stored results of ``units`` whose fingerprint still matches (others are recomputed)."""
+def stored_results(
+    units_dir: Path, units: Sequence[Unit]
+) -> tuple[dict[str, UnitResult], dict[str, str]]:
+    """Stored results of ``units`` that can be reused, and why the others that were stored
+    cannot (key -> reason: a damaged file, a failed checksum or schema check).
+
+    A unit is reused when its fingerprint matches, it finished without error (errors are
+    retried: they may be transient), its controller is reusable, and it passes
+    :func:`validate_unit`.
+    """
     done: dict[str, UnitResult] = {}
+    rejected: dict[str, str] = {}
     for unit in units:
         if not unit.controller.reusable:
             continue  # user code with neither a version nor a source file: always recomputed
@@ -288,12 +302,40 @@ def load_finished(units_dir: Path, units: Sequence[Unit]) -> dict[str, UnitResul
         if not path.is_file():
             continue
         try:
-            result = UnitResult.from_json(json.loads(path.read_text()))
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-            continue  # a damaged file (it cannot be a partial write) is recomputed
-        if result.fingerprint == unit.fingerprint() and result.status == "ok":
-            done[unit.key] = result  # errors are retried: they may be transient
-    return done
+            data = json.loads(path.read_text())
+            result = UnitResult.from_json(data)
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError):
+            rejected[unit.key] = "the file is damaged"
+            continue
+        if result.fingerprint != unit.fingerprint() or result.status != "ok":
+            continue
+        reason = validate_unit(unit, data, result)
+        if reason is None:
+            done[unit.key] = result
+        else:
+            rejected[unit.key] = reason
+    return done, rejected
+
+
+def load_finished(units_dir: Path, units: Sequence[Unit]) -> dict[str, UnitResult]:
+    """Stored results of ``units`` that can be reused (see :func:`stored_results`)."""
+    return stored_results(units_dir, units)[0]
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (the affinity mask, not the machine's count)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def worker_count(jobs: int, units: int) -> int:
+    """Worker processes for ``units`` units: ``min(jobs, units, CPUs)`` (a notice when
+    ``jobs`` asks for more processes than there are CPUs)."""
+    cpus = available_cpus()
+    if jobs > cpus:
+        notify(f"--jobs {jobs} is capped at the {cpus} CPUs this process may use")
+    return max(1, min(jobs, units, cpus))
 
 
 def make_executor(jobs: int) -> Executor:
@@ -340,7 +382,7 @@ def run_units(
                 f"controller {name!r} cannot be sent to a worker process (it is neither "
                 "importable as module:attr nor picklable): its units run in the main process"
             )
-        pool = executor if executor is not None else make_executor(jobs)
+        pool = executor if executor is not None else make_executor(worker_count(jobs, len(remote)))
         try:
             futures = {
                 pool.submit(run_unit, replace(u, controller=u.controller.for_worker())): u

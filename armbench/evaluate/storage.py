@@ -1,0 +1,168 @@
+"""Stored results that cannot lie, and one run at a time per results directory.
+
+A stored unit is reused only when its definition's fingerprint matches *and* the unit passes
+:func:`validate_unit`: the SHA-256 of its rows (written with them) matches, and the rows are
+exactly the ones the unit's definition implies — one per controller x case x seed x metric x
+joint, the right controller and scenario, real numbers, flags in {0, 1}, non-negative
+quantities non-negative. A unit that fails is recomputed, and the report counts it.
+
+:class:`ResultsLock` holds an OS file lock (``fcntl.flock``) on ``OUT/.armbench.lock`` for the
+whole run: a second command into the same directory fails at once, naming the holder's PID and
+command.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import sys
+import tempfile
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+#: Whole-loop flags: 1.0 or 0.0.
+FLAG_METRICS = frozenset({"success", "diverged", "controller_diverged", "error"})
+#: Quantities that are never negative (``nan`` where undefined, ``inf`` where documented).
+NONNEGATIVE_METRICS = frozenset(
+    {
+        "cost",
+        "iae",
+        "ise",
+        "itae",
+        "rms_error",
+        "max_error",
+        "control_energy",
+        "peak_input",
+        "saturated_fraction",
+        "input_variation_per_s",
+        "rise_time_s",
+        "settling_time_s",
+        "recovery_time_s",
+        "disturbance_attenuation",
+        "disturbance_error_rms",
+    }
+)
+#: Fractions in [0, 1].
+FRACTION_METRICS = frozenset({"saturated_fraction"})
+RowKey = tuple[int | None, str, int | None]
+
+
+def encode_value(value: float) -> float | str | None:
+    """JSON encoding of a metric value: finite floats as numbers, ``nan`` as null, ``+-inf`` as
+    the strings ``"inf"``/``"-inf"`` (strict JSON has no infinities)."""
+    if math.isnan(value):
+        return None
+    if math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return value
+
+
+def decode_value(value: float | str | None) -> float:
+    """Inverse of :func:`encode_value`."""
+    if value is None:
+        return math.nan
+    return float(value)
+
+
+def rows_digest(rows: Iterable[dict[str, Any]]) -> str:
+    """SHA-256 of the rows as stored (JSON, sorted keys; non-finite values encoded)."""
+    encoded = [{**r, "value": encode_value(float(r["value"]))} for r in rows]
+    return hashlib.sha256(json.dumps(encoded, sort_keys=True).encode()).hexdigest()
+
+
+def validate_rows(
+    rows: Sequence[dict[str, Any]],
+    controller: str,
+    scenario: str,
+    expected: set[RowKey] | None,
+) -> str | None:
+    """Why ``rows`` are not a valid unit result (None: they are).
+
+    ``expected`` is the exact set of ``(seed, metric, joint)`` keys (None: not checked, e.g.
+    for linear-analysis units, whose metrics depend on the loop).
+    """
+    keys = []
+    for row in rows:
+        if row.get("controller") != controller or row.get("scenario") != scenario:
+            return f"a row of {row.get('controller')!r} on {row.get('scenario')!r}"
+        value, metric = row.get("value"), row.get("metric")
+        if isinstance(value, bool) or not isinstance(value, float | int):
+            return f"{metric}: value {value!r} is not a real number"
+        v = float(value)
+        if metric in FLAG_METRICS and v not in (0.0, 1.0):
+            return f"{metric} = {v} is not a 0/1 flag"
+        if metric in NONNEGATIVE_METRICS and v < 0.0:
+            return f"{metric} = {v} is negative"
+        if metric in FRACTION_METRICS and v > 1.0:
+            return f"{metric} = {v} is above 1"
+        keys.append((row.get("seed"), str(metric), row.get("joint")))
+    if expected is not None:
+        if len(keys) != len(set(keys)):
+            return "duplicate rows"
+        if set(keys) != expected:
+            missing, extra = len(expected - set(keys)), len(set(keys) - expected)
+            return f"{missing} rows missing and {extra} unexpected"
+    return None
+
+
+def check_writable(directory: Path) -> None:
+    """Create ``directory`` and check that a file can be written in it (a private probe file
+    per call, so concurrent checks cannot disturb each other)."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=directory, prefix=".armbench-write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ValueError(
+            f"cannot write the results directory {directory} ({exc.strerror}); pass a "
+            "writable --out DIR"
+        ) from exc
+
+
+class ResultsBusyError(ValueError):
+    """Another armbench command holds the results directory (the message names it)."""
+
+
+class ResultsLock:
+    """An exclusive OS lock on a results directory for the duration of a run."""
+
+    NAME = ".armbench.lock"
+
+    def __init__(self, directory: Path, command: str = "") -> None:
+        self.path = directory / self.NAME
+        self.command = command or " ".join(sys.argv)
+        self.fd: int | None = None
+
+    def __enter__(self) -> ResultsLock:
+        import fcntl
+
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 4096, 0).decode(errors="replace").strip()
+            os.close(fd)
+            raise ResultsBusyError(
+                f"{self.path.parent} is in use by another armbench run ({holder or 'unknown'}); "
+                "wait for it to finish or choose another --out"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()}: {self.command}\n".encode(), 0)
+        self.fd = fd
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self.fd is not None:
+            os.ftruncate(self.fd, 0)
+            os.close(self.fd)  # closing releases the lock
+            self.fd = None

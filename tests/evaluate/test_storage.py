@@ -1,0 +1,127 @@
+"""Stored results that cannot lie, one run per results directory, bounded runs (issue 10's
+findings 1, 2 and 4, reproduced)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from armbench.evaluate import evaluate
+from armbench.evaluate.notices import EvaluationNotice
+from armbench.evaluate.storage import ResultsBusyError, ResultsLock, check_writable
+
+ROOT = Path(__file__).resolve().parents[2]
+KW = {"scenarios": ["khan-quintic"], "controllers": ["pd", "computed-torque"], "seeds": 2}
+
+
+def pd_unit(out: Path) -> Path:
+    (path,) = (out / "units").glob("pd__khan-quintic__*.json")
+    return path
+
+
+@pytest.mark.parametrize(
+    "tamper",
+    [
+        lambda d: d.update(rows=[]),  # the issue's "rows": [] edit
+        lambda d: next(r for r in d["rows"] if r["metric"] == "success").update(value=7.0),
+        lambda d: d["rows"].pop(),  # a row gone
+    ],
+    ids=["rows-emptied", "success-7", "row-removed"],
+)
+def test_a_tampered_unit_is_recomputed_not_reused(tmp_path: Path, tamper: object) -> None:
+    first = evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
+    before = (tmp_path / "results.csv").read_bytes()
+    path = pd_unit(tmp_path)
+    data = json.loads(path.read_text())
+    tamper(data)  # type: ignore[operator]
+    path.write_text(json.dumps(data))
+    with pytest.warns(EvaluationNotice, match="failed their integrity check"):
+        again = evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
+    assert again.reused == len(first.units) - 1
+    assert (tmp_path / "results.csv").read_bytes() == before
+    assert "failed their checksum or schema check and were recomputed" in again.report
+
+
+def test_a_tampered_unit_with_a_forged_checksum_fails_the_schema(tmp_path: Path) -> None:
+    from armbench.evaluate.storage import rows_digest
+
+    evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
+    path = pd_unit(tmp_path)
+    data = json.loads(path.read_text())
+    next(r for r in data["rows"] if r["metric"] == "success")["value"] = 7.0
+    data["rows_sha256"] = rows_digest(data["rows"])
+    path.write_text(json.dumps(data))
+    with pytest.warns(EvaluationNotice, match="success = 7.0 is not a 0/1 flag"):
+        evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
+
+
+def test_a_second_run_into_a_locked_directory_fails_at_once(tmp_path: Path) -> None:
+    with ResultsLock(tmp_path, "armbench evaluate --suite standard"):
+        with pytest.raises(ResultsBusyError, match=r"pid \d+: armbench evaluate --suite standard"):
+            evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
+        # another process sees the lock too (flock is per open file)
+        code = (
+            "import sys; from pathlib import Path\n"
+            "from armbench.evaluate.storage import ResultsLock, ResultsBusyError\n"
+            "try:\n"
+            f"    ResultsLock(Path({str(tmp_path)!r})).__enter__()\n"
+            "except ResultsBusyError as e:\n"
+            "    print(e); sys.exit(3)\n"
+        )
+        other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+        assert other.returncode == 3 and "in use by another armbench run" in other.stdout
+    with ResultsLock(tmp_path):  # released
+        pass
+
+
+def test_concurrent_writability_checks_never_fail_falsely(tmp_path: Path) -> None:
+    errors: list[Exception] = []
+
+    def check() -> None:
+        for _ in range(100):
+            try:
+                check_writable(tmp_path)
+            except ValueError as exc:
+                errors.append(exc)
+
+    threads = [threading.Thread(target=check) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    assert list(tmp_path.iterdir()) == []  # no probe left behind
+
+
+def test_seeds_and_jobs_are_bounded(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="above the limit of 10000"):
+        evaluate(out_dir=tmp_path / "a", scenarios=["khan-quintic"], seeds=1_000_000_000)
+    with pytest.raises(ValueError, match="seeds must be"):
+        evaluate(out_dir=tmp_path / "a", scenarios=["khan-quintic"], seeds=True)  # type: ignore[arg-type]
+    from armbench.evaluate.runner import available_cpus, worker_count
+
+    with pytest.warns(EvaluationNotice, match="capped"):
+        assert worker_count(10_000, 3) == min(3, available_cpus())
+    assert worker_count(2, 1) == 1  # never more workers than units
+
+
+def test_an_unwritable_results_file_is_a_one_line_error(tmp_path: Path) -> None:
+    """Finding 5: ``OUT/results.csv`` a directory -> one line naming the path, units kept."""
+    out = tmp_path / "out"
+    (out / "results.csv").mkdir(parents=True)
+    cmd = [
+        sys.executable, "-c", "import sys; from armbench.cli import main; sys.exit(main())",
+        "evaluate", "--scenarios", "khan-quintic", "--controllers", "pd", "--seeds", "1",
+        "--jobs", "1", "--no-progress", "--out", str(out),
+    ]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 1
+    assert "Traceback" not in res.stderr
+    assert res.stderr.strip().startswith("armbench: error:")
+    assert "results.csv" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert list((out / "units").glob("pd__khan-quintic__*.json"))  # the finished unit is kept
