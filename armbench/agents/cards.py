@@ -2,20 +2,24 @@
 
 Success (per evaluation episode, on the task's nominal scenario, the env as registered):
 the episode runs to its end without leaving the safe region, and in the last ``window_s``
-seconds every joint's true tracking error stays inside ``band`` (output units). The bands are
-2 % of each task's reference range: 0.2 deg for the upright arm (setpoints within ±5 deg),
-0.03 rad for ``khan`` (moves within ±π/2), 0.08 V for the [Marques] arm (±2 V setpoints; ±1 V
-about inverted gives 0.04 V).
+seconds every joint's true tracking error stays inside ``band`` (output units), the task's
+``TaskConfig.success_band``. The bands are 2 % of each task's reference range: 0.2 deg for the
+upright arm (setpoints within ±5 deg), 0.03 rad for ``khan`` (moves within ±π/2), 0.08 V for the
+[Marques] arm (±2 V setpoints; ±1 V about inverted gives 0.04 V).
 """
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from armbench.envs.registration import env_entries
+from armbench.envs.tasks import TASKS
+
+_HEADLINE_TASKS = ("bhadra-upright", "khan-tracking", "marques-stable", "marques-inverted")
 
 
 @dataclass(frozen=True)
@@ -26,11 +30,12 @@ class SuccessCriterion:
     window_s: float
 
 
+#: The criterion of every headline id (``-v0`` and ``-v1``), from its task's
+#: ``TaskConfig.success_band`` and ``success_window_s`` (one place for the fact).
 SUCCESS: dict[str, SuccessCriterion] = {
-    "armbench/BhadraUpright-v0": SuccessCriterion(0.2 * math.pi / 180.0, 1.0),
-    "armbench/KhanTracking-v0": SuccessCriterion(0.03, 1.0),
-    "armbench/MarquesStable-v0": SuccessCriterion(0.08, 0.5),
-    "armbench/MarquesInverted-v0": SuccessCriterion(0.04, 0.5),
+    e.id: SuccessCriterion(TASKS[e.task].success_band, TASKS[e.task].success_window_s)
+    for e in env_entries()
+    if e.task in _HEADLINE_TASKS
 }
 
 

@@ -139,11 +139,18 @@ class ArmSimulator:
             raise ValueError(f"precision_band must be > 0, got {band.tolist()}")
         cfg_f[K.CF_BONUS_BAND : K.CF_BONUS_BAND + 2] = 1.0
         cfg_f[K.CF_BONUS_BAND : K.CF_BONUS_BAND + n] = band
+        scales = t.score_scales()
+        cfg_f[K.CF_SCORE_BAND : K.CF_SCORE_BAND + 2] = 1.0
+        cfg_f[K.CF_SCORE_BAND : K.CF_SCORE_BAND + n] = scales.tracking
+        cfg_f[K.CF_RATE_SCALE : K.CF_RATE_SCALE + 2] = 1.0
+        cfg_f[K.CF_RATE_SCALE : K.CF_RATE_SCALE + n] = scales.rate
         cfg_i = np.zeros(K.N_CFG_I, dtype=np.int64)
         cfg_i[K.CI_ANGLE_MODE] = _ANGLE_MODES[t.angle_encoding]
         cfg_i[K.CI_VELOCITY] = 0 if t.output_feedback else 1
         cfg_i[K.CI_REF_DERIVS] = t.reference_derivatives
         cfg_i[K.CI_INTEGRAL] = 1 if t.integral_error else 0
+        cfg_i[K.CI_REWARD] = 1 if t.reward == "score" else 0
+        cfg_i[K.CI_HORIZON] = t.max_episode_steps
         return cfg_f, cfg_i
 
     def _validate_default_episode(self) -> tuple[FloatArray, FloatArray]:

@@ -54,14 +54,18 @@ CF_TERM_COST = 15
 CF_OBS_CLIP = 16
 CF_BONUS = 17  # precision bonus per step (0: none)
 CF_BONUS_BAND = 18  # 2 entries, output units
-N_CFG_F = 20
+CF_SCORE_BAND = 20  # 2 entries: the score's tracking scale (success band), output units
+CF_RATE_SCALE = 22  # 2 entries: the score's input-rate scale, input units / s
+N_CFG_F = 24
 
 # --- integer configuration layout (cfg_i) ---
 CI_ANGLE_MODE = 0  # 0 raw, 1 wrapped to [-pi, pi), 2 sin/cos
 CI_VELOCITY = 1  # 1: measured velocities in the observation
 CI_REF_DERIVS = 2  # 0, 1 or 2 reference derivatives in the observation
 CI_INTEGRAL = 3  # 1: integral of the tracking error in the observation
-N_CFG_I = 4
+CI_REWARD = 4  # 0: the task cost (-v0 reward), 1: the benchmark score (-v1 reward)
+CI_HORIZON = 5  # the task's max_episode_steps (the score's charge for a lost episode)
+N_CFG_I = 6
 
 STATUS_OK = 0
 STATUS_UNSAFE = 1

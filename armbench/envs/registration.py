@@ -1,4 +1,14 @@
-"""Registration of the ``armbench/`` environment ids with Gymnasium."""
+"""Registration of the ``armbench/`` environment ids with Gymnasium.
+
+Versions follow Gymnasium's convention (a change of reward changes the env's meaning, so it gets
+a new version and the old id keeps working unchanged):
+
+- ``-v0``: every id; the reward is minus the task cost (``TaskConfig.reward="cost"``).
+- ``-v1``: the headline tasks (``BhadraUpright``, ``KhanTracking``, ``MarquesStable``,
+  ``MarquesInverted``) with the benchmark score as reward (``reward="score"``): the return of an
+  episode that runs to its end is ``-N * score``, the score the evaluator ranks by
+  (:mod:`armbench.envs.tasks`). Everything else (dynamics, observation, limits, episode) is v0's.
+"""
 
 from __future__ import annotations
 
@@ -12,13 +22,15 @@ from armbench.envs.tasks import TASKS
 
 @dataclass(frozen=True)
 class EnvEntry:
-    """One registered id: its task (None for the generic ids) and a one-line description."""
+    """One registered id: its task (None for the generic ids), a one-line description and its
+    reward (``"cost"`` for the ``-v0`` ids, ``"score"`` for ``-v1``)."""
 
     id: str
     task: str | None
     family: str
     description: str
     max_episode_steps: int
+    reward: str = "cost"
 
 
 _GENERIC = (
@@ -48,6 +60,14 @@ _HEADLINE = {
     "armbench/CS223ABlockCoulomb-v0": "cs223a-block-coulomb",
 }
 
+#: The headline tasks registered again with the benchmark score as reward.
+_SCORE_V1 = {
+    "armbench/BhadraUpright-v1": "bhadra-upright",
+    "armbench/KhanTracking-v1": "khan-tracking",
+    "armbench/MarquesStable-v1": "marques-stable",
+    "armbench/MarquesInverted-v1": "marques-inverted",
+}
+
 
 def env_entries() -> list[EnvEntry]:
     """Every id this package registers, with its description."""
@@ -59,6 +79,11 @@ def env_entries() -> list[EnvEntry]:
                 env_id, task, get_params(cfg.plant).kind, cfg.description, cfg.max_episode_steps
             )
         )
+    for env_id, task in _SCORE_V1.items():
+        cfg = TASKS[task]
+        desc = f"{cfg.description}; reward: minus the benchmark score"
+        kind = get_params(cfg.plant).kind
+        entries.append(EnvEntry(env_id, task, kind, desc, cfg.max_episode_steps, "score"))
     return entries
 
 
@@ -74,5 +99,13 @@ def register_envs() -> None:
             entry_point=f"armbench.envs.arm_env:{single}",
             vector_entry_point=f"armbench.envs.vector:{vector}",
             max_episode_steps=e.max_episode_steps,
-            kwargs={} if e.task is None else {"task": e.task},
+            kwargs=_kwargs(e),
         )
+
+
+def _kwargs(entry: EnvEntry) -> dict[str, str]:
+    if entry.task is None:
+        return {}
+    return (
+        {"task": entry.task} if entry.reward == "cost" else {"task": entry.task, "reward": "score"}
+    )

@@ -1,5 +1,9 @@
 """The compiled environment step: saturation, disturbance, RK4 substeps, sensing, reward.
 
+The reward is minus the task cost (``reward="cost"``, the ``-v0`` ids) or minus the step of the
+benchmark score (``reward="score"``, the ``-v1`` ids; definition in :mod:`armbench.envs.tasks`,
+the numpy reference is :func:`armbench.evaluate.metrics.episode_score`).
+
 One kernel advances a batch of environments; the single env calls it with N = 1, the native vector
 env with N = 4096. Per-env arrays have a leading batch axis; ``cfg_f``/``cfg_i`` are shared
 configuration vectors whose layout is defined in :mod:`armbench.envs.kernels`.
@@ -160,6 +164,7 @@ def step_batch(  # noqa: C901 (one compiled kernel: splitting it costs speed)
         return bad
     n = x.shape[1] // 2
     h = dt / substeps
+    score = cfg_i[K.CI_REWARD] == 1
     for i in range(x.shape[0]):
         t = steps[i] * dt
         key = keys[i]
@@ -177,6 +182,13 @@ def step_batch(  # noqa: C901 (one compiled kernel: splitting it costs speed)
         if n == 2:
             u2 = min(umax[1], max(-umax[1], u_cmd[i, 1]))
             effort += (u2 / umax[1]) ** 2
+        # the score's rate term: u_applied still holds the previous step's input (none at k = 0)
+        rate = 0.0
+        if score and steps[i] > 0:
+            rate = abs(u1 - u_applied[i, 0]) / cfg_f[K.CF_RATE_SCALE]
+            if n == 2:
+                rate += abs(u2 - u_applied[i, 1]) / cfg_f[K.CF_RATE_SCALE + 1]
+            rate /= dt
         w1 = dist_state[i, 0]
         w2 = dist_state[i, 1] if n == 2 else 0.0
         q1 = x[i, 0]
@@ -236,9 +248,16 @@ def step_batch(  # noqa: C901 (one compiled kernel: splitting it costs speed)
             cfg_i,
             obs,
         )
-        cost = cfg_f[K.CF_EFFORT_W] * effort + (e0 / cfg_f[K.CF_ERR_SCALE]) ** 2
-        if n == 2:
-            cost += (e1 / cfg_f[K.CF_ERR_SCALE + 1]) ** 2
+        if score:  # the benchmark score's step c_k (armbench.envs.tasks)
+            cost = effort + rate + (e0 / cfg_f[K.CF_SCORE_BAND]) ** 2
+            if n == 2:
+                cost += (e1 / cfg_f[K.CF_SCORE_BAND + 1]) ** 2
+            if st != K.STATUS_OK:  # charged as if it stayed there for the remaining steps
+                cost += cost * max(0, cfg_i[K.CI_HORIZON] - steps[i])
+        else:  # the task cost
+            cost = cfg_f[K.CF_EFFORT_W] * effort + (e0 / cfg_f[K.CF_ERR_SCALE]) ** 2
+            if n == 2:
+                cost += (e1 / cfg_f[K.CF_ERR_SCALE + 1]) ** 2
         if st != K.STATUS_OK:
             cost += cfg_f[K.CF_TERM_COST]
         bonus = cfg_f[K.CF_BONUS]

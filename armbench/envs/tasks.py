@@ -1,4 +1,4 @@
-"""Task configurations: everything an environment needs besides the plant physics.
+r"""Task configurations: everything an environment needs besides the plant physics.
 
 A :class:`TaskConfig` is a frozen dataclass; the registered environments are built from the named
 configurations in :data:`TASKS`, and any field can be overridden by keyword
@@ -18,6 +18,48 @@ marques-*          1         1         the [Marques] controller was implemented 
                                        pole near -1650 rad/s)
 cs223a-block*      1         1         Coulomb smoothing (30 N over 0.01 m/s on 4 kg) is stiff
 =================  ========  ========  =====================================================
+
+The benchmark score
+-------------------
+Every task states the three physical scales of the benchmark's per-episode ``score`` (lower is
+better; :func:`armbench.evaluate.metrics.episode_score` computes it from a recorded episode, the
+``-v1`` envs pay minus its per-step terms as reward). Per step ``k`` of an episode of ``N``
+steps, summed over joints ``j``:
+
+.. math::
+
+    c_k = \sum_j \left(\frac{e_{jk}}{b_j}\right)^2
+        + \sum_j \left(\frac{u_{jk}}{u_{\max,j}}\right)^2
+        + \sum_j \frac{|u_{jk} - u_{j,k-1}|}{\omega_{a,j}\, u_{\max,j}\, \Delta t},
+    \qquad \text{score} = \frac{1}{N} \sum_{k=1}^{N} c_k
+
+(the rate term starts at the second step: before the first there is no applied input to
+compare with). Each term is 1 at the edge of what the hardware accepts: the true tracking
+error ``e`` at the task's success band ``b`` (``success_band``, the settling requirement), the
+applied input ``u`` at the actuator limit (``action_limit``), and the input's total variation
+per second at ``omega_a u_max``, the slew of a full-scale input at the actuator bandwidth
+``omega_a`` (``actuator_bandwidth``; a full-scale sinusoid at ``omega_a`` costs ``2/pi`` per
+step). So the rate term is the input-variation metric (``input_variation_per_s``) divided by
+``omega_a u_max``: chattering between the limits every step costs about
+``2 / (omega_a dt)`` per step and per joint. Like the comma.ai controls challenge's total cost
+(lateral error plus jerk), it charges tracking and the wear a fast-moving input causes together.
+
+=================  ============  ===========  ===================================================
+task               band          omega_a      why
+=================  ============  ===========  ===================================================
+bhadra-upright     0.2 deg       20 rad/s     band: 2 % of the +-5 deg setpoint range; the heavy
+                                              geared arm (kr = 100) is given an actuator 10x its
+                                              fastest open-loop pole (2.04 rad/s) (armbench's)
+khan-tracking      0.03 rad      10 rad/s     band: 2 % of the +-pi/2 moves; [Khan]'s
+                                              input-multiplicative uncertainty
+                                              ``(3 s + 2.843)/(s + 28.43)`` reaches 100 % at
+                                              10 rad/s: above it the input channel is unknown
+marques-stable     0.08 V        100 rad/s    band: 2 % of the +-2 V setpoints; [Marques]'
+                                              specification rolls T off above about 100 rad/s
+marques-inverted   0.04 V        100 rad/s    band: 2 % of the +-1 V setpoints; as above
+textbook-rr        0.05 rad      200 rad/s    armbench's: 10x the 20 rad/s computed-torque loop
+cs223a-block*      0.05 m        30 rad/s     armbench's: 10x the 3 rad/s PD loop ([CS223A])
+=================  ============  ===========  ===================================================
 """
 
 from __future__ import annotations
@@ -28,6 +70,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
+import numpy.typing as npt
 
 from armbench._names import suggest as _suggest
 from armbench._names import unknown_name as _unknown
@@ -42,10 +85,30 @@ from armbench.envs.signals import (
     RandomQuintic,
     Reference,
     SensorNoise,
+    per_joint,
 )
 
 AngleEncoding = Literal["raw", "wrapped", "sincos"]
+RewardKind = Literal["cost", "score"]
 DEG = math.pi / 180.0
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class ScoreScales:
+    """The per-joint scales of the benchmark score (see the module docstring), shapes (n,).
+
+    Attributes
+    ----------
+    tracking : tracking error that costs 1 per step (the success band), output units.
+    effort : input that costs 1 per step (the actuator limit), input units.
+    rate : input total variation per second that costs 1 per step
+        (``actuator_bandwidth * action_limit``), input units / s.
+    """
+
+    tracking: FloatArray
+    effort: FloatArray
+    rate: FloatArray
 
 
 @dataclass(frozen=True)
@@ -107,6 +170,24 @@ class TaskConfig:
         Width of the bonus (output units); default ``error_scale``.
     max_episode_steps : int
         Episode length in control periods (registered with the env id).
+    success_band : float
+        Success: no divergence and every joint's true tracking error within ``success_band``
+        (output units) over the final ``success_window_s`` of an episode of the task (2 % of its
+        reference range on the headline tasks). Also the tracking scale of the score.
+    actuator_bandwidth : float or tuple
+        Actuator bandwidth [rad/s] per joint: the score's input-rate scale is
+        ``actuator_bandwidth * action_limit`` (input units / s). See the module docstring.
+    success_window_s : float
+        Length of the final window of the success criterion [s].
+    reward : {"cost", "score"}
+        ``"cost"`` (the ``-v0`` reward): minus the task cost ``sum_j (e_j / error_scale_j)^2 +
+        effort_weight sum_j (u_j / u_max_j)^2`` per step. ``"score"`` (the ``-v1`` reward):
+        minus the per-step benchmark score ``c_k`` of the module docstring, so the return of an
+        episode that runs to its end is ``-N * score``. In both, leaving the safe region costs
+        ``termination_cost`` once; with ``"score"`` it also costs that step's ``c_k`` for each
+        remaining step of ``max_episode_steps`` (the arm is charged as if it stayed where it
+        left), so ending an episode early never pays. The evaluator scores a lost episode
+        ``inf``.
     """
 
     name: str
@@ -120,6 +201,8 @@ class TaskConfig:
     q_bounds: tuple[tuple[float, float], ...]
     qd_max: PerJoint
     max_episode_steps: int
+    success_band: float
+    actuator_bandwidth: PerJoint
     substeps: int = 1
     params: dict[str, float] = field(default_factory=dict)
     disturbance: Disturbance = field(default_factory=Disturbance)
@@ -134,6 +217,8 @@ class TaskConfig:
     termination_cost: float = 1000.0
     precision_bonus: float = 0.0
     precision_band: PerJoint | None = None
+    success_window_s: float = 1.0
+    reward: RewardKind = "cost"
     description: str = ""
 
     def __post_init__(self) -> None:
@@ -171,6 +256,7 @@ class TaskConfig:
             raise ValueError(
                 "TaskConfig.effort_weight, termination_cost and precision_bonus must be >= 0"
             )
+        self._check_score_fields()
         if self.randomization == "default":
             object.__setattr__(self, "randomization", RANDOMIZATION_PRESETS[self.plant])
         elif self.randomization is not None and not isinstance(self.randomization, Randomization):
@@ -179,6 +265,30 @@ class TaskConfig:
                 f"{self.randomization!r}"
             )
         self._check_safe_region()
+
+    def _check_score_fields(self) -> None:
+        if self.reward not in ("cost", "score"):
+            raise ValueError(f"TaskConfig.reward must be 'cost' or 'score', got {self.reward!r}")
+        for name in ("success_band", "success_window_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"TaskConfig.{name} must be finite and > 0, got {value!r}")
+        bw = np.asarray(self.actuator_bandwidth, dtype=np.float64)
+        if not np.all(np.isfinite(bw) & (bw > 0)):
+            raise ValueError(
+                f"TaskConfig.actuator_bandwidth must be finite and > 0 rad/s, got "
+                f"{self.actuator_bandwidth!r}"
+            )
+
+    def score_scales(self) -> ScoreScales:
+        """The score's tracking, effort and rate scales per joint (module docstring)."""
+        n = len(self.q_bounds)
+        effort = per_joint(self.action_limit, n, "action_limit")
+        return ScoreScales(
+            tracking=per_joint(self.success_band, n, "success_band"),
+            effort=effort,
+            rate=per_joint(self.actuator_bandwidth, n, "actuator_bandwidth") * effort,
+        )
 
     def _check_safe_region(self) -> None:
         bounds = np.asarray(self.q_bounds, dtype=np.float64)
@@ -252,6 +362,8 @@ TASKS: dict[str, TaskConfig] = {
         q_bounds=((30 * DEG, 150 * DEG), (-60 * DEG, 60 * DEG)),
         qd_max=5.0,
         max_episode_steps=500,
+        success_band=0.2 * DEG,
+        actuator_bandwidth=20.0,
     ),
     "khan-tracking": TaskConfig(
         name="khan-tracking",
@@ -268,6 +380,8 @@ TASKS: dict[str, TaskConfig] = {
         q_bounds=((-math.pi, math.pi), (-math.pi, math.pi)),
         qd_max=30.0,
         max_episode_steps=500,
+        success_band=0.03,
+        actuator_bandwidth=10.0,
     ),
     "textbook-rr": TaskConfig(
         name="textbook-rr",
@@ -284,6 +398,8 @@ TASKS: dict[str, TaskConfig] = {
         q_bounds=((-2 * math.pi, 2 * math.pi), (-2 * math.pi, 3 * math.pi)),
         qd_max=50.0,
         max_episode_steps=400,
+        success_band=0.05,
+        actuator_bandwidth=200.0,
     ),
     "marques-stable": TaskConfig(
         name="marques-stable",
@@ -300,6 +416,9 @@ TASKS: dict[str, TaskConfig] = {
         q_bounds=((-2 * math.pi, 2 * math.pi),),
         qd_max=60.0,
         max_episode_steps=6000,
+        success_band=0.08,
+        actuator_bandwidth=100.0,
+        success_window_s=0.5,
     ),
     "marques-inverted": TaskConfig(
         name="marques-inverted",
@@ -321,6 +440,9 @@ TASKS: dict[str, TaskConfig] = {
         q_bounds=((0.1 * math.pi, 1.9 * math.pi),),  # +-162 deg: fallen = lost
         qd_max=60.0,
         max_episode_steps=6000,
+        success_band=0.04,
+        actuator_bandwidth=100.0,
+        success_window_s=0.5,
     ),
     "cs223a-block": TaskConfig(
         name="cs223a-block",
@@ -336,6 +458,8 @@ TASKS: dict[str, TaskConfig] = {
         q_bounds=((-10.0, 10.0),),
         qd_max=50.0,
         max_episode_steps=3000,
+        success_band=0.05,
+        actuator_bandwidth=30.0,
     ),
 }
 TASKS["cs223a-block-coulomb"] = TASKS["cs223a-block"].replace(
