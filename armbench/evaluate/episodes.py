@@ -23,17 +23,17 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium.vector import AutoresetMode
 
-from armbench.agents.cards import SUCCESS
 from armbench.baselines import ControllerDivergedError
 from armbench.envs.arm_env import OneLinkArmEnv, TwoLinkArmEnv, plant_family
-from armbench.envs.registration import env_entries
 from armbench.envs.signals import Disturbance
-from armbench.envs.tasks import TaskConfig
+from armbench.envs.tasks import TASKS, TaskConfig
 from armbench.envs.vector import ArmVectorEnv
 from armbench.evaluate.metrics import (
+    SCORE_METRICS,
     Trajectory,
     disturbance_attenuation,
     disturbance_error_rms,
+    episode_score,
     recovery_time,
     step_metrics,
     tracking_metrics,
@@ -42,8 +42,9 @@ from armbench.evaluate.scenarios import Case, Scenario
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Whole-loop metrics of an episode (``joint`` empty): 1/0 flags and the task cost.
-EPISODE_METRICS = ("success", "diverged", "controller_diverged", "cost")
+#: Whole-loop metrics of an episode (``joint`` empty): 1/0 flags, the task cost and the
+#: benchmark score with its terms (:func:`armbench.evaluate.metrics.episode_score`).
+EPISODE_METRICS = ("success", "diverged", "controller_diverged", "cost", *SCORE_METRICS)
 
 
 @dataclass(frozen=True)
@@ -69,11 +70,8 @@ def design_env(config: TaskConfig) -> Any:
 
 
 def task_band(task: str) -> float | None:
-    """The task's success band (output units) from :data:`armbench.agents.cards.SUCCESS`."""
-    for entry in env_entries():
-        if entry.task == task and entry.id in SUCCESS:
-            return SUCCESS[entry.id].band
-    return None
+    """The task's success band (output units): ``TaskConfig.success_band``."""
+    return TASKS[task].success_band if task in TASKS else None
 
 
 def simulate(
@@ -187,15 +185,17 @@ def score(
 ) -> list[tuple[int, str, int | None, float]]:
     """``(seed, metric, joint, value)`` rows of every episode (``joint`` None: whole loop).
 
-    A diverged episode gets its whole-loop rows, ``cost = inf`` (a lost arm is worse than any
-    finished episode: a truncated record must not look cheap) and ``nan`` for every per-joint
-    metric (a truncated record has no comparable IAE); nothing is left out.
+    A diverged episode gets its whole-loop rows, ``cost = score = inf`` (a lost arm is worse
+    than any finished episode: a truncated record must not look cheap), ``nan`` for the score's
+    terms and for every per-joint metric (a truncated record has no comparable IAE); nothing is
+    left out. The score's scales are those of the case's task configuration.
     """
     band = scenario.band(case)
     if band is None:
         band = task_band(scenario.task)
     if band is None:
         raise ValueError(f"scenario {scenario.name!r} needs a success_band (its task has none)")
+    scales = scenario.config(case).score_scales()
     rows: list[tuple[int, str, int | None, float]] = []
     for i, (seed, traj) in enumerate(zip(episodes.seeds, episodes.trajectories, strict=True)):
         ok = episode_success(traj, band, scenario.success_window_s)
@@ -205,6 +205,12 @@ def score(
             (seed, "controller_diverged", None, float(episodes.controller_diverged[i])),
             (seed, "cost", None, math.inf if traj.diverged else float(episodes.cost[i])),
         ]
+        terms = (
+            dict.fromkeys(SCORE_METRICS, math.nan) | {"score": math.inf}
+            if traj.diverged
+            else episode_score(traj, scales)
+        )
+        rows += [(seed, m, None, terms[m]) for m in SCORE_METRICS]
         per_joint = _joint_metrics(scenario, traj, band, twin.trajectories[i] if twin else None)
         for metric, values in per_joint.items():
             rows += [(seed, metric, j + 1, float(v)) for j, v in enumerate(values)]

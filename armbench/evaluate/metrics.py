@@ -19,6 +19,8 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
+from armbench.envs.tasks import ScoreScales
+
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 Worst = Literal["high", "low"]
@@ -36,6 +38,8 @@ STEP_METRICS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state
 DISTURBANCE_METRICS = ("disturbance_attenuation", "disturbance_error_rms", "recovery_time_s")
 METRIC_NAMES: tuple[str, ...] = TRACKING_METRICS + STEP_METRICS + DISTURBANCE_METRICS
 WHOLE_LOOP_METRICS = ("success", "diverged")
+#: The benchmark score and its three terms (whole loop, summed over joints; lower is better).
+SCORE_METRICS = ("score", "score_tracking", "score_effort", "score_rate")
 SATURATION_RTOL = 1e-9  # |u| >= (1 - SATURATION_RTOL) u_max counts as saturated
 
 
@@ -166,6 +170,75 @@ def tracking_metrics(
         "peak_input": np.abs(u).max(axis=0),
         "saturated_fraction": np.mean(np.abs(u) >= (1 - SATURATION_RTOL) * traj.u_max, axis=0),
         "input_variation_per_s": np.abs(np.diff(u, axis=0)).sum(axis=0) / (t[-1] - t[0]),
+    }
+
+
+def episode_score(traj: Trajectory, scales: ScoreScales) -> dict[str, float]:
+    r"""The benchmark score of one episode and its three terms (lower is better).
+
+    Per recorded step ``k = 1..N`` (the samples of ``traj``; the env's steps), summed over the
+    joints ``j``, with the scales of the task (:meth:`armbench.envs.tasks.TaskConfig.score_scales`):
+
+    .. math::
+
+        \text{score\_tracking} = \frac{1}{N} \sum_k \sum_j (e_{jk} / b_j)^2, \quad
+        \text{score\_effort} = \frac{1}{N} \sum_k \sum_j (u_{jk} / u_{\max,j})^2,
+
+        \text{score\_rate} = \frac{1}{N} \sum_{k \ge 2} \sum_j
+            \frac{|u_{jk} - u_{j,k-1}|}{\rho_j \Delta t}, \quad
+        \text{score} = \text{score\_tracking} + \text{score\_effort} + \text{score\_rate}
+
+    with the true error ``e = r - y``, the tracking scale ``b`` (the success band), the effort
+    scale ``u_max`` (the actuator limit) and the rate scale ``rho = omega_a u_max`` [input/s].
+    ``score_rate`` is the input's total variation per second over ``rho`` (like
+    ``input_variation_per_s``, but averaged over the ``N`` steps instead of ``N - 1``
+    intervals). This is the numpy reference of the ``-v1`` envs' compiled reward: their
+    return over an episode that runs to its end is ``-N * score`` (the env wraps errors to
+    ``[-pi, pi)`` on wrapped-angle tasks, so the two agree while ``|e| < pi``).
+
+    Parameters
+    ----------
+    traj : the recorded episode (``y``, ``r``, ``u`` of shape (N, n)).
+    scales : the task's scales, each of shape (n,) and > 0.
+
+    Returns
+    -------
+    dict
+        ``score``, ``score_tracking``, ``score_effort``, ``score_rate`` (dimensionless, per step).
+
+    See Also
+    --------
+    tracking_metrics : ``input_variation_per_s``, ``control_energy``, ``ise`` per joint.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from armbench.envs.tasks import ScoreScales
+    >>> one = np.ones(1)
+    >>> traj = Trajectory(t=[0.1, 0.2], y=[[0.0], [0.0]], r=[[0.5], [0.5]], u=[[1.0], [2.0]],
+    ...                   u_max=[4.0], dt=0.1)
+    >>> s = episode_score(traj, ScoreScales(tracking=one, effort=4 * one, rate=20 * one))
+    >>> [round(s[k], 6) for k in ("score_tracking", "score_effort", "score_rate")]
+    [0.25, 0.15625, 0.25]
+    """
+    n = traj.y.shape[1]
+    fields = {"tracking": scales.tracking, "effort": scales.effort, "rate": scales.rate}
+    for name, value in fields.items():
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.shape != (n,) or not np.all(np.isfinite(arr) & (arr > 0)):
+            raise ValueError(
+                f"ScoreScales.{name} must be finite, > 0 and of shape ({n},) (one per joint), "
+                f"got {value!r}"
+            )
+    N = traj.t.size
+    tracking = float(np.sum((traj.error / scales.tracking) ** 2)) / N
+    effort = float(np.sum((traj.u / scales.effort) ** 2)) / N
+    rate = float(np.sum(np.abs(np.diff(traj.u, axis=0)) / (scales.rate * traj.dt))) / N
+    return {
+        "score": tracking + effort + rate,
+        "score_tracking": tracking,
+        "score_effort": effort,
+        "score_rate": rate,
     }
 
 

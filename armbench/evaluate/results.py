@@ -7,9 +7,9 @@ One row per controller x scenario x seed x metric x joint, columns
 as null, infinities as the strings ``"inf"``/``"-inf"``). Rows are sorted, so the same run
 gives byte-identical files.
 
-Statistics: success rates with Wilson score intervals (95 %) over episodes; means of costs with
-percentile-bootstrap intervals (:func:`armbench.evaluate.metrics.bootstrap_ci`, fixed seed);
-worst case and CVaR (10 %) over a sweep's perturbation set.
+Statistics: success rates with Wilson score intervals (95 %) over episodes; means of costs and
+scores with percentile-bootstrap intervals (:func:`armbench.evaluate.metrics.bootstrap_ci`,
+fixed seed); worst case and CVaR (10 %) over a sweep's perturbation set.
 """
 
 from __future__ import annotations
@@ -20,13 +20,13 @@ import json
 import math
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from armbench.evaluate.metrics import bootstrap_ci, cvar, worst_case
+from armbench.evaluate.metrics import SCORE_METRICS, bootstrap_ci, cvar, worst_case
 from armbench.evaluate.runner import COLUMNS, Row, decode_value, encode_value
 
 Z95 = 1.959963984540054
@@ -133,6 +133,9 @@ class CellStats:
     cost_mean: float
     cost_ci: tuple[float, float]
     metrics: dict[str, float]  # per-joint metrics: mean over seeds of the worst joint
+    score_mean: float = math.nan
+    score_ci: tuple[float, float] = (math.nan, math.nan)
+    score_terms: dict[str, float] = field(default_factory=dict)  # mean over finished episodes
 
     @property
     def success_rate(self) -> float:
@@ -175,15 +178,14 @@ def cell_stats(rows: Sequence[Row]) -> CellStats:
     succ = sum(by_seed[s].get(("success", None), 0.0) == 1.0 for s in seeds)
     div = sum(by_seed[s].get(("diverged", None), 0.0) == 1.0 for s in seeds)
     err = sum(by_seed[s].get(("error", None), 0.0) == 1.0 for s in seeds)
-    costs = np.array([by_seed[s].get(("cost", None), math.nan) for s in seeds])
-    known = costs[~np.isnan(costs)]  # nan: the unit failed (error rows)
-    if known.size == 0:
-        cost_mean, ci = math.nan, (math.nan, math.nan)
-    elif not np.all(np.isfinite(known)):  # a lost episode costs inf: so does the mean
-        cost_mean, ci = math.inf, (math.inf, math.inf)
-    else:
-        cost_mean = float(np.mean(known))
-        ci = bootstrap_ci(known, n_resamples=500) if known.size > 1 else (cost_mean, cost_mean)
+    cost_mean, ci = _mean_ci([by_seed[s].get(("cost", None), math.nan) for s in seeds])
+    score_mean, score_ci = _mean_ci([by_seed[s].get(("score", None), math.nan) for s in seeds])
+    terms = {}
+    for name in SCORE_METRICS[1:]:
+        vals = [by_seed[s].get((name, None), math.nan) for s in seeds]
+        finished = [v for v in vals if not math.isnan(v)]  # nan: lost episode or failed unit
+        if finished:
+            terms[name] = float(np.mean(finished))
     metrics = {}
     for name in SUMMARY_METRICS:
         worst = []
@@ -194,7 +196,22 @@ def cell_stats(rows: Sequence[Row]) -> CellStats:
                 worst.append(max(defined))
         if worst:
             metrics[name] = float(np.mean(worst))
-    return CellStats(len(seeds), succ, div, err, cost_mean, ci, metrics)
+    return CellStats(
+        len(seeds), succ, div, err, cost_mean, ci, metrics, score_mean, score_ci, terms
+    )
+
+
+def _mean_ci(values: Sequence[float]) -> tuple[float, tuple[float, float]]:
+    """Mean over seeds with a bootstrap 95 % interval; ``nan`` values (failed units) are left
+    out, and a lost episode (``inf``) makes the mean and interval ``inf``."""
+    arr = np.asarray(values, dtype=np.float64)
+    known = arr[~np.isnan(arr)]
+    if known.size == 0:
+        return math.nan, (math.nan, math.nan)
+    if not np.all(np.isfinite(known)):
+        return math.inf, (math.inf, math.inf)
+    mean = float(np.mean(known))
+    return mean, bootstrap_ci(known, n_resamples=500) if known.size > 1 else (mean, mean)
 
 
 def linear_values(rows: Sequence[Row]) -> dict[str, float]:
