@@ -1,0 +1,268 @@
+"""Statistics for comparing controllers on matched episodes: paired tests, groups, ranks, IQM.
+
+Within a task every controller runs the same cases with the same seeds, so the episodes are
+*matched*: seed ``s`` of case ``c`` has the same noise, setpoints and perturbation for every
+controller. The unit of comparison is such a matched episode ``(case, seed)``, a *block*.
+
+- :func:`pairwise_tests`: for every pair of controllers, the two-sided Wilcoxon signed-rank test
+  (``scipy.stats.wilcoxon``) of their per-block score differences, with Holm's step-down
+  adjustment over all pairs of the task (:func:`holm`).
+- :func:`best_group`: the controllers that are statistically indistinguishable from the best
+  one (Holm-adjusted ``p >= alpha`` against it).
+- :func:`rank_intervals`: percentile intervals of each controller's leaderboard position under a
+  stratified bootstrap (seeds resampled within each case).
+- :func:`iqm_interval`: the interquartile mean with a stratified bootstrap interval, after
+  Agarwal et al., *Deep Reinforcement Learning at the Edge of the Statistical Precipice*
+  (NeurIPS 2021). Their ``rliable`` package is not a dependency: its release 1.2.0 needs
+  ``arch < 8``, which does not import with pandas 3 (what pip installs today); the
+  computation here is ``scipy.stats.trim_mean`` and a resampling loop, and a test checks it
+  against ``rliable`` where that package imports.
+
+Conventions: scores are "lower is better"; a lost episode scores ``inf`` and a unit that failed
+(no score, ``nan``) counts as ``inf`` too: worse than any finished episode, tied with other
+losses. Cases whose episodes are the same for every seed (no noise, no random draws) count as
+one block, not as as many blocks as seeds: identical replicates are no evidence.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy import stats
+
+FloatArray = npt.NDArray[np.float64]
+#: ``{controller: {(case label, seed): score}}``
+Blocks = Mapping[str, Mapping[tuple[str, int], float]]
+
+
+def holm(pvalues: Sequence[float] | FloatArray) -> FloatArray:
+    """Holm's step-down adjusted p-values (family-wise error control), in the input order.
+
+    With the ``m`` p-values sorted ascending, ``p_(1) <= ... <= p_(m)``, the adjusted value of
+    ``p_(i)`` is ``max_{k <= i} min(1, (m - k + 1) p_(k))``; rejecting where the adjusted value
+    is below ``alpha`` controls the family-wise error rate at ``alpha`` (Holm 1979). The same
+    as ``statsmodels.stats.multitest.multipletests(p, method="holm")[1]``.
+
+    Examples
+    --------
+    >>> holm([0.01, 0.04, 0.03, 0.005]).round(3).tolist()
+    [0.03, 0.06, 0.06, 0.02]
+    """
+    p = np.asarray(pvalues, dtype=np.float64)
+    if p.ndim != 1 or not np.all((p >= 0) & (p <= 1)):
+        raise ValueError(f"pvalues must be a 1-D sequence of values in [0, 1], got {pvalues!r}")
+    m = p.size
+    order = np.argsort(p, kind="stable")
+    scaled = np.minimum(1.0, (m - np.arange(m)) * p[order])
+    adjusted = np.empty(m)
+    adjusted[order] = np.maximum.accumulate(scaled)
+    return adjusted
+
+
+def _matched(a: Mapping[tuple[str, int], float], b: Mapping[tuple[str, int], float]) -> FloatArray:
+    """Score differences ``a - b`` over the blocks both have; two losses are a tie (0)."""
+    keys = sorted(set(a) & set(b))
+    x = np.array([_worst_if_nan(a[k]) for k in keys], dtype=np.float64)
+    y = np.array([_worst_if_nan(b[k]) for k in keys], dtype=np.float64)
+    both_lost = np.isinf(x) & np.isinf(y)
+    return np.where(both_lost, 0.0, x - np.where(both_lost, 0.0, y))
+
+
+def _worst_if_nan(v: float) -> float:
+    return math.inf if math.isnan(v) else float(v)
+
+
+def wilcoxon_p(differences: Sequence[float] | FloatArray) -> float:
+    """Two-sided Wilcoxon signed-rank p-value of paired differences (zeros dropped).
+
+    ``scipy.stats.wilcoxon`` (exact distribution for small samples, normal approximation
+    otherwise); ``inf`` differences (one controller lost the episode) rank largest. No nonzero
+    difference (or none at all) gives ``p = 1``: no evidence of a difference.
+    """
+    d = np.asarray(differences, dtype=np.float64)
+    if np.any(np.isnan(d)):
+        raise ValueError("differences must not be NaN (a lost episode is +-inf)")
+    if not np.any(d != 0):
+        return 1.0
+    return float(stats.wilcoxon(d, zero_method="wilcox", alternative="two-sided").pvalue)
+
+
+@dataclass(frozen=True)
+class PairwiseTest:
+    """One pair of controllers on matched blocks (``median_difference``: of ``a - b``)."""
+
+    a: str
+    b: str
+    blocks: int
+    median_difference: float
+    p_value: float
+    p_holm: float
+
+
+def deduplicate(blocks: Blocks) -> dict[str, dict[tuple[str, int], float]]:
+    """Keep one seed of every case where each controller scored the same on all its seeds."""
+    cases: dict[str, set[int]] = {}
+    for per in blocks.values():
+        for case, seed in per:
+            cases.setdefault(case, set()).add(seed)
+    out = {c: dict(per) for c, per in blocks.items()}
+    for case, seeds in cases.items():
+        constant = all(
+            len({repr(per[(case, s)]) for s in seeds if (case, s) in per}) <= 1
+            for per in blocks.values()
+        )
+        if constant and len(seeds) > 1:
+            for per in out.values():
+                for s in sorted(seeds)[1:]:
+                    per.pop((case, s), None)
+    return out
+
+
+def pairwise_tests(blocks: Blocks) -> list[PairwiseTest]:
+    """Wilcoxon signed-rank tests of every pair of controllers, Holm-adjusted over the pairs.
+
+    Parameters
+    ----------
+    blocks : mapping
+        ``{controller: {(case, seed): score}}`` of one task (run through
+        :func:`deduplicate` first).
+    """
+    names = sorted(blocks)
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1 :]]
+    diffs = [_matched(blocks[a], blocks[b]) for a, b in pairs]
+    raw = [wilcoxon_p(d) for d in diffs]
+    adjusted = holm(raw) if raw else np.array([])
+    return [
+        PairwiseTest(
+            a,
+            b,
+            d.size,
+            float(np.median(d)) if d.size else math.nan,
+            p,
+            float(q),
+        )
+        for (a, b), d, p, q in zip(pairs, diffs, raw, adjusted, strict=True)
+    ]
+
+
+def best_group(best: str, tests: Sequence[PairwiseTest], alpha: float = 0.05) -> set[str]:
+    """``best`` and every controller whose Holm-adjusted test against it has ``p >= alpha``."""
+    if not 0 < alpha < 1:
+        raise ValueError(f"alpha must be in (0, 1), got {alpha}")
+    group = {best}
+    for t in tests:
+        if best in (t.a, t.b) and t.p_holm >= alpha:
+            group.add(t.b if t.a == best else t.a)
+    return group
+
+
+def _case_means(
+    blocks: Blocks, cases: Sequence[str], seeds: Mapping[str, FloatArray]
+) -> FloatArray:
+    """(controllers, cases) mean score over the given seeds of each case (missing: inf)."""
+    names = sorted(blocks)
+    out = np.empty((len(names), len(cases)))
+    for i, name in enumerate(names):
+        per = blocks[name]
+        for j, case in enumerate(cases):
+            vals = [_worst_if_nan(per.get((case, int(s)), math.nan)) for s in seeds[case]]
+            out[i, j] = math.inf if any(map(math.isinf, vals)) else float(np.mean(vals))
+    return out
+
+
+def mean_ranks(case_means: FloatArray) -> FloatArray:
+    """Mean over cases of each controller's rank (1 = lowest score; ties share the mean rank).
+
+    ``case_means`` has shape (controllers, cases); ``inf`` ranks last (ties with other ``inf``).
+    """
+    ranks = np.apply_along_axis(stats.rankdata, 0, case_means)
+    return np.asarray(ranks.mean(axis=1), dtype=np.float64)
+
+
+def _positions(mean_rank: FloatArray) -> FloatArray:
+    """Leaderboard position of each controller (1 = best; tied controllers share the best)."""
+    return np.asarray(stats.rankdata(mean_rank, method="min"), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class RankSummary:
+    """A controller's mean rank over cases, its position and a bootstrap interval of it."""
+
+    controller: str
+    mean_rank: float
+    position: int
+    position_ci: tuple[int, int]
+
+
+def rank_intervals(
+    blocks: Blocks, confidence: float = 0.95, n_resamples: int = 1000, seed: int = 0
+) -> list[RankSummary]:
+    """Positions by mean score rank over cases, with stratified-bootstrap intervals.
+
+    Each resample draws, within every case, as many seeds as it has, with replacement
+    (``np.random.default_rng(seed)``); a drawn seed brings every controller's episode (the
+    episodes are matched). The interval is the percentile interval of the position (no
+    interpolation). Returned best first.
+    """
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    names = sorted(blocks)
+    seeds_of: dict[str, set[int]] = {}
+    for per in blocks.values():
+        for case, s in per:
+            seeds_of.setdefault(case, set()).add(s)
+    cases = sorted(seeds_of)
+    if not names or not cases:
+        return []
+    seeds = {c: np.array(sorted(seeds_of[c])) for c in cases}
+    mean_rank = mean_ranks(_case_means(blocks, cases, seeds))
+    rng = np.random.default_rng(seed)
+    draws = np.empty((n_resamples, len(names)))
+    for k in range(n_resamples):
+        pick = {c: rng.choice(seeds[c], size=seeds[c].size, replace=True) for c in cases}
+        draws[k] = _positions(mean_ranks(_case_means(blocks, cases, pick)))
+    q = [(1 - confidence) / 2, (1 + confidence) / 2]
+    lo, hi = np.quantile(draws, q, axis=0, method="inverted_cdf")
+    pos = _positions(mean_rank)
+    out = [
+        RankSummary(n, float(mean_rank[i]), int(pos[i]), (int(lo[i]), int(hi[i])))
+        for i, n in enumerate(names)
+    ]
+    return sorted(out, key=lambda r: (r.mean_rank, r.controller))
+
+
+def iqm(scores: FloatArray) -> float:
+    """Interquartile mean: the mean of the middle 50 % of all values (``scipy.stats.trim_mean``
+    cutting 25 % at each end, as ``rliable.metrics.aggregate_iqm``)."""
+    return float(stats.trim_mean(np.asarray(scores, dtype=np.float64), 0.25, axis=None))
+
+
+def iqm_interval(
+    scores: FloatArray, confidence: float = 0.95, n_resamples: int = 2000, seed: int = 0
+) -> tuple[float, float, float]:
+    """IQM of a ``(runs, tasks)`` score matrix and its stratified-bootstrap interval.
+
+    As ``rliable.library.get_interval_estimates`` (percentile method, ``task_bootstrap=False``):
+    each resample draws, independently for every task (column), ``runs`` rows with replacement,
+    then takes the IQM of the whole resampled matrix. Runs are training seeds times evaluation
+    episodes; tasks are the cases. Quantiles without interpolation, so that ``inf`` (lost
+    episodes) stays ordered. Returns ``(iqm, low, high)``.
+    """
+    x = np.asarray(scores, dtype=np.float64)
+    if x.ndim != 2 or x.size == 0 or np.any(np.isnan(x)):
+        raise ValueError(f"scores must be a non-empty (runs, tasks) matrix without NaN, got {x!r}")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    runs, tasks = x.shape
+    rng = np.random.default_rng(seed)
+    cols = np.arange(tasks)
+    draws = np.empty(n_resamples)
+    for k in range(n_resamples):
+        rows = rng.integers(0, runs, size=(runs, tasks))
+        draws[k] = iqm(x[rows, cols])
+    lo, hi = np.quantile(draws, [(1 - confidence) / 2, (1 + confidence) / 2], method="inverted_cdf")
+    return iqm(x), float(lo), float(hi)
