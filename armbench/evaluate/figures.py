@@ -1,4 +1,5 @@
-"""PNG figures of an evaluation: leaderboard bars, time responses, robustness curves."""
+"""PNG figures of an evaluation: leaderboard bars, Pareto plots, time responses, robustness
+curves."""
 
 from __future__ import annotations
 
@@ -183,6 +184,91 @@ def cost_heatmap(path: Path, rows: Sequence[Row]) -> Path | None:
     return path
 
 
+def is_learned(controller: str) -> bool:
+    """A shipped agent or an agent directory (``runs/x/agent``), as the evaluator resolves them."""
+    from armbench.agents import shipped_agents
+
+    return controller in shipped_agents() or "/" in controller or Path(controller).is_dir()
+
+
+def pareto_points(rows: Sequence[Row]) -> dict[str, tuple[float, float, float]]:
+    """Per controller: mean tracking and rate terms of the score over its finished episodes,
+    and its success rate on the robustness cases (``nan`` if it ran none)."""
+    from armbench.evaluate.report import category
+
+    vals: dict[str, dict[str, list[float]]] = {}
+    for r in rows:
+        if r["seed"] is None or r["joint"] is not None or category(r["scenario"]) == "linear":
+            continue
+        per = vals.setdefault(r["controller"], {"score_tracking": [], "score_rate": [], "ok": []})
+        v = float(r["value"])
+        if r["metric"] in ("score_tracking", "score_rate") and math.isfinite(v):
+            per[r["metric"]].append(v)
+        elif r["metric"] == "success" and category(r["scenario"]) == "robustness":
+            per["ok"].append(v)
+    return {
+        c: (
+            float(np.mean(p["score_tracking"])) if p["score_tracking"] else math.nan,
+            float(np.mean(p["score_rate"])) if p["score_rate"] else math.nan,
+            float(np.mean(p["ok"])) if p["ok"] else math.nan,
+        )
+        for c, p in vals.items()
+    }
+
+
+def pareto_front(points: Mapping[str, tuple[float, float]]) -> list[str]:
+    """The controllers no other one beats on both coordinates (lower is better), by x."""
+    front = [
+        c
+        for c, (x, y) in points.items()
+        if not any((x2 <= x and y2 <= y) and (x2 < x or y2 < y) for c2, (x2, y2) in points.items())
+    ]
+    return sorted(front, key=lambda c: points[c])
+
+
+def pareto_figure(path: Path, task: str, rows: Sequence[Row]) -> Path | None:
+    """Tracking against input rate (the score's two terms, log-log) of every controller on one
+    task; colour: success rate on the task's robustness cases; circles classical, triangles
+    learned; the line joins the Pareto front; dotted lines are equal tracking + rate."""
+    pts = {
+        c: v for c, v in pareto_points(rows).items() if math.isfinite(v[0]) and math.isfinite(v[1])
+    }
+    pts = {c: v for c, v in pts.items() if v[0] > 0 and v[1] > 0}
+    if not pts:
+        return None
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 5.5), layout="constrained")
+    cmap = plt.get_cmap("viridis")
+    for c, (x, y, ok) in sorted(pts.items()):
+        learned = is_learned(c)
+        colour = "lightgrey" if math.isnan(ok) else cmap(ok)
+        ax.scatter(x, y, s=90, c=[colour], marker="^" if learned else "o", edgecolors="k", zorder=3)
+        ax.annotate(c, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=7)
+    front = pareto_front({c: (v[0], v[1]) for c, v in pts.items()})
+    ax.plot([pts[c][0] for c in front], [pts[c][1] for c in front], "k-", lw=0.8, zorder=2)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    xs = np.array([v[0] for v in pts.values()])
+    ys = np.array([v[1] for v in pts.values()])
+    lo, hi = min(xs.min(), ys.min()), max(xs.max(), ys.max())
+    grid = np.geomspace(lo / 10, hi * 10, 200)
+    for level in 10.0 ** np.arange(np.floor(np.log10(lo)), np.ceil(np.log10(hi)) + 1):
+        ax.plot(grid, level - grid, ":", color="grey", lw=0.5, zorder=1)
+    ax.set_xlim(xs.min() / 2, xs.max() * 2)
+    ax.set_ylim(ys.min() / 2, ys.max() * 2)
+    ax.set_xlabel("tracking: mean (error / success band)^2 per step")
+    ax.set_ylabel("input rate: mean |du| / (bandwidth x limit x dt) per step")
+    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1))
+    fig.colorbar(sm, ax=ax, label="success rate on the robustness cases (grey: none run)")
+    ax.scatter([], [], marker="o", c="w", edgecolors="k", label="classical")
+    ax.scatter([], [], marker="^", c="w", edgecolors="k", label="learned")
+    ax.legend(loc="upper right", fontsize="small")
+    ax.set_title(f"{task}: tracking against input rate (lower left is better)")
+    _save(fig, path, 90)
+    plt.close(fig)
+    return path
+
+
 def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
     """Disk margin and peak |S| of every controller on one linear-analysis scenario."""
     from armbench.evaluate.results import linear_values
@@ -223,6 +309,13 @@ def write_figures(
         heat = cost_heatmap(fig_dir / "cost_heatmap.png", rows)
         if heat is not None:
             paths.append(heat)
+    from armbench.evaluate.report import task_of
+
+    for task in sorted({task_of(r["scenario"]) for r in rows if r["seed"] is not None}):
+        sel = [r for r in rows if task_of(r["scenario"]) == task]
+        p = pareto_figure(fig_dir / f"pareto_{_safe(task)}.png", task, sel)
+        if p is not None:
+            paths.append(p)
     for label in sorted({r["scenario"] for r in rows if r["seed"] is None}):
         p = margins_figure(fig_dir / f"margins_{_safe(label)}.png", label, rows)
         if p is not None:

@@ -27,7 +27,16 @@ from armbench.evaluate.results import (
 )
 from armbench.evaluate.runner import Row, write_atomic
 from armbench.evaluate.scenarios import SCENARIOS
+from armbench.evaluate.stats import (
+    PairwiseTest,
+    best_group,
+    deduplicate,
+    iqm_interval,
+    pairwise_tests,
+    rank_intervals,
+)
 
+ALPHA = 0.05  # family-wise error rate of the paired tests (Holm)
 CATEGORIES = ("tracking", "disturbance", "robustness")
 _ROBUST_TAGS = {"noise", "delay", "saturation", "sweep", "held-out"}
 LINEAR_COLUMNS = (
@@ -63,7 +72,7 @@ def category(label: str) -> str:
 
 @dataclass(frozen=True)
 class Leader:
-    """One leaderboard line."""
+    """One leaderboard line (``position_ci``: stratified-bootstrap 95 % interval)."""
 
     controller: str
     cases: int
@@ -73,6 +82,8 @@ class Leader:
     errors: int
     mean_rank: float
     by_category: dict[str, tuple[int, int]]  # successes, episodes
+    position: int = 0
+    position_ci: tuple[int, int] = (0, 0)
 
 
 def _fmt(x: float, digits: int = 3) -> str:
@@ -90,19 +101,23 @@ def _pct(successes: int, n: int) -> str:
     return f"{100 * successes / n:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
 
 
+def score_blocks(rows: Sequence[Row]) -> dict[str, dict[tuple[str, int], float]]:
+    """``{controller: {(case label, seed): score}}`` of the episode rows (linear ones left out;
+    a failed unit's ``nan`` stays, :mod:`armbench.evaluate.stats` counts it as lost)."""
+    out: dict[str, dict[tuple[str, int], float]] = defaultdict(dict)
+    for r in rows:
+        if r["metric"] == "score" and r["seed"] is not None and category(r["scenario"]) != "linear":
+            out[r["controller"]][(r["scenario"], int(r["seed"]))] = float(r["value"])
+    return dict(out)
+
+
 def leaderboard(rows: Sequence[Row]) -> list[Leader]:
-    """Leaderboard lines, best first (success rate, then mean cost rank)."""
+    """Leaderboard lines, best first: by mean rank over cases of the controller's mean score
+    (the benchmark score, lower is better; a lost episode makes a case's mean ``inf``), with a
+    stratified-bootstrap interval of each position (:func:`armbench.evaluate.stats.rank_intervals`).
+    Ties: higher success rate first, then name."""
     cells = {k: cell_stats(v) for k, v in index(rows).items() if category(k[1]) != "linear"}
-    by_case: dict[str, list[tuple[str, CellStats]]] = defaultdict(list)
-    for (ctrl, label), st in cells.items():
-        by_case[label].append((ctrl, st))
-    ranks: dict[str, list[float]] = defaultdict(list)
-    for entries in by_case.values():
-        keys = [_cost_key(st) for _, st in entries]
-        for ctrl, key in zip((c for c, _ in entries), keys, strict=True):
-            better = sum(k < key for k in keys)
-            ties = sum(k == key for k in keys)
-            ranks[ctrl].append(better + (ties + 1) / 2)  # tied controllers share the mean rank
+    ranks = {r.controller: r for r in rank_intervals(score_blocks(rows))}
     leaders = []
     for ctrl in sorted({c for c, _ in cells}):
         mine = [(label, st) for (c, label), st in cells.items() if c == ctrl]
@@ -110,6 +125,7 @@ def leaderboard(rows: Sequence[Row]) -> list[Leader]:
         for cat in CATEGORIES:
             sel = [st for label, st in mine if category(label) == cat]
             cats[cat] = (sum(s.successes for s in sel), sum(s.episodes for s in sel))
+        rk = ranks.get(ctrl)
         leaders.append(
             Leader(
                 ctrl,
@@ -118,43 +134,160 @@ def leaderboard(rows: Sequence[Row]) -> list[Leader]:
                 sum(s.successes for _, s in mine),
                 sum(s.diverged for _, s in mine),
                 sum(s.errors for _, s in mine),
-                float(np.mean(ranks[ctrl])) if ranks[ctrl] else math.nan,
+                rk.mean_rank if rk else math.nan,
                 cats,
+                rk.position if rk else 0,
+                rk.position_ci if rk else (0, 0),
             )
         )
-    return sorted(leaders, key=lambda x: (-x.successes / max(x.episodes, 1), x.mean_rank))
+    return sorted(
+        leaders,
+        key=lambda x: (
+            x.mean_rank if not math.isnan(x.mean_rank) else math.inf,
+            -x.successes / max(x.episodes, 1),
+            x.controller,
+        ),
+    )
 
 
-def _cost_key(st: CellStats) -> tuple[float, float]:
-    """Rank: higher success rate first, then lower mean cost (lost or failed: inf)."""
+def _score_key(st: CellStats) -> tuple[float, float]:
+    """Order of a scenario table: lower mean score first (lost or failed: inf), then cost."""
+    score = st.score_mean if not math.isnan(st.score_mean) else math.inf
     cost = st.cost_mean if not math.isnan(st.cost_mean) else math.inf
-    return (-st.success_rate if math.isfinite(st.success_rate) else 0.0, cost)
+    return (score, cost)
 
 
 def leaderboards_by_task(rows: Sequence[Row]) -> str:
-    """One leaderboard per task: every controller there ran on the same cases and seeds."""
+    """One leaderboard per task: every controller there ran on the same cases and seeds, so
+    the table also has the paired tests' best group and the IQM of the relative score."""
     tasks = sorted({task_of(r["scenario"]) for r in rows if category(r["scenario"]) != "linear"})
     parts = []
     for task in tasks:
         sel = [r for r in rows if task_of(r["scenario"]) == task]
-        parts += [f"### {task}", "", leaderboard_markdown(sel), ""]
+        parts += [f"### {task}", "", task_leaderboard_markdown(sel), ""]
     return "\n".join(parts).rstrip()
 
 
 def leaderboard_markdown(rows: Sequence[Row]) -> str:
-    """The leaderboard as a markdown table."""
+    """The leaderboard as a markdown table (any rows; for one task's rows see
+    :func:`task_leaderboard_markdown`)."""
     lines = [
-        "| controller | cases | episodes | success [95 % CI] | diverged | errors | mean rank "
-        "| tracking | disturbance | robustness |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| controller | position [95 % CI] | mean score rank | cases | episodes "
+        "| success [95 % CI] | diverged | errors | tracking | disturbance | robustness |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for ld in leaderboard(rows):
         cats = " | ".join(_pct(*ld.by_category[c]) for c in CATEGORIES)
         lines.append(
-            f"| {ld.controller} | {ld.cases} | {ld.episodes} | {_pct(ld.successes, ld.episodes)} "
-            f"| {ld.diverged} | {ld.errors} | {_fmt(ld.mean_rank)} | {cats} |"
+            f"| {ld.controller} | {_position(ld)} | {_fmt(ld.mean_rank)} | {ld.cases} "
+            f"| {ld.episodes} | {_pct(ld.successes, ld.episodes)} | {ld.diverged} | {ld.errors} "
+            f"| {cats} |"
         )
     return "\n".join(lines)
+
+
+def _position(ld: Leader) -> str:
+    lo, hi = ld.position_ci
+    return f"{ld.position} [{lo}, {hi}]" if ld.position else "–"
+
+
+@dataclass(frozen=True)
+class TaskStatistics:
+    """The paired comparison of one task's controllers."""
+
+    tests: list[PairwiseTest]
+    best: str | None
+    group: set[str]
+    iqm: dict[str, tuple[float, float, float]]  # relative score: (iqm, low, high)
+
+
+def task_statistics(rows: Sequence[Row], alpha: float = ALPHA) -> TaskStatistics:
+    """Pairwise Wilcoxon tests (Holm), the best group and the IQM of each controller's score
+    relative to the best mean score of every case, for the rows of one task."""
+    blocks = score_blocks(rows)
+    board = leaderboard(rows)
+    best = board[0].controller if board and blocks else None
+    tests = pairwise_tests(deduplicate(blocks))
+    group = best_group(best, tests, alpha) if best is not None else set()
+    return TaskStatistics(tests, best, group, _relative_iqm(blocks))
+
+
+def _relative_iqm(
+    blocks: dict[str, dict[tuple[str, int], float]],
+) -> dict[str, tuple[float, float, float]]:
+    """IQM of score / (best controller's mean score on the case), over (seeds, cases)."""
+    cases = sorted({c for per in blocks.values() for c, _ in per})
+    seeds = sorted({s for per in blocks.values() for _, s in per})
+    best: dict[str, float] = {}
+    for case in cases:
+        means = []
+        for per in blocks.values():
+            vals = [per.get((case, s), math.nan) for s in seeds]
+            if all(math.isfinite(v) for v in vals):
+                means.append(float(np.mean(vals)))
+        best[case] = min(means) if means else math.nan
+    out = {}
+    for ctrl, per in blocks.items():
+        if any((c, s) not in per for c in cases for s in seeds) or not all(
+            math.isfinite(best[c]) and best[c] > 0 for c in cases
+        ):
+            continue  # not matched on every block, or no finite reference: no IQM
+        x = np.array([[_lost_if_nan(per[(c, s)]) / best[c] for c in cases] for s in seeds])
+        out[ctrl] = iqm_interval(x, n_resamples=1000)
+    return out
+
+
+def _lost_if_nan(v: float) -> float:
+    return math.inf if math.isnan(v) else v
+
+
+def task_leaderboard_markdown(rows: Sequence[Row], alpha: float = ALPHA) -> str:
+    """One task's leaderboard with its statistics (the columns are explained in the report)."""
+    st = task_statistics(rows, alpha)
+    lines = [
+        "| controller | position [95 % CI] | ≈ best | mean score rank | score IQM / best "
+        "[95 % CI] | cases | episodes | success [95 % CI] | diverged | errors | tracking "
+        "| disturbance | robustness |",
+        "|---|---:|:---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for ld in leaderboard(rows):
+        cats = " | ".join(_pct(*ld.by_category[c]) for c in CATEGORIES)
+        q = st.iqm.get(ld.controller)
+        iq = f"{_fmt(q[0])} [{_fmt(q[1])}, {_fmt(q[2])}]" if q else "–"
+        mark = "best" if ld.controller == st.best else ("yes" if ld.controller in st.group else "")
+        lines.append(
+            f"| {ld.controller} | {_position(ld)} | {mark} | {_fmt(ld.mean_rank)} | {iq} "
+            f"| {ld.cases} | {ld.episodes} | {_pct(ld.successes, ld.episodes)} | {ld.diverged} "
+            f"| {ld.errors} | {cats} |"
+        )
+    return "\n".join(lines)
+
+
+def pairwise_markdown(rows: Sequence[Row]) -> str:
+    """Per task, the Holm-adjusted p-values of every pair (upper triangle)."""
+    tasks = sorted({task_of(r["scenario"]) for r in rows if category(r["scenario"]) != "linear"})
+    parts = []
+    for task in tasks:
+        sel = [r for r in rows if task_of(r["scenario"]) == task]
+        tests = task_statistics(sel).tests
+        names = [ld.controller for ld in leaderboard(sel)]
+        if len(names) < 2:
+            continue
+        p = {(t.a, t.b): t for t in tests} | {(t.b, t.a): t for t in tests}
+        blocks = max((t.blocks for t in tests), default=0)
+        parts += [
+            f"### {task} ({blocks} matched episodes per pair)",
+            "",
+            "| | " + " | ".join(names[1:]) + " |",
+            "|---|" + "---:|" * (len(names) - 1),
+        ]
+        for i, a in enumerate(names[:-1]):
+            cells = [
+                "" if j <= i else _fmt(p[(a, b)].p_holm, 2) for j, b in enumerate(names[1:], 1)
+            ]
+            parts.append(f"| {a} | " + " | ".join(cells) + " |")
+        parts.append("")
+    return "\n".join(parts).rstrip()
 
 
 def _scenario_tables(rows: Sequence[Row]) -> list[str]:
@@ -169,15 +302,22 @@ def _scenario_tables(rows: Sequence[Row]) -> list[str]:
             "",
             desc,
             "",
-            "| controller | success | lost | cost [95 % CI] | IAE | overshoot % | settling s | "
-            "ss error | peak input | saturated | input TV/s | dist. error RMS | recovery s |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+            "| controller | success | lost | score [95 % CI] | tracking | effort | rate "
+            "| cost [95 % CI] | IAE | overshoot % | settling s | ss error | peak input "
+            "| saturated | input TV/s | dist. error RMS | recovery s |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         ]
         entries = [(c, cell_stats(v)) for (c, lb), v in groups.items() if lb == label]
-        for ctrl, st in sorted(entries, key=lambda e: (_cost_key(e[1]), e[0])):
+        for ctrl, st in sorted(entries, key=lambda e: (_score_key(e[1]), e[0])):
             m = st.metrics
+            terms = " ".join(
+                f"| {_fmt(st.score_terms.get(k, math.nan))}"
+                for k in ("score_tracking", "score_effort", "score_rate")
+            )
             out.append(
-                f"| {ctrl} | {st.successes}/{st.episodes} | {st.diverged} | {_fmt(st.cost_mean)} "
+                f"| {ctrl} | {st.successes}/{st.episodes} | {st.diverged} "
+                f"| {_fmt(st.score_mean)} [{_fmt(st.score_ci[0])}, {_fmt(st.score_ci[1])}] "
+                f"{terms} | {_fmt(st.cost_mean)} "
                 f"[{_fmt(st.cost_ci[0])}, {_fmt(st.cost_ci[1])}] "
                 + " ".join(
                     f"| {_fmt(m.get(k, math.nan))}"
@@ -299,15 +439,29 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
         f"{meta.get('selection', '')}; seeds: {meta.get('seeds', '')}",
         f"- units: {meta.get('units', '')} ({len(errors)} with an error)",
         "",
+        "**Score** (lower is better; the ranking): per step, the squared true tracking error "
+        "over the task's success band, plus the squared input over the actuator limit, plus "
+        "the input's variation per second over the actuator's slew (bandwidth x limit), "
+        "averaged over the episode (`armbench.envs.tasks`; a lost episode scores ∞); the "
+        "`tracking`, `effort` and `rate` columns are its three terms. `cost` is the task's "
+        "older cost (minus the -v0 env return).",
+        "",
         "Success: no divergence and every joint's true error within the scenario's band over "
         "the final window (see `armbench scenarios`). Intervals: Wilson 95 % for success "
-        "rates, bootstrap 95 % for mean costs. Mean rank: average over cases of the "
-        "controller's rank (success rate, then cost) among the controllers run on that case.",
+        "rates, bootstrap 95 % for mean scores and costs. Mean score rank: average over cases "
+        "of the controller's rank by mean score among the controllers run on that case; "
+        "position: its place by mean rank, with a 95 % interval from a stratified bootstrap "
+        "(seeds resampled within each case).",
         "",
         "## Leaderboard by task",
         "",
-        "Within a task every controller listed ran the same cases and seeds, so its success "
-        "rate and mean rank compare directly.",
+        "Within a task every controller listed ran the same cases and seeds, so its episodes "
+        f"are matched. `≈ best`: the controllers whose two-sided Wilcoxon signed-rank test "
+        f"against the best on the matched episodes is not significant at {ALPHA:g} after "
+        "Holm's adjustment over all pairs of the task (`yes`): statistically "
+        "indistinguishable from the best. `score IQM / best`: interquartile mean over the "
+        "task's episodes of the score relative to the best mean score of each case, with a "
+        "95 % stratified bootstrap interval (Agarwal et al. 2021).",
         "",
         leaderboards_by_task(rows),
         "",
@@ -321,7 +475,7 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
         *[
             f"![{p.stem}](figures/{p.name})"
             for p in figures
-            if p.stem in ("leaderboard", "cost_heatmap")
+            if p.stem in ("leaderboard", "cost_heatmap") or p.stem.startswith("pareto_")
         ],
         "",
         "## Scenarios",
@@ -344,6 +498,18 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
             "every case).",
             "",
             *sweeps,
+        ]
+    pairwise = pairwise_markdown(rows)
+    if pairwise:
+        lines += [
+            "## Paired tests",
+            "",
+            "Holm-adjusted p-values of two-sided Wilcoxon signed-rank tests of the per-episode "
+            "score differences on matched episodes (same case and seed; a lost episode is worse "
+            "than any finished one; cases whose seeds repeat one episode count once).",
+            "",
+            pairwise,
+            "",
         ]
     linear = _linear_tables(rows)
     if linear:

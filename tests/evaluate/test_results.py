@@ -83,16 +83,32 @@ def test_cell_stats_worst_joint_and_diverged_seeds() -> None:
     assert st.metrics["overshoot_pct"] == pytest.approx((5.0 + 9.0) / 2)  # nan joint skipped
 
 
-def test_leaderboard_ranks_by_success_then_cost() -> None:
+def test_leaderboard_ranks_by_score() -> None:
+    # the score ranks; success is reported (and breaks ties only). A lost episode makes the
+    # case's mean score inf: last, whatever its cost
     rows = []
-    for ctrl, ok, cost in [("good", 1, 5.0), ("cheap-but-fails", 0, 1.0), ("ok", 1, 9.0)]:
+    table = [
+        ("good", 1, 5.0, 2.0),
+        ("low-score-fails", 0, 9.0, 1.0),
+        ("ok", 1, 1.0, 3.0),
+        ("lost-once", 1, 0.5, 0.5),
+    ]
+    for ctrl, ok, cost, score in table:
         for seed in range(4):
+            lost = ctrl == "lost-once" and seed == 2
             rows += [row(ctrl, "khan-quintic", seed, "success", None, ok)]
-            rows += [row(ctrl, "khan-quintic", seed, "cost", None, cost)]
+            rows += [row(ctrl, "khan-quintic", seed, "cost", None, math.inf if lost else cost)]
+            rows += [row(ctrl, "khan-quintic", seed, "score", None, math.inf if lost else score)]
     board = leaderboard(rows)
-    assert [b.controller for b in board] == ["good", "ok", "cheap-but-fails"]
-    assert [b.mean_rank for b in board] == [1.0, 2.0, 3.0]
-    assert "| good | 1 | 4 | 100 % [51, 100]" in leaderboard_markdown(rows)
+    assert [b.controller for b in board] == ["low-score-fails", "good", "ok", "lost-once"]
+    assert [b.mean_rank for b in board] == [1.0, 2.0, 3.0, 4.0]
+    assert [b.position for b in board] == [1, 2, 3, 4]
+    table_md = leaderboard_markdown(rows)
+    # without its lost seed (a third of the resamples) lost-once is best: intervals show it
+    assert "| good | 2 [2, 3] | 2 | 1 | 4 | 100 % [51, 100]" in table_md
+    assert "| lost-once | 4 [1, 4] | 4 |" in table_md
+    st = cell_stats([r for r in rows if r["controller"] == "lost-once"])
+    assert st.score_mean == math.inf and st.score_ci == (math.inf, math.inf)
 
 
 def test_categories_and_sweep_statistics() -> None:
