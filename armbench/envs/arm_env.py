@@ -211,7 +211,18 @@ class TwoLinkArmEnv(ArmEnv):
 
     with the true (noise-free) error ``e``, ``error_scale`` ``e_s`` (1° for ``bhadra``, 0.1 rad
     for ``khan``) and ``effort_weight`` ``w_u = 0.01``; plus ``-termination_cost`` (1000) on the
-    step that leaves the safe region.
+    step that leaves the safe region (``reward="cost"``, the ``-v0`` ids).
+
+    The ``-v1`` ids (``reward="score"``) pay minus the step of the benchmark score instead:
+
+    .. math:: r_k = -\Big(\sum_i (e_i / b_i)^2 + \sum_i (u_i / u_{max,i})^2
+        + \sum_i |u_{i,k} - u_{i,k-1}| / (\omega_{a,i} u_{max,i} \Delta t)\Big)
+
+    with the success band ``b`` (0.2° for ``bhadra``, 0.03 rad for ``khan``) and the actuator
+    bandwidth ``omega_a`` (20 and 10 rad/s); the rate term starts at the second step. The
+    return of an episode that runs to its end is ``-N`` times the evaluator's ``score``;
+    leaving the safe region also costs that step's term for every remaining step
+    (:mod:`armbench.envs.tasks` has the definition and the reasons for the scales).
 
     ## Starting State
     ``initial.q`` plus uniform noise of ``±initial.q_spread`` (1° about upright for ``bhadra``,
@@ -229,10 +240,14 @@ class TwoLinkArmEnv(ArmEnv):
     :class:`~armbench.envs.tasks.TaskConfig`), ``render_mode``, ``normalize_actions`` and any
     :class:`~armbench.envs.tasks.TaskConfig` field as keyword (``dt``, ``substeps``, ``noise``,
     ``disturbance``, ``reference``, ``randomization``, ``angle_encoding``, ``output_feedback``,
-    ``params``, ...). Reset options: ``initial_state``, ``reference``, ``disturbance``, ``params``.
+    ``params``, ``reward``, ...). Reset options: ``initial_state``, ``reference``,
+    ``disturbance``, ``params``.
 
     ## Version History
-    * v0: initial version.
+    * v1 (``BhadraUpright-v1``, ``KhanTracking-v1``): the reward is minus the benchmark score
+      (tracking over the success band, effort over the limit, input rate over the actuator's
+      slew), what the evaluator ranks by. Dynamics, observation and episodes are v0's.
+    * v0: initial version (reward: minus the task cost; unchanged).
     """
 
     family = "two-link"
@@ -265,7 +280,9 @@ class OneLinkArmEnv(ArmEnv):
 
     ## Rewards
     ``-((e / 0.5 V)^2 + 0.01 (u / 10 V)^2)`` per step with the true error, ``-1000`` on leaving
-    the safe region.
+    the safe region (``-v0``). The ``-v1`` ids pay minus the step of the benchmark score,
+    ``-((e / b)^2 + (u / 10 V)^2 + |u_k - u_{k-1}| / (100 rad/s * 10 V * dt))`` with the success
+    band ``b`` (0.08 V hanging, 0.04 V inverted), as :class:`TwoLinkArmEnv` describes.
 
     ## Starting State
     Hanging (``marques-stable``) or inverted (``marques-inverted``) ± 0.05 / 0.02 rad, at rest.
@@ -280,7 +297,9 @@ class OneLinkArmEnv(ArmEnv):
     ``render_mode``, ``normalize_actions`` and any ``TaskConfig`` field as keyword.
 
     ## Version History
-    * v0: initial version.
+    * v1 (``MarquesStable-v1``, ``MarquesInverted-v1``): the reward is minus the benchmark
+      score; everything else is v0's.
+    * v0: initial version (reward: minus the task cost; unchanged).
     """
 
     family = "single-axis"

@@ -28,6 +28,7 @@ from armbench.evaluate.results import (
 from armbench.evaluate.runner import Row, write_atomic
 from armbench.evaluate.scenarios import SCENARIOS
 from armbench.evaluate.stats import (
+    MIN_SEEDS_FOR_INTERVALS,
     PairwiseTest,
     best_group,
     deduplicate,
@@ -83,7 +84,7 @@ class Leader:
     mean_rank: float
     by_category: dict[str, tuple[int, int]]  # successes, episodes
     position: int = 0
-    position_ci: tuple[int, int] = (0, 0)
+    position_ci: tuple[int, int] | None = None
 
 
 def _fmt(x: float, digits: int = 3) -> str:
@@ -137,7 +138,7 @@ def leaderboard(rows: Sequence[Row]) -> list[Leader]:
                 rk.mean_rank if rk else math.nan,
                 cats,
                 rk.position if rk else 0,
-                rk.position_ci if rk else (0, 0),
+                rk.position_ci if rk else None,
             )
         )
     return sorted(
@@ -187,8 +188,11 @@ def leaderboard_markdown(rows: Sequence[Row]) -> str:
 
 
 def _position(ld: Leader) -> str:
-    lo, hi = ld.position_ci
-    return f"{ld.position} [{lo}, {hi}]" if ld.position else "–"
+    if not ld.position:
+        return "–"
+    if ld.position_ci is None:  # too few seeds for a bootstrap interval
+        return f"{ld.position}"
+    return f"{ld.position} [{ld.position_ci[0]}, {ld.position_ci[1]}]"
 
 
 @dataclass(frozen=True)
@@ -451,7 +455,10 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
         "rates, bootstrap 95 % for mean scores and costs. Mean score rank: average over cases "
         "of the controller's rank by mean score among the controllers run on that case; "
         "position: its place by mean rank, with a 95 % interval from a stratified bootstrap "
-        "(seeds resampled within each case).",
+        "(seeds resampled within each case; none with fewer than "
+        f"{MIN_SEEDS_FOR_INTERVALS} seeds per case, where a bootstrap cannot give one). With "
+        "N matched episodes no two-sided Wilcoxon p-value is below 2 / 2^N: the quick suite's "
+        "2 seeds cannot tell controllers apart.",
         "",
         "## Leaderboard by task",
         "",

@@ -160,32 +160,40 @@ def best_group(best: str, tests: Sequence[PairwiseTest], alpha: float = 0.05) ->
     return group
 
 
-def _case_means(
-    blocks: Blocks, cases: Sequence[str], seeds: Mapping[str, FloatArray]
-) -> FloatArray:
-    """(controllers, cases) mean score over the given seeds of each case (missing: inf)."""
-    names = sorted(blocks)
-    out = np.empty((len(names), len(cases)))
-    for i, name in enumerate(names):
-        per = blocks[name]
-        for j, case in enumerate(cases):
-            vals = [_worst_if_nan(per.get((case, int(s)), math.nan)) for s in seeds[case]]
-            out[i, j] = math.inf if any(map(math.isinf, vals)) else float(np.mean(vals))
+def _case_arrays(blocks: Blocks, names: Sequence[str]) -> dict[str, FloatArray]:
+    """Per case, a (controllers, seeds) array of scores: ``inf`` for a lost episode or a failed
+    unit, ``nan`` for a controller that did not run the case at all."""
+    seeds_of: dict[str, set[int]] = {}
+    for per in blocks.values():
+        for case, s in per:
+            seeds_of.setdefault(case, set()).add(s)
+    out = {}
+    for case in sorted(seeds_of):
+        seeds = sorted(seeds_of[case])
+        arr = np.full((len(names), len(seeds)), math.nan)
+        for i, name in enumerate(names):
+            per = blocks[name]
+            if any((case, s) in per for s in seeds):
+                arr[i] = [_worst_if_nan(per.get((case, s), math.nan)) for s in seeds]
+        out[case] = arr
     return out
 
 
 def mean_ranks(case_means: FloatArray) -> FloatArray:
-    """Mean over cases of each controller's rank (1 = lowest score; ties share the mean rank).
+    """Mean over cases of each controller's rank by mean score (1 = lowest; ties share the
+    mean rank; ``inf`` ranks last and ties with other ``inf``).
 
-    ``case_means`` has shape (controllers, cases); ``inf`` ranks last (ties with other ``inf``).
+    ``case_means`` has shape (controllers, cases) or (..., controllers, cases); ``nan`` marks a
+    controller that did not run a case: it is left out of that case's ranking.
     """
-    ranks = np.apply_along_axis(stats.rankdata, 0, case_means)
-    return np.asarray(ranks.mean(axis=1), dtype=np.float64)
+    ranks = stats.rankdata(case_means, axis=-2, nan_policy="omit")
+    return np.asarray(np.nanmean(ranks, axis=-1), dtype=np.float64)
 
 
 def _positions(mean_rank: FloatArray) -> FloatArray:
-    """Leaderboard position of each controller (1 = best; tied controllers share the best)."""
-    return np.asarray(stats.rankdata(mean_rank, method="min"), dtype=np.float64)
+    """Leaderboard position of each controller (1 = best; tied controllers share the best),
+    along the last axis."""
+    return np.asarray(stats.rankdata(mean_rank, method="min", axis=-1), dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -195,7 +203,12 @@ class RankSummary:
     controller: str
     mean_rank: float
     position: int
-    position_ci: tuple[int, int]
+    position_ci: tuple[int, int] | None  # None: too few seeds for an interval
+
+
+#: Fewer seeds than this in a case leave the rank intervals out: a bootstrap over 2 seeds has
+#: 3 distinct resamples and gives intervals far narrower than the truth.
+MIN_SEEDS_FOR_INTERVALS = 5
 
 
 def rank_intervals(
@@ -203,33 +216,35 @@ def rank_intervals(
 ) -> list[RankSummary]:
     """Positions by mean score rank over cases, with stratified-bootstrap intervals.
 
-    Each resample draws, within every case, as many seeds as it has, with replacement
-    (``np.random.default_rng(seed)``); a drawn seed brings every controller's episode (the
-    episodes are matched). The interval is the percentile interval of the position (no
-    interpolation). Returned best first.
+    A controller's rank on a case is by its mean score over the case's seeds, among the
+    controllers that ran the case. Each resample draws, within every case, as many seeds as it
+    has, with replacement (``np.random.default_rng(seed)``); a drawn seed brings every
+    controller's episode (the episodes are matched). The interval is the percentile interval of
+    the position (no interpolation); none if a case has fewer than
+    :data:`MIN_SEEDS_FOR_INTERVALS` seeds. Returned best first.
     """
     if not 0 < confidence < 1:
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
     names = sorted(blocks)
-    seeds_of: dict[str, set[int]] = {}
-    for per in blocks.values():
-        for case, s in per:
-            seeds_of.setdefault(case, set()).add(s)
-    cases = sorted(seeds_of)
-    if not names or not cases:
+    arrays = _case_arrays(blocks, names)
+    if not names or not arrays:
         return []
-    seeds = {c: np.array(sorted(seeds_of[c])) for c in cases}
-    mean_rank = mean_ranks(_case_means(blocks, cases, seeds))
     rng = np.random.default_rng(seed)
-    draws = np.empty((n_resamples, len(names)))
-    for k in range(n_resamples):
-        pick = {c: rng.choice(seeds[c], size=seeds[c].size, replace=True) for c in cases}
-        draws[k] = _positions(mean_ranks(_case_means(blocks, cases, pick)))
+    point = np.stack([a.mean(axis=1) for a in arrays.values()], axis=-1)  # (ctrl, cases)
+    boot = np.empty((n_resamples, len(names), len(arrays)))
+    for j, a in enumerate(arrays.values()):
+        idx = rng.integers(0, a.shape[1], size=(n_resamples, a.shape[1]))
+        boot[:, :, j] = a[:, idx].mean(axis=2).T  # (resamples, ctrl)
+    mean_rank = mean_ranks(point)
+    draws = _positions(mean_ranks(boot))
     q = [(1 - confidence) / 2, (1 + confidence) / 2]
     lo, hi = np.quantile(draws, q, axis=0, method="inverted_cdf")
     pos = _positions(mean_rank)
+    enough = min(a.shape[1] for a in arrays.values()) >= MIN_SEEDS_FOR_INTERVALS
     out = [
-        RankSummary(n, float(mean_rank[i]), int(pos[i]), (int(lo[i]), int(hi[i])))
+        RankSummary(
+            n, float(mean_rank[i]), int(pos[i]), (int(lo[i]), int(hi[i])) if enough else None
+        )
         for i, n in enumerate(names)
     ]
     return sorted(out, key=lambda r: (r.mean_rank, r.controller))
@@ -259,10 +274,8 @@ def iqm_interval(
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
     runs, tasks = x.shape
     rng = np.random.default_rng(seed)
-    cols = np.arange(tasks)
-    draws = np.empty(n_resamples)
-    for k in range(n_resamples):
-        rows = rng.integers(0, runs, size=(runs, tasks))
-        draws[k] = iqm(x[rows, cols])
+    rows = rng.integers(0, runs, size=(n_resamples, runs, tasks))
+    resampled = x[rows, np.arange(tasks)].reshape(n_resamples, runs * tasks)
+    draws = stats.trim_mean(resampled, 0.25, axis=1)
     lo, hi = np.quantile(draws, [(1 - confidence) / 2, (1 + confidence) / 2], method="inverted_cdf")
     return iqm(x), float(lo), float(hi)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -94,7 +95,7 @@ def test_leaderboard_ranks_by_score() -> None:
         ("lost-once", 1, 0.5, 0.5),
     ]
     for ctrl, ok, cost, score in table:
-        for seed in range(4):
+        for seed in range(5):
             lost = ctrl == "lost-once" and seed == 2
             rows += [row(ctrl, "khan-quintic", seed, "success", None, ok)]
             rows += [row(ctrl, "khan-quintic", seed, "cost", None, math.inf if lost else cost)]
@@ -104,9 +105,13 @@ def test_leaderboard_ranks_by_score() -> None:
     assert [b.mean_rank for b in board] == [1.0, 2.0, 3.0, 4.0]
     assert [b.position for b in board] == [1, 2, 3, 4]
     table_md = leaderboard_markdown(rows)
-    # without its lost seed (a third of the resamples) lost-once is best: intervals show it
-    assert "| good | 2 [2, 3] | 2 | 1 | 4 | 100 % [51, 100]" in table_md
+    # without its lost seed ((4/5)^5 = a third of the resamples) lost-once is best: the
+    # intervals show it
+    assert "| good | 2 [2, 3] | 2 | 1 | 5 | 100 % [57, 100]" in table_md
     assert "| lost-once | 4 [1, 4] | 4 |" in table_md
+    # with fewer than 5 seeds there is no interval
+    few = [r for r in rows if r["seed"] < 4]
+    assert "| good | 2 | 2 | 1 | 4 | 100 % [51, 100]" in leaderboard_markdown(few)
     st = cell_stats([r for r in rows if r["controller"] == "lost-once"])
     assert st.score_mean == math.inf and st.score_ci == (math.inf, math.inf)
 
@@ -169,3 +174,24 @@ def test_sweep_cvar_interval_matches_scipy_bootstrap_over_seeds() -> None:
     episodes = [c for cs in costs.values() for c in cs.values()]
     lo_e, hi_e = bootstrap_ci(episodes, stat=lambda v: cvar(v, 0.1), n_resamples=2000)
     assert ours["cvar10_ci_high"] - ours["cvar10_ci_low"] > 1.3 * (hi_e - lo_e)
+
+
+def test_pareto_front_and_figure(tmp_path: Path) -> None:
+    from armbench.evaluate.figures import is_learned, pareto_figure, pareto_front, pareto_points
+
+    # a dominates c (both lower); b trades tracking for rate; d is worse than b on both
+    pts = {"a": (1.0, 10.0), "b": (5.0, 1.0), "c": (2.0, 20.0), "d": (6.0, 2.0)}
+    assert pareto_front(pts) == ["a", "b"]
+    rows = []
+    for ctrl, (trk, rate) in [("lqr", (1.0, 0.1)), ("sac-khan-tracking", (0.1, 4.0))]:
+        for seed in range(2):
+            rows += [row(ctrl, "khan-quintic", seed, "score_tracking", None, trk)]
+            rows += [row(ctrl, "khan-quintic", seed, "score_rate", None, rate)]
+            rows += [row(ctrl, "khan-noise/10x", seed, "success", None, float(seed == 0))]
+            rows += [row(ctrl, "khan-noise/10x", seed, "score_tracking", None, math.inf)]
+    got = pareto_points(rows)
+    assert got["lqr"] == (1.0, 0.1, 0.5)  # the lost episode's inf is left out of the mean
+    assert is_learned("sac-khan-tracking") and not is_learned("lqr")
+    path = pareto_figure(tmp_path / "p.png", "khan-tracking", rows)
+    assert path is not None and path.stat().st_size > 1000
+    assert pareto_figure(tmp_path / "q.png", "khan-tracking", []) is None

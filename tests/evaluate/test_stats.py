@@ -147,6 +147,8 @@ def test_rank_intervals_separate_clear_gaps_only() -> None:
     assert rank_intervals(_blocks(table, 2), n_resamples=50) == rank_intervals(
         _blocks(table, 2), n_resamples=50
     )  # seeded
+    few = {c: v[:8] for c, v in table.items()}  # 2 cases of 4 seeds: too few for intervals
+    assert all(r.position_ci is None for r in rank_intervals(_blocks(few, cases=2)))
 
 
 def test_iqm_by_hand_and_its_interval() -> None:
