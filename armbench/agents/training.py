@@ -35,7 +35,9 @@ def make_train_env(config: TrainConfig, n_envs: int, seed: int) -> Any:
     spec = gym.spec(task.env_id)
     base_task = spec.kwargs.get("task")
     steps = kwargs.pop("max_episode_steps", spec.max_episode_steps)
-    cfg = get_task(base_task, **kwargs) if base_task else None
+    # the id's own task options (the -v1 ids' reward="score") under the training kwargs
+    id_options = {k: v for k, v in spec.kwargs.items() if k != "task"}
+    cfg = get_task(base_task, **{**id_options, **kwargs}) if base_task else None
     venv = ArmSB3VecEnv(
         n_envs, task=cfg, normalize_actions=True, max_episode_steps=steps, **({} if cfg else kwargs)
     )

@@ -204,3 +204,13 @@ def test_leaving_the_safe_region_costs_the_last_step_for_every_remaining_step() 
     for _ in range(k):
         _, r0, done, _, _ = v0.step(np.full(2, 1.0, dtype=np.float32))
     assert done and -1000.0 - 1e5 < r0 < -1000.0
+
+
+def test_training_on_a_v1_id_trains_on_the_score() -> None:
+    pytest.importorskip("stable_baselines3")
+    from armbench.agents import TrainConfig
+    from armbench.agents.training import make_train_env
+
+    for env_id, reward in [("armbench/KhanTracking-v1", "score"), ("khan-tracking", "cost")]:
+        venv = make_train_env(TrainConfig(algo="ppo", task=env_id), n_envs=2, seed=0)
+        assert venv.venv.venv.sim.task.reward == reward
