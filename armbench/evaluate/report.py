@@ -466,7 +466,10 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
         f"are matched. `≈ best`: the controllers whose two-sided Wilcoxon signed-rank test "
         f"against the best on the matched episodes is not significant at {ALPHA:g} after "
         "Holm's adjustment over all pairs of the task (`yes`): statistically "
-        "indistinguishable from the best. `score IQM / best`: interquartile mean over the "
+        "indistinguishable from the best. The test asks whether one controller is "
+        "consistently better episode by episode: a controller that wins some cases and loses "
+        "others can rank lower and still be `yes`, one that is slightly but always worse is "
+        "not. `score IQM / best`: interquartile mean over the "
         "task's episodes of the score relative to the best mean score of each case, with a "
         "95 % stratified bootstrap interval (Agarwal et al. 2021).",
         "",
