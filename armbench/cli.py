@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import warnings
@@ -205,12 +206,20 @@ def parse_tf(text: str, what: str) -> tuple[list[float], list[float]]:
         )
     out = []
     for part, side in zip(parts, ("numerator", "denominator"), strict=True):
+        items = part.split(",")
+        if any(not c.strip() for c in items) and part.strip():
+            raise ValueError(
+                f"{what} {side} {part!r} has an empty entry; give every coefficient, "
+                "e.g. 1,0,2 for s^2 + 2"
+            )
         try:
-            coeffs = [float(c) for c in part.split(",") if c.strip()]
+            coeffs = [float(c) for c in items if c.strip()]
         except ValueError as e:
             raise ValueError(f"{what} {side} {part!r} is not a list of numbers") from e
         if not coeffs:
             raise ValueError(f"{what} {side} is empty")
+        if not all(math.isfinite(c) for c in coeffs):
+            raise ValueError(f"{what} {side} {part!r} has a non-finite coefficient")
         out.append(coeffs)
     return out[0], out[1]
 
@@ -220,8 +229,8 @@ def _cmd_psm(args: argparse.Namespace) -> int:
 
     from armbench.analysis.psm import fragility_check, parametric_stability_margin
 
-    plant = control.tf(*parse_tf(args.plant, "--plant"))
-    controller = control.tf(*parse_tf(args.controller, "--controller"))
+    plant = control.tf(*_proper(parse_tf(args.plant, "--plant"), "--plant"))
+    controller = control.tf(*_proper(parse_tf(args.controller, "--controller"), "--controller"))
     result = parametric_stability_margin(plant, controller, n_omega=args.n_omega)
     data = result.to_dict()
     if args.fragility:
@@ -248,6 +257,20 @@ def _cmd_psm(args: argparse.Namespace) -> int:
         if "fragility" in data:
             print(f"fragility: {data['fragility']}")
     return 0
+
+
+def _proper(tf: tuple[list[float], list[float]], what: str) -> tuple[list[float], list[float]]:
+    """Refuse an improper transfer function (numerator degree above the denominator's)."""
+    num, den = tf
+    if den[0] == 0.0:
+        raise ValueError(f"{what}: the leading denominator coefficient is zero")
+    significant = num[next((i for i, c in enumerate(num) if c != 0.0), len(num)) :]
+    if len(significant) > len(den):
+        raise ValueError(
+            f"{what} is improper (numerator degree {len(significant) - 1} > denominator degree "
+            f"{len(den) - 1}); the margin is defined for proper loops"
+        )
+    return num, den
 
 
 def _coefficient_labels(n_num: int, n_den: int) -> list[str]:
@@ -508,7 +531,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DNUM/DDEN",
         help="relative coefficient perturbation to test (e.g. 2,2,0/3,0,0)",
     )
-    p_psm.add_argument("--n-omega", type=int, default=20000, help="frequency grid size")
+    p_psm.add_argument(
+        "--n-omega", type=int, default=20000, help="frequency grid size (3 to 1,000,000)"
+    )
     p_psm.add_argument("--json", action="store_true", help="print JSON")
     p_psm.set_defaults(func=_cmd_psm)
     return parser

@@ -188,3 +188,19 @@ def test_example_d_a_plugin_package_appears_without_code_in_armbench(tmp_path: P
         env={**os.environ, **env},
     )  # fmt: skip
     assert same.returncode == 0, same.stderr[-2000:]
+
+
+def test_psm_input_is_checked(capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 10, finding 9 (and the --n-omega bound of finding 2)."""
+    base = ["analyze", "psm", "--plant", "1/1,1", "--controller=-0.1,2/1,3"]
+    assert main([*base, "--n-omega", "50"]) == 0
+    capsys.readouterr()
+    cases = [
+        (["analyze", "psm", "--plant", "1,,2/1,2,3", "--controller", "1/1"], "empty entry"),
+        (["analyze", "psm", "--plant", "1,0,0/1,1", "--controller", "1/1"], "improper"),
+        (["analyze", "psm", "--plant", "1/0,1", "--controller", "1/1"], "leading denominator"),
+        ([*base, "--n-omega", "20000000"], "above the limit of 1000000"),
+    ]
+    for args, message in cases:
+        assert main(args) == 2
+        assert message in capsys.readouterr().err

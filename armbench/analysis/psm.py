@@ -239,6 +239,10 @@ def psm_sweep(basis: FloatArray, coefficients: npt.ArrayLike, omega: npt.ArrayLi
     return out
 
 
+#: Most frequencies of the default grid (each costs a few vectors of the coefficients' size).
+MAX_N_OMEGA = 1_000_000
+
+
 def _grid(
     poles: ComplexArray, omega: npt.ArrayLike | None, n_omega: int, omega_max: float | None
 ) -> FloatArray:
@@ -249,8 +253,13 @@ def _grid(
         if w.size == 0 or not np.all(np.isfinite(w)) or w[0] <= 0.0:
             raise DesignError("omega must be a non-empty array of finite frequencies > 0 rad/s")
         return w
-    if n_omega < 3:
-        raise DesignError(f"n_omega={n_omega} is too small; use at least 3 frequencies")
+    if isinstance(n_omega, bool) or not isinstance(n_omega, int) or n_omega < 3:
+        raise DesignError(f"n_omega={n_omega!r} is too small; use at least 3 frequencies")
+    if n_omega > MAX_N_OMEGA:
+        raise DesignError(
+            f"n_omega={n_omega} is above the limit of {MAX_N_OMEGA} frequencies (memory grows "
+            "with it); the default grid plus the refinement finds the minimum to 1e-9"
+        )
     mags = np.abs(poles[np.abs(poles) > 0]) if poles.size else np.array([1.0])
     lo = math.floor(math.log10(mags.min())) - _GRID_DECADES
     hi = float(math.ceil(math.log10(mags.max())) + _GRID_DECADES)
@@ -342,7 +351,7 @@ def parametric_stability_margin(
         10^(⌊log10 min|r|⌋ − 3) to 10^(⌈log10 max|r|⌉ + 3), plus |r| and |Im r|, r the nominal
         closed-loop poles (the minima can be narrow valleys near lightly damped poles).
     n_omega : int
-        Points of the default grid (≥ 3).
+        Points of the default grid (3 to :data:`MAX_N_OMEGA`).
     omega_max : float, optional
         Upper end of the default grid in rad/s (not with ``omega``).
     refine : bool

@@ -21,6 +21,7 @@ import hashlib
 import json
 import math
 import os
+import sys
 import tempfile
 import time
 import traceback
@@ -338,10 +339,57 @@ def worker_count(jobs: int, units: int) -> int:
     return max(1, min(jobs, units, cpus))
 
 
+def die_with_parent(parent_pid: int) -> None:
+    """Worker initialiser: end this worker when the process that started it dies (Linux's
+    ``PR_SET_PDEATHSIG``), so a ``kill -9`` of ``armbench evaluate`` leaves no worker behind."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
+    if os.getppid() != parent_pid:  # the parent died before the line above
+        os._exit(1)
+
+
 def make_executor(jobs: int) -> Executor:
-    """A process pool of ``jobs`` workers (fork where available: workers share the import)."""
+    """A process pool of ``jobs`` workers (fork where available: workers share the import);
+    the workers die with this process."""
     methods = ("fork", "spawn") if os.name == "posix" else ("spawn",)
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=get_context(methods[0]))
+    return ProcessPoolExecutor(
+        max_workers=jobs,
+        mp_context=get_context(methods[0]),
+        initializer=die_with_parent,
+        initargs=(os.getpid(),),
+    )
+
+
+def _run_remote(
+    units: Sequence[Unit],
+    executor: Executor | None,
+    workers: int,
+    finish: Callable[[UnitResult], None],
+) -> list[tuple[Unit, BaseException]]:
+    """Run ``units`` on ``executor`` (or a fresh local pool of ``workers``); the units whose
+    worker failed, with the failure."""
+    pool = executor if executor is not None else make_executor(workers)
+    crashed: list[tuple[Unit, BaseException]] = []
+    try:
+        futures = {
+            pool.submit(run_unit, replace(u, controller=u.controller.for_worker())): u
+            for u in units
+        }
+        for fut in as_completed(futures):
+            try:
+                result = fut.result()
+            except Exception as exc:  # a worker crash is this unit's failure, not the run's
+                crashed.append((futures[fut], exc))
+                continue
+            finish(result)
+    finally:
+        if executor is None:
+            pool.shutdown(cancel_futures=True)
+    return crashed
 
 
 def run_units(
@@ -382,22 +430,17 @@ def run_units(
                 f"controller {name!r} cannot be sent to a worker process (it is neither "
                 "importable as module:attr nor picklable): its units run in the main process"
             )
-        pool = executor if executor is not None else make_executor(worker_count(jobs, len(remote)))
-        try:
-            futures = {
-                pool.submit(run_unit, replace(u, controller=u.controller.for_worker())): u
-                for u in remote
-            }
-            for fut in as_completed(futures):
-                try:
-                    result = fut.result()
-                except Exception as exc:  # a worker crash is this unit's error, not the run's
-                    unit = futures[fut]
-                    result = error_result(unit, f"the worker running it failed: {exc!r}")
-                finish(result)
-        finally:
-            if executor is None:
-                pool.shutdown(cancel_futures=True)
+        workers = 0 if executor is not None else worker_count(jobs, len(remote))
+        crashed = _run_remote(remote, executor, workers, finish)
+        if crashed and executor is None:  # once more, on a fresh pool
+            notify(
+                f"{len(crashed)} unit(s) lost their worker process; retrying them once on "
+                "fresh workers"
+            )
+            again = [u for u, _ in crashed]
+            crashed = _run_remote(again, None, worker_count(jobs, len(again)), finish)
+        for unit, exc in crashed:
+            finish(error_result(unit, f"the worker running it failed: {exc!r}"))
     for unit in local:
         finish(run_unit(unit))
     return [done[u.key] for u in units]

@@ -125,3 +125,72 @@ def test_an_unwritable_results_file_is_a_one_line_error(tmp_path: Path) -> None:
     assert res.stderr.strip().startswith("armbench: error:")
     assert "results.csv" in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert list((out / "units").glob("pd__khan-quintic__*.json"))  # the finished unit is kept
+
+
+def test_a_crashed_worker_s_units_are_retried_once_on_fresh_workers(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Finding 3: a worker killed with SIGKILL no longer turns the pending units into errors."""
+    monkeypatch.chdir(tmp_path)  # the marker file goes here
+    monkeypatch.syspath_prepend(str(ROOT))
+    with pytest.warns(EvaluationNotice, match="retrying them once"):
+        result = evaluate(
+            scenarios=["khan-quintic"],
+            controllers=["lqr", "pd", "tests.evaluate.user_code:kill_worker_once"],
+            seeds=1,
+            out_dir=tmp_path / "out",
+            jobs=2,
+        )
+    assert [u.status for u in result.units] == ["ok", "ok", "ok"]
+    with pytest.warns(EvaluationNotice, match="retrying them once"):
+        lost = evaluate(
+            scenarios=["khan-quintic"],
+            controllers=["tests.evaluate.user_code:always_kill_worker"],
+            seeds=1,
+            out_dir=tmp_path / "out2",
+            jobs=2,
+        )
+    assert [u.status for u in lost.units] == ["error"]
+    assert "the worker running it failed" in lost.units[0].message
+
+
+def test_workers_die_with_a_killed_evaluate(tmp_path: Path) -> None:
+    """Finding 3: ``kill -9`` of the main process leaves no worker blocked forever."""
+    import os
+    import signal
+    import time
+
+    cmd = [
+        sys.executable, "-c", "import sys; from armbench.cli import main; sys.exit(main())",
+        "evaluate", "--scenarios", "khan-quintic,khan-payload", "--seeds", "1", "--jobs", "2",
+        "--controllers", "tests.evaluate.user_code:Slow", "--no-progress",
+        "--out", str(tmp_path / "out"),
+    ]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def children() -> list[int]:
+        path = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+        return [int(p) for p in path.read_text().split()] if path.exists() else []
+
+    deadline = time.monotonic() + 120
+    workers: list[int] = []
+    while time.monotonic() < deadline and len(workers) < 2:
+        workers = children()
+        time.sleep(0.2)
+    assert len(workers) >= 2, "the workers never started"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 30
+    alive = workers
+    while time.monotonic() < deadline and alive:
+        alive = [w for w in alive if Path(f"/proc/{w}").exists() and _not_zombie(w)]
+        time.sleep(0.2)
+    assert alive == [], f"workers {alive} outlived their parent"
+
+
+def _not_zombie(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"

@@ -50,3 +50,47 @@ class SingleOnly:
 
 
 NOT_A_CONTROLLER = 42
+
+
+def kill_worker_once(env: Any) -> Any:
+    """Kills the worker process building it the first time (a marker file in the working
+    directory remembers), then behaves as the shipped LQR: a crash the retry recovers from."""
+    import multiprocessing
+    import os
+    import signal
+    from pathlib import Path
+
+    marker = Path("killed-once.marker")
+    if multiprocessing.parent_process() is not None and not marker.exists():
+        marker.write_text("x")
+        os.kill(os.getpid(), signal.SIGKILL)
+    return make("lqr", env)
+
+
+def always_kill_worker(env: Any) -> Any:
+    """Kills every worker process that builds it (the main process's up-front check passes)."""
+    import multiprocessing
+    import os
+    import signal
+
+    if multiprocessing.parent_process() is not None:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return make("lqr", env)
+
+
+class Slow:
+    """The shipped PD, taking 50 ms per decision."""
+
+    version = "slow-1"
+
+    def __init__(self, env: Any) -> None:
+        self.inner = make("pd", env)
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> Any:  # fmt: skip
+        import time
+
+        time.sleep(0.05)
+        return self.inner.predict(observation, state, episode_start, deterministic)
