@@ -124,6 +124,14 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             f"\nreport: {result.out_dir / 'report.md'} ({len(result.rows)} rows, "
             f"{result.wall_time_s:.1f} s)"
         )
+    errors = sum(u.status == "error" for u in result.units)
+    if errors:  # scripts must notice: the table holds rows with error = 1
+        print(
+            f"armbench: {errors} of {len(result.units)} unit(s) ended in an error (listed "
+            f"under Errors in {result.out_dir / 'report.md'}); rerunning the command retries them",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 

@@ -194,3 +194,19 @@ def _not_zombie(pid: int) -> bool:
     except OSError:
         return False
     return state != "Z"
+
+
+def test_a_run_with_error_units_exits_non_zero_and_says_how_many(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Finding 3: scripts notice a run whose table holds error rows."""
+    from armbench.cli import main
+
+    monkeypatch.chdir(ROOT)
+    args = ["evaluate", "--scenarios", "khan-quintic", "--seeds", "1", "--jobs", "1",
+            "--controllers", "tests.evaluate.user_code:FailsMidEpisode,pd", "--no-progress",
+            "--out", str(tmp_path)]  # fmt: skip
+    assert main(args) == 1
+    err = capsys.readouterr().err
+    assert "1 of 2 unit(s) ended in an error" in err
+    assert "a bug in the user's controller" in (tmp_path / "report.md").read_text()

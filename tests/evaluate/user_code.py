@@ -94,3 +94,22 @@ class Slow:
 
         time.sleep(0.05)
         return self.inner.predict(observation, state, episode_start, deterministic)
+
+
+class FailsMidEpisode:
+    """The shipped PD until its 20th decision, then an exception (a controller bug)."""
+
+    version = "fails-1"
+
+    def __init__(self, env: Any) -> None:
+        self.inner = make("pd", env)
+        self.calls = 0
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> Any:  # fmt: skip
+        self.calls += 1
+        if self.calls > 20:
+            raise RuntimeError("a bug in the user's controller")
+        return self.inner.predict(observation, state, episode_start, deterministic)
