@@ -423,8 +423,11 @@ def run_units(
 
     local = list(todo)
     if todo and (jobs > 1 or executor is not None):
-        remote = [u for u in todo if u.controller.sendable()]
-        local = [u for u in todo if u not in remote]
+        ok = {
+            c.name: c.sendable() for c in {u.controller.name: u.controller for u in todo}.values()
+        }
+        remote = [u for u in todo if ok[u.controller.name]]
+        local = [u for u in todo if not ok[u.controller.name]]
         for name in sorted({u.controller.name for u in local}):
             notify(
                 f"controller {name!r} cannot be sent to a worker process (it is neither "

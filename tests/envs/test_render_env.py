@@ -26,6 +26,10 @@ PERIOD_S = {
     "armbench/KhanTracking-v0": 0.01,
     "armbench/MarquesStable-v0": 0.001,
     "armbench/MarquesInverted-v0": 0.001,
+    "armbench/BhadraUpright-v1": 0.01,  # the -v1 ids differ from -v0 by their reward only
+    "armbench/KhanTracking-v1": 0.01,
+    "armbench/MarquesStable-v1": 0.001,
+    "armbench/MarquesInverted-v1": 0.001,
     "armbench/TextbookRR-v0": 0.005,
     "armbench/CS223ABlock-v0": 0.001,
     "armbench/CS223ABlockCoulomb-v0": 0.001,
