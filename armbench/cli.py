@@ -113,6 +113,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         progress=_progress_printer(not args.no_progress),
         command="armbench " + " ".join(sys.argv[1:]),
         video=args.video,
+        figures=not args.no_figures,
     )
     if args.format == "json":
         print(json.dumps(to_json_list(result.rows)))
@@ -484,6 +485,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--format", choices=("table", "json", "csv"), default="table", help="what to print"
     )
     p_ev.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_ev.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="write report.md without its PNG figures (`armbench report OUT` draws them later)",
+    )
     p_ev.add_argument(
         "--video",
         action="store_true",

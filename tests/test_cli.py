@@ -33,21 +33,26 @@ def test_evaluate_prints_the_leaderboard_and_writes_the_report(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     args = ["evaluate", "--scenarios", "marques-steps-inverted/1V", "--seeds", "2"]
-    assert main([*args, "--out", str(tmp_path), "--jobs", "1", "--no-progress"]) == 0
+    run = [*args, "--out", str(tmp_path), "--jobs", "1", "--no-progress", "--no-figures"]
+    assert main(run) == 0
     out = capsys.readouterr().out
     lines = [ln for ln in out.splitlines() if ln.startswith("| ") and "controller" not in ln]
     names = {ln.split("|")[1].strip() for ln in lines}
     assert {"marques-hinf", "lqr", "ppo-marques-inverted", "sac-marques-inverted"} <= names
     assert (tmp_path / "report.md").is_file() and (tmp_path / "results.csv").is_file()
-    assert main(["report", str(tmp_path)]) == 0
+    assert not (tmp_path / "figures").exists()
+    assert main(["report", str(tmp_path)]) == 0  # draws the figures from the stored results
     assert "## Leaderboard" in capsys.readouterr().out
+    assert (tmp_path / "figures" / "leaderboard.png").stat().st_size > 1000
+    assert "](figures/leaderboard.png)" in (tmp_path / "report.md").read_text()
 
 
 def test_evaluate_json_format_is_the_tidy_rows(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     args = ["evaluate", "--scenarios", "rr-hold-disturbance", "--controllers", "computed-torque"]
-    assert main([*args, "--seeds", "1", "--out", str(tmp_path), "--format", "json"]) == 0
+    run = [*args, "--seeds", "1", "--out", str(tmp_path), "--format", "json", "--no-figures"]
+    assert main(run) == 0
     rows = json.loads(capsys.readouterr().out)
     assert {tuple(sorted(r)) for r in rows} == {
         ("controller", "joint", "metric", "scenario", "seed", "value")

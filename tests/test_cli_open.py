@@ -83,7 +83,7 @@ def test_example_a_pd_class_from_the_cli_and_from_python(tmp_path: Path) -> None
     out = run(
         [
             "evaluate", "--scenarios", "khan-quintic", "--seeds", "1", "--jobs", "1",
-            "--controllers", "my-pd=pd_controller:JointPD,lqr", "--no-progress",
+            "--controllers", "my-pd=pd_controller:JointPD,lqr", "--no-progress", "--no-figures",
             "--out", str(tmp_path / "a"),
         ],
         cwd=ROOT / "examples",
@@ -102,6 +102,7 @@ def test_example_a_pd_class_from_the_cli_and_from_python(tmp_path: Path) -> None
             seeds=1,
             jobs=1,
             out_dir=tmp_path / "b",
+            figures=False,
         )
     finally:
         sys.path.remove(str(ROOT / "examples"))
@@ -132,7 +133,8 @@ def test_example_b_plain_sb3_ppo_is_imported_and_evaluated(tmp_path: Path) -> No
     assert meta["import_check"]["max_abs_diff_of_half_range"] <= 1e-6
     out = run(
         ["evaluate", "--scenarios", "khan-quintic", "--seeds", "1", "--jobs", "1",
-         "--controllers", f"my-ppo={agent}", "--no-progress", "--out", str(tmp_path / "r")]
+         "--controllers", f"my-ppo={agent}", "--no-progress", "--no-figures",
+         "--out", str(tmp_path / "r")]
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert "| my-ppo |" in (tmp_path / "r" / "report.md").read_text()
@@ -163,7 +165,8 @@ def test_example_d_a_plugin_package_appears_without_code_in_armbench(tmp_path: P
     assert entry["tasks"] == ["marques-stable", "marques-inverted"]
     out = run(
         ["evaluate", "--scenarios", "marques-steps-stable/1V", "--seeds", "1", "--jobs", "2",
-         "--controllers", "example-lqr-soft,lqr", "--no-progress", "--out", str(tmp_path / "r"),
+         "--controllers", "example-lqr-soft,lqr", "--no-progress", "--no-figures",
+         "--out", str(tmp_path / "r"),
          "--format", "json"],
         env=env,
     )  # fmt: skip
@@ -176,7 +179,7 @@ def test_example_d_a_plugin_package_appears_without_code_in_armbench(tmp_path: P
         "from armbench_example_plugin import make_soft_lqr\n"
         "from armbench.evaluate.controllers import default_controllers\n"
         "assert 'example-lqr-soft' in [c.name for c in default_controllers()]\n"
-        "kw = dict(scenarios=['marques-steps-stable/1V'], seeds=1, jobs=1)\n"
+        "kw = dict(scenarios=['marques-steps-stable/1V'], seeds=1, jobs=1, figures=False)\n"
         f"a = evaluate(controllers=['example-lqr-soft'], out_dir={str(tmp_path / 'n')!r}, **kw)\n"
         f"b = evaluate(controllers=[('example-lqr-soft', make_soft_lqr)], "
         f"out_dir={str(tmp_path / 'f')!r}, **kw)\n"

@@ -10,6 +10,7 @@ internal state (integrators, observers, H-infinity states) in ``state`` — an a
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
@@ -109,6 +110,13 @@ class ObservationMap:
         ]
         return idx if len(idx) == self.n_joints else None
 
+    @functools.cached_property
+    def _columns(self) -> dict[str, list[int] | None]:
+        """Column indices of each named block (computed once: decode runs every step)."""
+        cols = {p: self._cols(p) for p in ("r", "e", "rd", "rdd")}
+        cols["v"] = self._cols("qd") or self._cols("yd")
+        return cols
+
     def decode(self, obs: npt.NDArray[Any]) -> Measurements:
         """Decode a (B, d) batch of observations into joint-space measurements."""
         o = np.asarray(obs, dtype=np.float64)
@@ -118,15 +126,14 @@ class ObservationMap:
                 "was the controller built for this env?"
             )
         g = self.output_gain
-        r_idx = self._cols("r")
-        e_idx = self._cols("e")
+        cols = self._columns
+        r_idx, e_idx = cols["r"], cols["e"]
         if r_idx is None or e_idx is None:
             raise DesignError("observation lacks the reference r and error e entries")
         r_y = o[:, r_idx]
         e_y = o[:, e_idx]
+        rd_idx, rdd_idx, v_idx = cols["rd"], cols["rdd"], cols["v"]
         zeros = np.zeros_like(r_y)
-        rd_idx, rdd_idx = self._cols("rd"), self._cols("rdd")
-        v_idx = self._cols("qd") or self._cols("yd")
         y = r_y - e_y
         return Measurements(
             q=y / g,

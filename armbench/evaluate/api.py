@@ -145,6 +145,7 @@ def evaluate(
     scheduler: str | None = None,
     command: str = "",
     video: bool = False,
+    figures: bool = True,
 ) -> Evaluation:
     """Run a comparison and write ``results.csv``, ``results.json``, ``report.md``, figures.
 
@@ -178,6 +179,9 @@ def evaluate(
         Also write ``videos/<case>.mp4``: the first seed of each episode case, every controller
         side by side, drawn from the stored traces (:mod:`armbench.evaluate.video`;
         ``armbench[render]``), linked from ``report.md``. Default False.
+    figures : bool, optional
+        Draw the report's PNG figures (default True). Without them the report says so;
+        :func:`report` (``armbench report OUT``) draws them later from the stored results.
     """
     start = time.perf_counter()
     if scenarios and suite_name is not None:
@@ -262,7 +266,7 @@ def evaluate(
             meta["videos"] = [v.to_json() for v in write_videos(out, units, results, jobs=n_jobs)]
         write_atomic(out / "run.json", json.dumps(meta, indent=1) + "\n")
         write_tables(rows, out)
-        text = build_report(out, rows, meta)
+        text = build_report(out, rows, meta, figures=figures)
     return Evaluation(out, rows, results, text, time.perf_counter() - start, reused)
 
 

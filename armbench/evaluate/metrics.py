@@ -414,24 +414,42 @@ def bootstrap_ci(
     n_resamples: int = 2000,
     seed: int = 0,
     quantile_method: QuantileMethod = "linear",
+    vectorized: bool | None = None,
 ) -> tuple[float, float]:
     """Percentile bootstrap interval of ``stat``: resample the N values with replacement
-    ``n_resamples`` times (``np.random.default_rng(seed)``, so deterministic for a seed) and
-    return the ``(1 - confidence)/2`` and ``(1 + confidence)/2`` quantiles of the statistic
+    ``n_resamples`` times (``np.random.default_rng(seed)``, all resamples drawn at once as an
+    ``(n_resamples, N)`` index array, so deterministic for a seed) and return the
+    ``(1 - confidence)/2`` and ``(1 + confidence)/2`` quantiles of the statistic
     (``np.quantile`` with ``method=quantile_method``; ``"inverted_cdf"`` interpolates nothing,
-    so a statistic that can be ``inf`` keeps its order)."""
+    so a statistic that can be ``inf`` keeps its order).
+
+    ``vectorized``: ``stat`` takes an ``axis`` keyword and reduces along it (as
+    ``scipy.stats.bootstrap``'s option of that name), so all resamples are evaluated in one
+    call; the default ``None`` means true for ``np.mean`` and ``np.median``, false otherwise
+    (``stat`` is then called once per resample on a 1-D array)."""
     arr = _values(values)
     if not (0 < float(confidence) < 1):
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
     if int(n_resamples) != n_resamples or n_resamples < 1:
         raise ValueError(f"n_resamples must be a positive integer, got {n_resamples}")
     rng = np.random.default_rng(seed)
-    stats = np.empty(int(n_resamples))
-    for i in range(stats.size):
-        s = np.asarray(stat(arr[rng.integers(0, arr.size, size=arr.size)]), dtype=np.float64)
-        if s.size != 1:
-            raise ValueError(f"stat must return a scalar, got shape {s.shape}")
-        stats[i] = s.item()
+    samples = arr[rng.integers(0, arr.size, size=(int(n_resamples), arr.size))]
+    if vectorized is None:
+        vectorized = stat is np.mean or stat is np.median
+    if vectorized:
+        stats = np.asarray(stat(samples, axis=-1), dtype=np.float64)  # type: ignore[call-arg]
+        if stats.shape != (int(n_resamples),):
+            raise ValueError(
+                f"a vectorized stat must reduce (n_resamples, N) along axis -1 to "
+                f"({int(n_resamples)},), got shape {stats.shape}"
+            )
+    else:
+        stats = np.empty(int(n_resamples))
+        for i, sample in enumerate(samples):
+            s = np.asarray(stat(sample), dtype=np.float64)
+            if s.size != 1:
+                raise ValueError(f"stat must return a scalar, got shape {s.shape}")
+            stats[i] = s.item()
     lo, hi = np.quantile(
         stats, [(1 - confidence) / 2, (1 + confidence) / 2], method=quantile_method
     )

@@ -426,12 +426,15 @@ def _sweep_tables(rows: Sequence[Row]) -> list[str]:
     return out
 
 
-def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> str:
-    """Write ``report.md`` and ``figures/*.png`` into ``out_dir``; return the markdown."""
+def build_report(
+    out_dir: Path, rows: Sequence[Row], meta: dict[str, Any], figures: bool = True
+) -> str:
+    """Write ``report.md`` and (unless ``figures`` is false) ``figures/*.png`` into
+    ``out_dir``; return the markdown."""
     from armbench.evaluate.figures import write_figures
     from armbench.evaluate.video import videos_markdown
 
-    figures = write_figures(out_dir, rows, traces(out_dir, meta.get("unit_keys")))
+    drawn = write_figures(out_dir, rows, traces(out_dir, meta.get("unit_keys"))) if figures else []
     errors = [
         (u["key"], u["message"].splitlines()[0])
         for u in unit_files(out_dir, meta.get("unit_keys"))
@@ -494,7 +497,7 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
         "",
         *[
             f"![{p.stem}](figures/{p.name})"
-            for p in figures
+            for p in drawn
             if p.stem in ("leaderboard", "cost_heatmap") or p.stem.startswith("pareto_")
         ],
         "",
@@ -558,7 +561,14 @@ def build_report(out_dir: Path, rows: Sequence[Row], meta: dict[str, Any]) -> st
     if errors:
         lines += ["## Errors", ""] + [f"- `{k}`: {m}" for k, m in errors] + [""]
     lines += videos_markdown(meta.get("videos") or [])
-    lines += ["## Figures", ""] + [f"- [{p.name}](figures/{p.name})" for p in figures] + [""]
+    lines += ["## Figures", ""]
+    lines += (
+        [f"- [{p.name}](figures/{p.name})" for p in drawn]
+        if figures
+        else [
+            "Not drawn (`--no-figures`): `armbench report DIR` draws them from the stored results."
+        ]
+    ) + [""]
     text = "\n".join(lines)
     write_atomic(out_dir / "report.md", text)
     return text

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import subprocess
 import sys
@@ -22,7 +23,10 @@ from armbench.agents import (
     load,
 )
 from armbench.agents.importing import check_observations, export_sb3
-from armbench.evaluate import evaluate
+from armbench.evaluate import evaluate as draw_and_evaluate
+
+#: these tests check results, not pictures (the report's figures: test_runner.py's report test)
+evaluate = functools.partial(draw_and_evaluate, figures=False)
 
 sb3 = pytest.importorskip("stable_baselines3")
 ENV_ID = "armbench/KhanTracking-v0"
@@ -193,7 +197,7 @@ def test_an_rl_zoo3_run_is_imported_and_evaluated_from_the_cli(
     out = tmp_path / "res"
     code = main(["evaluate", "--scenarios", "khan-quintic", "--controllers",
                  f"{tmp_path / 'zoo-ppo'},lqr", "--seeds", "1", "--out", str(out),
-                 "--no-progress", "--jobs", "1"])  # fmt: skip
+                 "--no-progress", "--no-figures", "--jobs", "1"])  # fmt: skip
     assert code == 0
     assert "| zoo-ppo |" in (out / "report.md").read_text()
 

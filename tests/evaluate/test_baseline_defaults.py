@@ -12,11 +12,15 @@ the Khan move 0.11 rad off. The last case guards the other direction: a faster L
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import pytest
 
-from armbench.evaluate import evaluate
+from armbench.evaluate import evaluate as draw_and_evaluate
+
+#: these tests check results, not pictures (the report's figures: test_runner.py's report test)
+evaluate = functools.partial(draw_and_evaluate, figures=False)
 
 CASES = [
     ("lqg-ltr", "rr-hold-disturbance"),

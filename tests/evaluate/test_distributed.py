@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import pytest
 
-from armbench.evaluate import evaluate
+from armbench.evaluate import evaluate as draw_and_evaluate
+
+#: these tests check results, not pictures (the report's figures: test_runner.py's report test)
+evaluate = functools.partial(draw_and_evaluate, figures=False)
 
 distributed = pytest.importorskip("distributed")
 

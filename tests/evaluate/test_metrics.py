@@ -308,6 +308,20 @@ def test_bootstrap_ci():
         bootstrap_ci(x, stat=lambda s: s[:2], n_resamples=5)
 
 
+def test_bootstrap_ci_vectorized_equals_one_call_per_resample():
+    x = np.random.default_rng(2).lognormal(0.0, 1.0, size=37)  # odd N, skewed
+    for stat in (np.mean, np.median):
+        fast = bootstrap_ci(x, stat=stat, n_resamples=400, seed=3)
+        slow = bootstrap_ci(x, stat=lambda v, f=stat: f(v), n_resamples=400, seed=3)
+        assert fast == pytest.approx(slow, rel=1e-12, abs=0)
+    # an independent resampling: the same index matrix drawn by hand
+    idx = np.random.default_rng(3).integers(0, x.size, size=(400, x.size))
+    ref = np.quantile(x[idx].mean(axis=1), [0.025, 0.975])
+    assert bootstrap_ci(x, n_resamples=400, seed=3) == pytest.approx(tuple(ref), rel=1e-12)
+    with pytest.raises(ValueError, match="vectorized stat"):
+        bootstrap_ci(x, stat=lambda v, axis: v, n_resamples=5, vectorized=True)
+
+
 # --------------------------------------------------------------------------- Trajectory
 
 

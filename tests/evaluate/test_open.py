@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
@@ -12,11 +13,15 @@ import numpy as np
 import pytest
 
 from armbench.baselines import ControllerSpecError, make, register, unregister
-from armbench.evaluate import evaluate, get_scenario
+from armbench.evaluate import evaluate as draw_and_evaluate
+from armbench.evaluate import get_scenario
 from armbench.evaluate.controllers import resolve
 from armbench.evaluate.episodes import design_env
 from armbench.evaluate.notices import EvaluationNotice
 from armbench.evaluate.timing import decision_time_markdown, decision_times
+
+#: these tests check results, not pictures (the report's figures: test_runner.py's report test)
+evaluate = functools.partial(draw_and_evaluate, figures=False)
 
 ROOT = Path(__file__).resolve().parents[2]
 SCEN = ["khan-quintic"]

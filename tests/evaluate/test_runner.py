@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -9,24 +10,29 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from armbench.baselines.policies import DiscreteLTIPolicy
 from armbench.baselines.protocol import ObservationMap
-from armbench.evaluate import evaluate
+from armbench.evaluate import evaluate as draw_and_evaluate
 from armbench.evaluate.controllers import ControllerSpec, resolve
 from armbench.evaluate.episodes import design_env, simulate
 from armbench.evaluate.results import from_csv, read_tables, to_csv
 from armbench.evaluate.runner import Unit, run_units
 from armbench.evaluate.scenarios import get_scenario
 
+#: these tests check results, not pictures (the report's figures: test_runner.py's report test)
+evaluate = functools.partial(draw_and_evaluate, figures=False)
+
 SMALL = ["marques-steps-stable/1V", "marques-steps-stable/2V", "bhadra-step-q1"]
 
 
 def test_same_numbers_regardless_of_jobs(tmp_path: Path) -> None:
-    kw = {"scenarios": SMALL, "controllers": ["pd", "lqr", "ppo-marques-stable"], "seeds": 2}
+    scenarios = ["marques-steps-stable/1V", "bhadra-step-q1", "khan-quintic"]
+    kw = {"scenarios": scenarios, "controllers": ["pd", "lqr", "ppo-marques-stable"], "seeds": 2}
     one = evaluate(out_dir=tmp_path / "j1", jobs=1, **kw)  # type: ignore[arg-type]
     two = evaluate(out_dir=tmp_path / "j2", jobs=2, **kw)  # type: ignore[arg-type]
     a = (tmp_path / "j1" / "results.csv").read_bytes()
@@ -36,12 +42,14 @@ def test_same_numbers_regardless_of_jobs(tmp_path: Path) -> None:
     keys = {
         (r["controller"], r["scenario"], r["seed"]) for r in one.rows if r["metric"] == "success"
     }
-    assert len(keys) == (2 * 2 + 2 * 1 + 1 * 2) * 2  # pd, lqr on 3 cases; agent on 2; 2 seeds
+    assert len(keys) == (2 * 3 + 1 * 1) * 2  # pd, lqr on 3 cases; the agent on 1; 2 seeds
     assert to_csv(from_csv(a.decode())) == a.decode()
 
 
 def test_results_tables_round_trip(tmp_path: Path) -> None:
-    res = evaluate(scenarios=["rr-hold-disturbance"], controllers=["pd"], seeds=1, out_dir=tmp_path)
+    res = draw_and_evaluate(
+        scenarios=["rr-hold-disturbance"], controllers=["pd"], seeds=1, out_dir=tmp_path
+    )
     rows = read_tables(tmp_path)
     assert to_csv(rows) == to_csv(res.rows)
     data = json.loads((tmp_path / "results.json").read_text())
@@ -51,6 +59,14 @@ def test_results_tables_round_trip(tmp_path: Path) -> None:
     assert {r["joint"] for r in data if r["metric"] == "iae"} == {1, 2}
     assert (tmp_path / "report.md").read_text().startswith("# armbench evaluation report")
     assert (tmp_path / "figures" / "leaderboard.png").is_file()
+    # without figures the report says where to get them, and names none
+    plain = evaluate(
+        scenarios=["rr-hold-disturbance"], controllers=["pd"], seeds=1, out_dir=tmp_path / "plain"
+    )
+    assert to_csv(plain.rows) == to_csv(res.rows)
+    assert not (tmp_path / "plain" / "figures").exists()
+    assert "`armbench report DIR` draws them" in plain.report
+    assert "figures/" not in plain.report
 
 
 def test_a_failing_controller_is_recorded_and_the_suite_goes_on(tmp_path: Path) -> None:
@@ -100,6 +116,12 @@ def test_bad_input_fails_before_any_work(tmp_path: Path) -> None:
         evaluate(scenarios=SMALL, seeds=0, out_dir=tmp_path / "c")
 
 
+#: 11 cases x 3 controllers of short (5 s, 500-step) episodes: the kill lands mid-run
+KILL_SCENARIOS = ("khan-delay", "khan-friction-sweep", "khan-payload-sweep")
+KILL_CONTROLLERS = ("pd", "pid", "lqr")
+KILL_UNITS = 33
+
+
 def test_kill_and_resume_completes_only_what_is_missing(tmp_path: Path) -> None:
     out = tmp_path / "run"
     args = [
@@ -108,14 +130,15 @@ def test_kill_and_resume_completes_only_what_is_missing(tmp_path: Path) -> None:
         "armbench",
         "evaluate",
         "--scenarios",
-        "marques-steps-stable,marques-steps-inverted",
+        ",".join(KILL_SCENARIOS),
         "--controllers",
-        "pd,pid,lqr,marques-hinf",
+        ",".join(KILL_CONTROLLERS),
         "--seeds",
-        "2",
+        "1",
         "--jobs",
         "1",
         "--no-progress",
+        "--no-figures",
         "--out",
         str(out),
     ]
@@ -128,21 +151,21 @@ def test_kill_and_resume_completes_only_what_is_missing(tmp_path: Path) -> None:
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     before = {p.name: p.stat().st_mtime_ns for p in units.glob("*.json")}
-    assert 3 <= len(before) < 28, "the run must be killed midway"
+    assert 3 <= len(before) < KILL_UNITS, "the run must be killed midway"
     res = evaluate(
-        scenarios=["marques-steps-stable", "marques-steps-inverted"],
-        controllers=["pd", "pid", "lqr", "marques-hinf"],
-        seeds=2,
+        scenarios=list(KILL_SCENARIOS),
+        controllers=list(KILL_CONTROLLERS),
+        seeds=1,
         out_dir=out,
         jobs=1,
     )
     after = {p.name: p.stat().st_mtime_ns for p in units.glob("*.json")}
     assert all(after[k] == v for k, v in before.items()), "finished units were recomputed"
-    assert res.reused == len(before) and len(res.units) == 28
+    assert res.reused == len(before) and len(res.units) == KILL_UNITS
     fresh = evaluate(
-        scenarios=["marques-steps-stable", "marques-steps-inverted"],
-        controllers=["pd", "pid", "lqr", "marques-hinf"],
-        seeds=2,
+        scenarios=list(KILL_SCENARIOS),
+        controllers=list(KILL_CONTROLLERS),
+        seeds=1,
         out_dir=tmp_path / "fresh",
         jobs=2,
     )
@@ -227,12 +250,21 @@ def test_selection_errors(tmp_path: Path) -> None:
         evaluate(scenarios=SMALL, jobs=0, out_dir=tmp_path)
 
 
+class Still:
+    """A controller that applies no input (the reference does not depend on the controller)."""
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        self.shape = shape
+
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None, **kw: Any) -> Any:
+        return np.zeros((len(obs), *self.shape), dtype=np.float32), state
+
+
 def test_episodes_end_before_a_setpoint_switch() -> None:
     # the square wave and the random steps switch every 3 s; the last sample must not see one
     for name in ("marques-square", "marques-random-steps", "marques-uncertainty"):
         sc = get_scenario(name)
         cfg = sc.config(sc.cases[0])
-        pol = resolve("lqr").build(design_env(sc.design_config(sc.cases[0])))
-        traj = simulate(pol, cfg, [0])
+        traj = simulate(Still(design_env(cfg).action_space.shape), cfg, [0])
         r = traj.trajectories[0].r
         assert r[-1, 0] == r[-2, 0], name

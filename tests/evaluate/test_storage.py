@@ -3,6 +3,7 @@ findings 1, 2 and 4, reproduced)."""
 
 from __future__ import annotations
 
+import functools
 import json
 import subprocess
 import sys
@@ -11,9 +12,12 @@ from pathlib import Path
 
 import pytest
 
-from armbench.evaluate import evaluate
+from armbench.evaluate import evaluate as draw_and_evaluate
 from armbench.evaluate.notices import EvaluationNotice
 from armbench.evaluate.storage import ResultsBusyError, ResultsLock, check_writable
+
+#: these tests check results, not pictures (the report's figures: test_runner.py's report test)
+evaluate = functools.partial(draw_and_evaluate, figures=False)
 
 ROOT = Path(__file__).resolve().parents[2]
 KW = {"scenarios": ["khan-quintic"], "controllers": ["pd", "computed-torque"], "seeds": 2}
@@ -117,7 +121,7 @@ def test_an_unwritable_results_file_is_a_one_line_error(tmp_path: Path) -> None:
     cmd = [
         sys.executable, "-c", "import sys; from armbench.cli import main; sys.exit(main())",
         "evaluate", "--scenarios", "khan-quintic", "--controllers", "pd", "--seeds", "1",
-        "--jobs", "1", "--no-progress", "--out", str(out),
+        "--jobs", "1", "--no-progress", "--no-figures", "--out", str(out),
     ]  # fmt: skip
     res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 1
@@ -163,7 +167,7 @@ def test_workers_die_with_a_killed_evaluate(tmp_path: Path) -> None:
     cmd = [
         sys.executable, "-c", "import sys; from armbench.cli import main; sys.exit(main())",
         "evaluate", "--scenarios", "khan-quintic,khan-payload", "--seeds", "1", "--jobs", "2",
-        "--controllers", "tests.evaluate.user_code:Slow", "--no-progress",
+        "--controllers", "tests.evaluate.user_code:Slow", "--no-progress", "--no-figures",
         "--out", str(tmp_path / "out"),
     ]  # fmt: skip
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -205,7 +209,7 @@ def test_a_run_with_error_units_exits_non_zero_and_says_how_many(
     monkeypatch.chdir(ROOT)
     args = ["evaluate", "--scenarios", "khan-quintic", "--seeds", "1", "--jobs", "1",
             "--controllers", "tests.evaluate.user_code:FailsMidEpisode,pd", "--no-progress",
-            "--out", str(tmp_path)]  # fmt: skip
+            "--no-figures", "--out", str(tmp_path)]  # fmt: skip
     assert main(args) == 1
     err = capsys.readouterr().err
     assert "1 of 2 unit(s) ended in an error" in err

@@ -46,7 +46,16 @@ def _blue_columns(frame: np.ndarray) -> np.ndarray:
 
 def test_evaluate_video_writes_real_time_videos_linked_from_the_report(tmp_path: Path) -> None:
     args = ["evaluate", "--scenarios", "block-coulomb-disturbance,rr-hold-disturbance"]
-    args += ["--controllers", "pd,lqr", "--seeds", "1", "--jobs", "1", "--no-progress"]
+    args += [
+        "--controllers",
+        "pd,lqr",
+        "--seeds",
+        "1",
+        "--jobs",
+        "1",
+        "--no-progress",
+        "--no-figures",
+    ]
     assert main([*args, "--out", str(tmp_path)]) == 0
     assert not (tmp_path / "videos").exists()  # off by default
     assert "## Videos" not in (tmp_path / "report.md").read_text()
