@@ -7,9 +7,8 @@ environments integrate, so the linearisation is the linearisation of the simulat
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 import numpy.typing as npt
 
@@ -23,6 +22,9 @@ from armbench.envs.params import (
     SingleAxisParams,
     get_params,
 )
+
+if TYPE_CHECKING:  # python-control costs seconds to import; only linearize needs it
+    import control
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -208,6 +210,8 @@ class ArmModel:
         b = np.zeros((2 * n, n))
         b[n:, :] = jac[:, 2 * n :]
         c = np.hstack([self.output_gain * np.eye(n), np.zeros((n, n))])
+        import control
+
         return control.ss(a, b, c, np.zeros((n, n)))
 
     def energy(self, q: npt.ArrayLike, qd: npt.ArrayLike) -> FloatArray:
