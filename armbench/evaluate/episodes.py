@@ -263,20 +263,60 @@ def _joint_metrics(
     return {name: out[name] for name in names}
 
 
+#: Seeds simulated together: a unit runs its seeds in chunks of this many, so its memory
+#: (trajectories of ``horizon x chunk x joints``) does not grow with the number of seeds; rows
+#: are identical for any chunk size (every row of the vector env is its own episode).
+SEED_CHUNK = 64
+
+
+@dataclass(frozen=True)
+class CaseRun:
+    """What a unit keeps of a case's episodes besides their rows.
+
+    Attributes
+    ----------
+    steps : int
+        Controller steps simulated (all seeds, the disturbance-free twin included).
+    decision_time_s : (K,) array
+        The controller's decision time per step and episode [s] (chunks and twin concatenated).
+    first : Trajectory
+        The first seed's trajectory (the report's response figure).
+    """
+
+    steps: int
+    decision_time_s: FloatArray
+    first: Trajectory
+
+
 def run_case(
-    policy: Any, scenario: Scenario, case: Case, seeds: Sequence[int]
-) -> tuple[list[tuple[int, str, int | None, float]], Episodes]:
-    """Simulate and score one case (plus its disturbance-free twin when it has a disturbance)."""
+    policy: Any,
+    scenario: Scenario,
+    case: Case,
+    seeds: Sequence[int],
+    chunk: int = SEED_CHUNK,
+) -> tuple[list[tuple[int, str, int | None, float]], CaseRun]:
+    """Simulate and score one case (plus its disturbance-free twin when it has a disturbance),
+    ``chunk`` seeds at a time (only one chunk's trajectories are held in memory)."""
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
+    if not seeds:
+        raise ValueError("run_case needs at least one seed")
     config = scenario.config(case)
-    episodes = simulate(policy, config, seeds, case.delay_steps)
-    twin = None
-    if config.disturbance != Disturbance():
-        twin = simulate(policy, config.replace(disturbance=Disturbance()), seeds, case.delay_steps)
-    rows = score(scenario, case, episodes, twin)
-    if twin is not None:  # count the twin's simulated steps (and decisions) too
-        episodes = dataclasses.replace(
-            episodes,
-            steps=episodes.steps + twin.steps,
-            decision_time_s=np.concatenate([episodes.decision_time_s, twin.decision_time_s]),
-        )
-    return rows, episodes
+    free = (
+        config.replace(disturbance=Disturbance()) if config.disturbance != Disturbance() else None
+    )
+
+    rows: list[tuple[int, str, int | None, float]] = []
+    steps, times = 0, []
+    first: list[Trajectory] = []  # the first seed's trajectory only
+    for lo in range(0, len(seeds), chunk):
+        part = list(seeds[lo : lo + chunk])
+        episodes = simulate(policy, config, part, case.delay_steps)
+        twin = None if free is None else simulate(policy, free, part, case.delay_steps)
+        rows += score(scenario, case, episodes, twin)
+        for ran in (episodes, twin):  # the twin's simulated steps (and decisions) count too
+            if ran is not None:
+                steps += ran.steps
+                times.append(ran.decision_time_s)
+        first = first or [episodes.trajectories[0]]
+    return rows, CaseRun(steps, np.concatenate(times), first[0])

@@ -44,6 +44,7 @@ from armbench.evaluate.episodes import (
     run_case,
     task_band,
 )
+from armbench.evaluate.metrics import Trajectory
 from armbench.evaluate.notices import notify
 from armbench.evaluate.scenarios import Case, Scenario
 from armbench.evaluate.storage import (
@@ -172,8 +173,7 @@ def _rows(unit: Unit, raw: Iterable[tuple[int | None, str, int | None, float]]) 
     ]
 
 
-def _trace(episodes: Any) -> dict[str, list[Any]]:
-    traj = episodes.trajectories[0]
+def _trace(traj: Trajectory) -> dict[str, list[Any]]:
     step = max(1, traj.t.size // 1000)  # at most ~1000 points per figure
     return {
         "t": np.round(traj.t[::step], 6).tolist(),
@@ -213,7 +213,7 @@ def run_unit(unit: Unit) -> UnitResult:
             _rows(unit, raw_rows),
             time.perf_counter() - start,
             episodes.steps,
-            _trace(episodes),
+            _trace(episodes.first),
             decision_timing(episodes.decision_time_s, unit.scenario.config(unit.case).dt),
         )
     except Exception as exc:  # any failure of a controller is a result of its unit

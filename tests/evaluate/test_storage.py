@@ -10,6 +10,7 @@ import sys
 import threading
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from armbench.evaluate import evaluate as draw_and_evaluate
@@ -214,3 +215,38 @@ def test_a_run_with_error_units_exits_non_zero_and_says_how_many(
     err = capsys.readouterr().err
     assert "1 of 2 unit(s) ended in an error" in err
     assert "a bug in the user's controller" in (tmp_path / "report.md").read_text()
+
+
+def test_a_unit_simulates_its_seeds_in_chunks_with_identical_rows(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Memory of a unit does not grow with its seeds: at most ``chunk`` episodes (and their
+    disturbance-free twins) are simulated at once, and the rows do not depend on the chunk."""
+    from armbench.evaluate import episodes
+    from armbench.evaluate.controllers import resolve
+    from armbench.evaluate.scenarios import get_scenario
+
+    sc = get_scenario("khan-sine-disturbance")  # has a twin
+    case = sc.cases[0]
+    policy = resolve("lqr").build(episodes.design_env(sc.design_config(case)))
+    seeds = [1000, 1001, 1002, 1003, 1004]
+    whole, run = episodes.run_case(policy, sc, case, seeds, chunk=len(seeds))
+    batches: list[int] = []
+    real = episodes.simulate
+
+    def spy(policy_: object, config: object, part: list[int], delay: int = 0) -> object:
+        batches.append(len(part))
+        return real(policy_, config, part, delay)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(episodes, "simulate", spy)
+    chunked, run2 = episodes.run_case(policy, sc, case, seeds, chunk=2)
+    assert batches == [2, 2, 2, 2, 1, 1]  # 3 chunks, each with its twin
+    assert chunked == whole
+    assert run2.steps == run.steps == 2 * 5 * sc.config(case).max_episode_steps
+    horizon = sc.config(case).max_episode_steps  # one time per step of each batch and twin
+    assert run.decision_time_s.shape == (2 * horizon,)
+    assert run2.decision_time_s.shape == (3 * 2 * horizon,)
+    assert np.array_equal(run2.first.y, run.first.y)
+    assert episodes.SEED_CHUNK <= 256  # the default bounds a unit's memory
+    with pytest.raises(ValueError, match="chunk must be"):
+        episodes.run_case(policy, sc, case, seeds, chunk=0)
