@@ -19,8 +19,8 @@ import numpy as np
 
 import armbench  # noqa: F401
 from armbench.agents import load, pretrained_dir
-from armbench.agents.cards import evaluate, model_card
 from armbench.baselines import make
+from armbench.evaluate.cards import evaluate_card, model_card
 
 
 def plot_curve(run: Path, out: Path, title: str) -> None:
@@ -51,8 +51,8 @@ def ship(run: Path, final: bool = False) -> Path:
     meta["wall_time_s"] = cfg["wall_time_s"]
     meta["run_timesteps"] = cfg["timesteps"]
     env_id = meta["env_id"]
-    agent_eval = evaluate(load(source, env=gym.make(env_id)), env_id)
-    lqr_eval = evaluate(make("lqr", gym.make(env_id)), env_id)
+    agent_eval = evaluate_card(load(source, env=gym.make(env_id)), env_id)
+    lqr_eval = evaluate_card(make("lqr", gym.make(env_id)), env_id)
     name = f"{meta['algo']}-{meta['task']}"
     dest = pretrained_dir() / name
     dest.mkdir(parents=True, exist_ok=True)

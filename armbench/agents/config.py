@@ -40,8 +40,8 @@ class AgentTask:
 
 
 AGENT_TASKS: dict[str, AgentTask] = {
-    # training-only shaping: a precision bonus inside the task's success band (cards.py); the
-    # benchmark evaluates every controller on the unshaped reward
+    # training-only shaping: a precision bonus inside the task's success band
+    # (``TaskConfig.success_band``); the benchmark evaluates every controller on the unshaped reward
     "bhadra-upright": AgentTask(
         "armbench/BhadraUpright-v0", {"precision_bonus": 3.0, "precision_band": 0.2 * math.pi / 180}
     ),

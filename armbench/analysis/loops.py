@@ -23,7 +23,7 @@ import control
 import numpy as np
 import numpy.typing as npt
 
-from armbench.baselines.errors import DesignError
+from armbench.errors import DesignError
 
 FloatArray = npt.NDArray[np.float64]
 ComplexArray = npt.NDArray[np.complex128]

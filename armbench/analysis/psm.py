@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import minimize_scalar
 
-from armbench.baselines.errors import DesignError
+from armbench.errors import DesignError
 
 __all__ = [
     "FragilityResult",

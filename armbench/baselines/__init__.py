@@ -19,14 +19,14 @@ from armbench.baselines.catalog import (
     reload_plugins,
     unregister,
 )
-from armbench.baselines.errors import (
+from armbench.baselines.protocol import ControllerPolicy, ObservationMap, Policy
+from armbench.baselines.targets import ControllerSpecError
+from armbench.errors import (
     ControllerDivergedError,
     DesignError,
     SynthesisError,
     SynthesisTimeout,
 )
-from armbench.baselines.protocol import ControllerPolicy, ObservationMap, Policy
-from armbench.baselines.targets import ControllerSpecError
 
 __all__ = [
     "ENTRY_POINT_GROUP",

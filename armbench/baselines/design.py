@@ -12,7 +12,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.linalg
 
-from armbench.baselines.errors import DesignError
+from armbench.errors import DesignError
 
 FloatArray = npt.NDArray[np.float64]
 

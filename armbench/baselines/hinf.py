@@ -33,8 +33,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import linalg
 
-from armbench.baselines.errors import DesignError, SynthesisError, SynthesisTimeout
 from armbench.envs import make_model
+from armbench.errors import DesignError, SynthesisError, SynthesisTimeout
 
 Array = NDArray[np.float64]
 Weight: TypeAlias = "float | ct.TransferFunction | ct.StateSpace | None"

@@ -28,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.linalg
 
-from armbench.baselines.errors import DesignError, SynthesisError
+from armbench.errors import DesignError, SynthesisError
 
 FloatArray = npt.NDArray[np.float64]
 System: TypeAlias = control.StateSpace | control.TransferFunction

@@ -33,7 +33,7 @@ import numpy.typing as npt
 import scipy.linalg
 
 from armbench.baselines.design import design_lqr
-from armbench.baselines.errors import DesignError
+from armbench.errors import DesignError
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -136,7 +136,7 @@ def observer_antiwindup_gain(a: FloatArray, c: FloatArray) -> FloatArray:
     Dual discrete LQR with identity weights; the controller then runs as
     ``x+ = A x + B e + L (u_sat - u)`` and its state follows the saturated input.
     """
-    from armbench.baselines.errors import DesignError as _DesignError
+    from armbench.errors import DesignError as _DesignError
 
     try:
         k, _, _ = control.dlqr(a.T, c.T, np.eye(a.shape[0]), np.eye(c.shape[0]))

@@ -8,9 +8,9 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench.baselines.design import PDGains, ServoLQR
-from armbench.baselines.errors import DesignError
 from armbench.baselines.protocol import ControllerPolicy, FloatArray, Measurements, ObservationMap
 from armbench.envs.models import ArmModel
+from armbench.errors import DesignError
 
 
 def _saturating(u: FloatArray, u_sat: FloatArray) -> npt.NDArray[np.bool_]:

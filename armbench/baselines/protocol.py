@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
 
-from armbench.baselines.errors import ControllerDivergedError, DesignError
+from armbench.errors import ControllerDivergedError, DesignError
 
 FloatArray = npt.NDArray[np.float64]
 

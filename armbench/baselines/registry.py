@@ -22,7 +22,6 @@ from armbench.baselines.design import (
     design_pd,
     design_servo_lqr,
 )
-from armbench.baselines.errors import DesignError
 from armbench.baselines.hinf import arm_mixsyn, marques_mixsyn
 from armbench.baselines.loopshaping import (
     WeightsWarning,
@@ -41,6 +40,7 @@ from armbench.baselines.policies import (
 from armbench.baselines.protocol import ControllerPolicy, ObservationMap
 from armbench.envs.models import ArmModel
 from armbench.envs.params import KIND_SINGLE_AXIS
+from armbench.errors import DesignError
 
 #: Default closed-loop natural frequency per plant [rad/s] for the PD/PID and computed torque
 #: designs where no document fixes the gains.

@@ -16,7 +16,6 @@ import control
 import numpy as np
 
 from armbench.analysis.loops import Loop, make_loop, margins, pole_info
-from armbench.baselines.errors import DesignError
 from armbench.baselines.policies import (
     ComputedTorquePolicy,
     DiscreteLTIPolicy,
@@ -25,6 +24,7 @@ from armbench.baselines.policies import (
 )
 from armbench.baselines.protocol import ControllerPolicy
 from armbench.envs.models import ArmModel
+from armbench.errors import DesignError
 
 
 def _state_plant(model: ArmModel, q_op: np.ndarray, compensate_gravity: bool) -> control.StateSpace:

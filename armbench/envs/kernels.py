@@ -20,8 +20,8 @@ from armbench.envs.params import KIND_TWO_LINK
 
 # cache=True: numba keys a cached function on its own file's timestamp only; functions here are
 # inlined into stepper.py, so after editing this file delete armbench/envs/__pycache__/*.nb[ic]
-_jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
-_jit_inline = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
+jit_kernel = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+jit_inline = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 
 TWO_PI = 2.0 * math.pi
 
@@ -80,7 +80,7 @@ _S31 = np.uint64(31)
 _S11 = np.uint64(11)
 
 
-@_jit_inline
+@jit_inline
 def accel(kind, q1, q2, qd1, qd2, f1, f2, p):
     """Joint accelerations of one plant for actuator-side input ``f = u + d``.
 
@@ -116,7 +116,7 @@ def accel(kind, q1, q2, qd1, qd2, f1, f2, p):
     return tq / p[0], 0.0 * q2
 
 
-@_jit_inline
+@jit_inline
 def rk4(kind, q1, q2, qd1, qd2, f1, f2, p, h):
     """One classical Runge-Kutta step of length ``h`` [s] with the input held (ZOH)."""
     a1, b1 = accel(kind, q1, q2, qd1, qd2, f1, f2, p)
@@ -138,7 +138,7 @@ def rk4(kind, q1, q2, qd1, qd2, f1, f2, p, h):
     return nq1, nq2, nqd1, nqd2
 
 
-@_jit
+@jit_kernel
 def accel_batch(kind, q, qd, f, params, out):
     """Batched accelerations: ``q, qd, f`` of shape (N, n), ``params`` (N, P) -> ``out`` (N, n).
 
@@ -157,7 +157,7 @@ def accel_batch(kind, q, qd, f, params, out):
             out[i, 0] = a
 
 
-@_jit
+@jit_kernel
 def integrate_batch(kind, x, f, params, h, substeps):
     """Advance states ``x`` (N, 2n) in place by ``substeps`` RK4 steps of ``h`` with ``f`` held."""
     n = x.shape[1] // 2
@@ -177,7 +177,7 @@ def integrate_batch(kind, x, f, params, h, substeps):
 
 
 # ----------------------------------------------------------------------------- random numbers
-@_jit_inline
+@jit_inline
 def _mix64(z):
     """splitmix64 finaliser (a bijective hash of a uint64)."""
     z = (z ^ (z >> _S30)) * _M1
@@ -185,14 +185,14 @@ def _mix64(z):
     return z ^ (z >> _S31)
 
 
-@_jit_inline
+@jit_inline
 def uniform(key, counter):
     """Counter-based uniform on [0, 1): a pure function of ``(key, counter)``."""
     z = _mix64(key + np.uint64(counter) * _GOLDEN)
     return float(z >> _S11) * (1.0 / 9007199254740992.0)
 
 
-@_jit_inline
+@jit_inline
 def normal_pair(key, counter):
     """Two independent counter-based standard normals (Box-Muller on two uniforms)."""
     u1 = uniform(key, 2 * counter)
@@ -201,14 +201,14 @@ def normal_pair(key, counter):
     return rad * math.cos(TWO_PI * u2), rad * math.sin(TWO_PI * u2)
 
 
-@_jit
+@jit_kernel
 def normal(key, counter):
     """Counter-based standard normal."""
     return normal_pair(key, counter)[0]
 
 
 # ----------------------------------------------------------------------------- signals
-@_jit_inline
+@jit_inline
 def reference(kind, par, i, t, key, joint):
     """Reference value and its first two time derivatives at time ``t`` [s].
 
@@ -269,7 +269,7 @@ def reference(kind, par, i, t, key, joint):
     return r, rd, rdd
 
 
-@_jit_inline
+@jit_inline
 def disturbance(par, i, j, t, filtered):
     """Deterministic part of row ``i``, joint ``j``'s input disturbance at ``t`` [s] plus the
     filtered-noise state; ``par`` is the (N, n, 11) parameter array."""
@@ -283,7 +283,7 @@ def disturbance(par, i, j, t, filtered):
     return d
 
 
-@_jit_inline
+@jit_inline
 def wrap(a):
     """Wrap an angle to [-pi, pi)."""
     return a - TWO_PI * math.floor((a + math.pi) / TWO_PI)

@@ -16,10 +16,10 @@ import math
 import numpy as np
 
 from armbench.envs import kernels as K
-from armbench.envs.kernels import _jit, _jit_inline
+from armbench.envs.kernels import jit_kernel, jit_inline
 
 
-@_jit
+@jit_kernel
 def check_actions(u_cmd):
     """Index of the first environment whose action has a NaN/inf entry, or -1."""
     for i in range(u_cmd.shape[0]):
@@ -29,7 +29,7 @@ def check_actions(u_cmd):
     return -1
 
 
-@_jit_inline
+@jit_inline
 def _measure(i, j, gain, x, t, counter, key, ref_kind, ref_par, cfg_f, angle_mode):
     """Joint ``j`` of row ``i``: measured output, velocity noise, reference and true error."""
     y_true = gain * x[i, j]
@@ -51,7 +51,7 @@ def _measure(i, j, gain, x, t, counter, key, ref_kind, ref_par, cfg_f, angle_mod
     return y, w_vel, r, rd, rdd, e_true
 
 
-@_jit_inline
+@jit_inline
 def _write_joint(i, j, n, y, yd, r, rd, rdd, accumulate, dt, integ, cfg_f, cfg_i, obs):
     """Write joint ``j``'s entries of row ``i`` at their places in the observation layout."""
     angle_mode = cfg_i[K.CI_ANGLE_MODE]
@@ -86,7 +86,7 @@ def _write_joint(i, j, n, y, yd, r, rd, rdd, accumulate, dt, integ, cfg_f, cfg_i
         obs[i, k + j] = integ[i, j]
 
 
-@_jit_inline
+@jit_inline
 def observe(
     i,
     kind,
@@ -129,7 +129,7 @@ def observe(
     return e0, e1
 
 
-@_jit
+@jit_kernel
 def step_batch(  # noqa: C901 (one compiled kernel: splitting it costs speed)
     kind,
     x,
@@ -270,7 +270,7 @@ def step_batch(  # noqa: C901 (one compiled kernel: splitting it costs speed)
     return -1
 
 
-@_jit
+@jit_kernel
 def observe_rows(
     rows, kind, x, params, steps, dt, keys, ref_kind, ref_par, integ, cfg_f, cfg_i, obs
 ):
@@ -295,7 +295,7 @@ def observe_rows(
         )
 
 
-@_jit
+@jit_kernel
 def initial_state_from_key(key, base, spread, out):
     """``out = base + spread * U(-1, 1)``, the uniforms a pure function of the episode key."""
     salted = key ^ np.uint64(0x1A17)
@@ -303,7 +303,7 @@ def initial_state_from_key(key, base, spread, out):
         out[c] = base[c] + spread[c] * (2.0 * K.uniform(salted, c) - 1.0)
 
 
-@_jit
+@jit_kernel
 def init_rows(
     rows,
     base,
@@ -349,7 +349,7 @@ def init_rows(
             d_applied[i, j] = 0.0
 
 
-@_jit
+@jit_kernel
 def true_tracking(kind, x, params, steps, dt, keys, ref_kind, ref_par, r_out, y_out):
     """Exact reference ``r`` and noise-free output ``y`` of every row at its current time.
 

@@ -16,6 +16,7 @@ import armbench
 from armbench.baselines.targets import ControllerSpecError
 from armbench.evaluate.controllers import ControllerSpec, default_controllers, probe, resolve
 from armbench.evaluate.episodes import design_env
+from armbench.evaluate.figures import write_figures
 from armbench.evaluate.notices import notify
 from armbench.evaluate.report import build_report, leaderboard_markdown
 from armbench.evaluate.results import sort_rows, write_tables
@@ -266,7 +267,8 @@ def evaluate(
             meta["videos"] = [v.to_json() for v in write_videos(out, units, results, jobs=n_jobs)]
         write_atomic(out / "run.json", json.dumps(meta, indent=1) + "\n")
         write_tables(rows, out)
-        text = build_report(out, rows, meta, figures=figures)
+        drawn = write_figures(out, rows, [u.key for u in units]) if figures else None
+        text = build_report(out, rows, meta, drawn)
     return Evaluation(out, rows, results, text, time.perf_counter() - start, reused)
 
 
@@ -308,7 +310,7 @@ def report(out_dir: str | Path) -> str:
     rows = read_tables(out)
     meta_path = out / "run.json"
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
-    return build_report(out, rows, meta)
+    return build_report(out, rows, meta, write_figures(out, rows, meta.get("unit_keys")))
 
 
 __all__ = ["Evaluation", "evaluate", "leaderboard_markdown", "plan", "report"]

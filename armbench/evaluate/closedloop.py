@@ -77,13 +77,13 @@ from armbench.analysis.loops import Loop, make_loop
 from armbench.evaluate.equilibrium import (
     Equilibrium,
     EquilibriumError,
-    _Observation,
+    ObservationEntries,
     find_equilibrium,
 )
 from armbench.evaluate.jacobian import (
     ControllerJacobian,
     JacobianMethod,
-    _env_base,
+    env_base,
     controller_jacobian,
     policy_map,
 )
@@ -93,7 +93,7 @@ FloatArray = npt.NDArray[np.float64]
 
 # ----------------------------------------------------------------------------- plant
 def _lifted_plant(
-    base: Any, q: FloatArray, steps: int, obs: _Observation
+    base: Any, q: FloatArray, steps: int, obs: ObservationEntries
 ) -> tuple[FloatArray, FloatArray]:
     """``[x; z]+ = A [x; z] + B u`` over one decision period (``steps`` ZOH env steps)."""
     lin = base.sim.model.linearize(q)
@@ -159,10 +159,10 @@ class ClosedLoopLinearization:
         p = self.loop.plant
         c = np.asarray(p.C, dtype=np.float64)
         c_fb = c[np.any(c != 0.0, axis=1)]
-        return _closed_loop(np.asarray(p.A), np.asarray(p.B), c_fb, self.controller_matrices)
+        return closed_loop_matrix(np.asarray(p.A), np.asarray(p.B), c_fb, self.controller_matrices)
 
 
-def _closed_loop(
+def closed_loop_matrix(
     ap: FloatArray, bp: FloatArray, c_fb: FloatArray, k: tuple[FloatArray, ...]
 ) -> FloatArray:
     """``[x_p; c]+`` for ``u = D o + C c``, ``c+ = A c + B o`` (``o`` the feedback entries)."""
@@ -216,13 +216,13 @@ def linearize_loop(
     EquilibriumError
         The policy has no equilibrium near the operating point.
     """
-    base = _env_base(env)
+    base = env_base(env)
     if jacobian not in ("auto", "autograd", "finite-difference"):
         raise ValueError(
             f"jacobian method must be 'auto', 'autograd' or 'finite-difference', got {jacobian!r}"
         )
     pmap = policy_map(policy, env)
-    obs = _Observation.from_env(base)
+    obs = ObservationEntries.from_env(base)
     eq = find_equilibrium(pmap, env, guess)
     jac = controller_jacobian(pmap, env, eq.observation, eq.controller_state, method=jacobian)
     n, nz = base.sim.n, len(obs.integral_joints)

@@ -3,7 +3,7 @@
 :func:`find_equilibrium` solves the fixed-point equations of the noise-free loop at the task's
 operating point (plant at rest, env integral constant, policy state constant); the method and the
 meaning of ``equilibrium_error`` are described in :mod:`armbench.evaluate.closedloop` ("The
-equilibrium"). :class:`_Observation` is the env's observation map as a function of the plant
+equilibrium"). :class:`ObservationEntries` is the env's observation map as a function of the plant
 state and the env's integral state, with its Jacobian.
 """
 
@@ -19,7 +19,7 @@ import numpy.typing as npt
 
 from armbench.envs.core import ArmSimulator
 from armbench.envs.signals import Disturbance, Hold, SensorNoise
-from armbench.evaluate.jacobian import PolicyMap, _env_base
+from armbench.evaluate.jacobian import PolicyMap, env_base
 
 FloatArray = npt.NDArray[np.float64]
 _OBS_PATTERN = re.compile(r"^(sin_|cos_)?(q|y|qd|yd|r|rd|rdd|e|ie)(\d)$")
@@ -35,7 +35,7 @@ def _wrap(a: float) -> float:
 
 # ----------------------------------------------------------------------------- observation map
 @dataclass(frozen=True)
-class _Observation:
+class ObservationEntries:
     names: tuple[str, ...]
     entries: tuple[tuple[str, str, int], ...]  # (sin_/cos_/"", kind, joint index)
     n: int
@@ -44,7 +44,7 @@ class _Observation:
     integral_joints: tuple[int, ...]
 
     @classmethod
-    def from_env(cls, base: Any) -> _Observation:
+    def from_env(cls, base: Any) -> ObservationEntries:
         names = tuple(base.obs_names)
         entries = []
         for nm in names:
@@ -120,7 +120,7 @@ class Equilibrium:
 class _FixedPoint:
     """Residual of the equilibrium equations in ``v = (q, z, c)``."""
 
-    def __init__(self, pmap: PolicyMap, base: Any, obs: _Observation) -> None:
+    def __init__(self, pmap: PolicyMap, base: Any, obs: ObservationEntries) -> None:
         self.pmap, self.base, self.obs = pmap, base, obs
         self.n, self.nz = base.sim.n, len(obs.integral_joints)
         self.r = obs.gain * np.asarray(base.sim.q_op, dtype=float)
@@ -243,8 +243,8 @@ def find_equilibrium(
     EquilibriumError
         Neither start reaches a fixed point (the policy does not hold the arm there).
     """
-    base = _env_base(env)
-    obs = _Observation.from_env(base)
+    base = env_base(env)
+    obs = ObservationEntries.from_env(base)
     fp = _FixedPoint(pmap, base, obs)
     if guess is None:
         v = np.concatenate([base.sim.q_op, np.zeros(fp.nz), pmap.initial_state])

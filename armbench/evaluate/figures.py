@@ -298,9 +298,15 @@ def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
 
 
 def write_figures(
-    out_dir: Path, rows: Sequence[Row], traces: Mapping[tuple[str, str], Mapping[str, Any]]
+    out_dir: Path, rows: Sequence[Row], unit_keys: Sequence[str] | None = None
 ) -> list[Path]:
-    """Every figure of the report into ``out_dir/figures``; returns their paths."""
+    """Every figure of the report into ``out_dir/figures``; returns their paths.
+
+    The response figures are drawn from the traces stored with the units of ``out_dir``
+    (those of ``unit_keys`` only, when given: the run's own units)."""
+    from armbench.evaluate.report import traces as stored_traces
+
+    traces = stored_traces(out_dir, unit_keys)
     fig_dir = out_dir / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     paths = []

@@ -35,7 +35,7 @@ from armbench.baselines.policies import (
     PIDPolicy,
     ServoLQRPolicy,
 )
-from armbench.evaluate.closedloop import _closed_loop, linearize_loop
+from armbench.evaluate.closedloop import closed_loop_matrix, linearize_loop
 from armbench.evaluate.equilibrium import EquilibriumError
 from armbench.evaluate.jacobian import JacobianMethod
 
@@ -222,7 +222,7 @@ def fragility(
         c_fb = c[np.any(c != 0.0, axis=1)]
         for _ in range(n_samples):
             k = tuple(m * (1.0 + delta * rng.uniform(-1.0, 1.0, m.shape)) for m in mats)
-            radii.append(_radius(_closed_loop(np.asarray(p.A), np.asarray(p.B), c_fb, k)))
+            radii.append(_radius(closed_loop_matrix(np.asarray(p.A), np.asarray(p.B), c_fb, k)))
     stable = sum(r < 1.0 for r in radii)
     return FragilityResult(
         controller=str(getattr(policy, "name", type(policy).__name__)),

@@ -112,7 +112,7 @@ class ControllerJacobian:
     method: str
 
 
-def _env_base(env: Any) -> Any:
+def env_base(env: Any) -> Any:
     base = getattr(env, "unwrapped", env)
     if not (hasattr(base, "sim") and hasattr(base, "obs_names") and hasattr(base, "task")):
         raise TypeError(
@@ -124,7 +124,7 @@ def _env_base(env: Any) -> Any:
 
 def env_input_scale(env: Any) -> FloatArray:
     """Physical input per unit of the env's action (``u_max`` if normalised, else ones)."""
-    base = _env_base(env)
+    base = env_base(env)
     umax = np.asarray(base.sim.umax, dtype=np.float64)
     return umax.copy() if getattr(base, "normalize_actions", False) else np.ones_like(umax)
 
@@ -143,7 +143,7 @@ def _learned_output_scale(policy: LearnedPolicy, env: Any) -> FloatArray:
 
 
 def _learned_map(policy: LearnedPolicy, env: Any) -> PolicyMap:
-    base = _env_base(env)
+    base = env_base(env)
     names = tuple(base.obs_names)
     if names != policy.obs_names:
         raise ValueError(
@@ -254,7 +254,7 @@ def _autograd_jacobian(pmap: PolicyMap, env: Any, o: FloatArray) -> ControllerJa
 
 # ----------------------------------------------------------------------------- classical
 def _classical_map(policy: ControllerPolicy, env: Any) -> PolicyMap:
-    base = _env_base(env)
+    base = env_base(env)
     om = policy.obs_map
     if tuple(base.obs_names) != om.names:
         raise ValueError(
@@ -328,7 +328,7 @@ class _StateCodec:
 
 
 def _predict_map(policy: Any, env: Any) -> PolicyMap:
-    base = _env_base(env)
+    base = env_base(env)
     d = len(base.obs_names)
     scale = env_input_scale(env)
     o0 = np.zeros((1, d))
@@ -372,7 +372,7 @@ def policy_map(policy: Any, env: Any) -> PolicyMap:
     ValueError
         The policy was built for another observation layout.
     """
-    _env_base(env)
+    env_base(env)
     if isinstance(policy, LearnedPolicy):
         return _learned_map(policy, env)
     if isinstance(policy, ControllerPolicy):

@@ -31,7 +31,7 @@ from armbench.analysis.loops import (
 from armbench.evaluate.closedloop import ClosedLoopLinearization, linearize_loop
 from armbench.evaluate.equilibrium import Equilibrium, EquilibriumError, find_equilibrium
 from armbench.evaluate.fragility import FragilityResult, fragility
-from armbench.evaluate.jacobian import JacobianMethod, _env_base
+from armbench.evaluate.jacobian import JacobianMethod, env_base
 
 
 # ----------------------------------------------------------------------------- analysis
@@ -216,7 +216,7 @@ def linear_analysis(policy: Any, env: Any, *, jacobian: JacobianMethod = "auto")
         peaks = (_NAN, _NAN, _NAN, _NAN)
     return LinearAnalysis(
         controller=str(getattr(policy, "name", type(policy).__name__)),
-        task=str(_env_base(env).task.name),
+        task=str(env_base(env).task.name),
         decision_period_s=lin.decision_period_s,
         jacobian_method=lin.jacobian.method,
         stable=stable,

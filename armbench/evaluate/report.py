@@ -427,14 +427,13 @@ def _sweep_tables(rows: Sequence[Row]) -> list[str]:
 
 
 def build_report(
-    out_dir: Path, rows: Sequence[Row], meta: dict[str, Any], figures: bool = True
+    out_dir: Path, rows: Sequence[Row], meta: dict[str, Any], figures: Sequence[Path] | None
 ) -> str:
-    """Write ``report.md`` and (unless ``figures`` is false) ``figures/*.png`` into
-    ``out_dir``; return the markdown."""
-    from armbench.evaluate.figures import write_figures
+    """Write ``report.md`` into ``out_dir`` and return the markdown; ``figures`` are the PNGs
+    drawn for it (:func:`armbench.evaluate.figures.write_figures`), None when not drawn."""
     from armbench.evaluate.video import videos_markdown
 
-    drawn = write_figures(out_dir, rows, traces(out_dir, meta.get("unit_keys"))) if figures else []
+    drawn = list(figures or ())
     errors = [
         (u["key"], u["message"].splitlines()[0])
         for u in unit_files(out_dir, meta.get("unit_keys"))
@@ -564,7 +563,7 @@ def build_report(
     lines += ["## Figures", ""]
     lines += (
         [f"- [{p.name}](figures/{p.name})" for p in drawn]
-        if figures
+        if figures is not None
         else [
             "Not drawn (`--no-figures`): `armbench report DIR` draws them from the stored results."
         ]

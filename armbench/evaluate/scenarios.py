@@ -97,7 +97,7 @@ class Scenario:
     success_band : float, optional
         Success: no divergence and ``|r - y| <= success_band`` (output units) for every joint
         during the last ``success_window_s`` of the episode. Default: the task's band (2 % of
-        its reference range, :data:`armbench.agents.cards.SUCCESS`).
+        its reference range, :data:`armbench.evaluate.cards.SUCCESS`).
     success_window_s : float
         Length of that final window [s].
     tags : tuple of str

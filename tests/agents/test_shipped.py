@@ -10,7 +10,7 @@ import pytest
 
 import armbench  # noqa: F401
 from armbench.agents import load, pretrained_dir, shipped_agents
-from armbench.agents.cards import evaluate
+from armbench.evaluate.cards import evaluate_card
 
 SHIPPED = shipped_agents()
 
@@ -51,7 +51,7 @@ def test_card_reports_what_the_agent_does(name: str) -> None:
     match = re.search(r"\| this agent \| (\d+)% \|", card)
     assert match, "card.md has no success line"
     agent = load(name)
-    result = evaluate(agent, agent.meta["env_id"], seeds=20)
+    result = evaluate_card(agent, agent.meta["env_id"], seeds=20)
     assert round(100 * result.success_rate) == int(match.group(1))
     verdict = "meets" if result.success_rate >= 0.9 else "does NOT meet"
     assert f"The agent {verdict} the shipping bar" in card

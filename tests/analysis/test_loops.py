@@ -17,7 +17,7 @@ from armbench.analysis.loops import (
     sensitivity_peaks,
     step_metrics,
 )
-from armbench.baselines.errors import DesignError
+from armbench.errors import DesignError
 
 s = control.tf("s")
 

@@ -25,7 +25,7 @@ from armbench.analysis.psm import (
     parametric_stability_margin,
     psm_sweep,
 )
-from armbench.baselines.errors import DesignError
+from armbench.errors import DesignError
 
 # controllers.md, Keel & Bhattacharyya's example 1 (powers 6 … 0).
 KB_PLANT = ([1.0, -1.0], [1.0, -1.0, -2.0])

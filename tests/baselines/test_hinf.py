@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from armbench.baselines import hinf
-from armbench.baselines.errors import DesignError, SynthesisError, SynthesisTimeout
 from armbench.envs import make_model
+from armbench.errors import DesignError, SynthesisError, SynthesisTimeout
 
 PRECHECK_BOUND_S = 3.0  # a pre-check failure must be reported well within this
 W1_LEAD = ct.tf([1.0, 10.0], [10.0, 0.1])  # a stable, biproper performance weight

@@ -21,7 +21,6 @@ import control
 import numpy as np
 import pytest
 
-from armbench.baselines.errors import DesignError, SynthesisError
 from armbench.baselines.loopshaping import (
     LoopShapingDesign,
     WeightsWarning,
@@ -35,6 +34,7 @@ from armbench.baselines.loopshaping import (
     shape_plant,
 )
 from armbench.envs import make_model
+from armbench.errors import DesignError, SynthesisError
 
 s = control.tf("s")
 # Random plants often have ε_max < 0.25; the flag is tested in test_failed_weights_are_flagged.

@@ -1,4 +1,9 @@
-"""Exceptions of the controller designs (all subclass builtins, as the project requires)."""
+"""Exceptions shared across armbench's layers (all subclass builtins, as the project requires).
+
+A module of its own, imported by :mod:`armbench.analysis` (which must not load the baselines,
+the envs or numba) as well as by the designs and the evaluator. The baselines re-export them
+(``armbench.baselines.DesignError`` is this class).
+"""
 
 from __future__ import annotations
 

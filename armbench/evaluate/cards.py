@@ -1,5 +1,8 @@
 """Success criteria of the headline tasks and the model cards of shipped agents.
 
+The cards' numbers are the evaluator's episodes, so this module sits in :mod:`armbench.evaluate`
+(the agents package stays below the evaluator); ``scripts/ship_agents.py`` writes the cards.
+
 Success (per evaluation episode, on the task's nominal scenario, the env as registered):
 the episode runs to its end without leaving the safe region, and in the last ``window_s``
 seconds every joint's true tracking error stays inside ``band`` (output units), the task's
@@ -40,7 +43,7 @@ SUCCESS: dict[str, SuccessCriterion] = {
 
 
 @dataclass(frozen=True)
-class Evaluation:
+class CardEvaluation:
     """Success rate and mean tracking cost (minus the episode return) over seeds."""
 
     env_id: str
@@ -51,7 +54,9 @@ class Evaluation:
     wall_time_s: float
 
 
-def evaluate(policy: Any, env_id: str, seeds: int = 20, first_seed: int = 1000) -> Evaluation:
+def evaluate_card(
+    policy: Any, env_id: str, seeds: int = 20, first_seed: int = 1000
+) -> CardEvaluation:
     """Run ``policy`` on ``seeds`` episodes of ``env_id`` and apply the task's criterion.
 
     The episodes are the evaluator's (:func:`armbench.evaluate.episodes.simulate`, every seed
@@ -69,7 +74,7 @@ def evaluate(policy: Any, env_id: str, seeds: int = 20, first_seed: int = 1000) 
     start = time.perf_counter()
     episodes = simulate(policy, config, range(first_seed, first_seed + seeds))
     ok = [episode_success(t, crit.band, crit.window_s) for t in episodes.trajectories]
-    return Evaluation(
+    return CardEvaluation(
         env_id,
         seeds,
         sum(ok) / seeds,
@@ -87,7 +92,7 @@ def _best_of(meta: dict[str, Any]) -> str:
 
 
 def model_card(
-    meta: dict[str, Any], agent_eval: Evaluation, lqr_eval: Evaluation, command: str
+    meta: dict[str, Any], agent_eval: CardEvaluation, lqr_eval: CardEvaluation, command: str
 ) -> str:
     """Markdown model card of a shipped agent."""
     hp = meta.get("hyperparameters", {})
