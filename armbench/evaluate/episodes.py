@@ -36,8 +36,8 @@ from armbench.evaluate.metrics import (
     disturbance_error_rms,
     episode_score,
     recovery_time,
-    step_metrics,
     tracking_metrics,
+    trajectory_step_metrics,
 )
 from armbench.evaluate.scenarios import Case, Scenario
 
@@ -246,8 +246,8 @@ def _joint_metrics(
         return {name: np.full(n, math.nan) for name in names}
     out = dict(tracking_metrics(traj))
     if scenario.step_time is not None:
-        out.update(step_metrics(traj, step_time=scenario.step_time))
-    else:  # as in step_metrics: the mean error over the last tenth of the record
+        out.update(trajectory_step_metrics(traj, step_time=scenario.step_time))
+    else:  # as in trajectory_step_metrics: the mean error over the last tenth of the record
         n_ss = -(-traj.t.size // 10)
         out["steady_state_error"] = np.mean(traj.error[-n_ss:], axis=0)
     if twin is not None:

@@ -44,7 +44,7 @@ _NAN = math.nan
 
 
 @dataclass(frozen=True)
-class FragilityResult:
+class SampledFragility:
     """Stability of the linearised loop under random relative coefficient perturbations.
 
     Attributes
@@ -170,7 +170,7 @@ def fragility(
     seed: int | np.random.Generator | None = 0,
     *,
     jacobian: JacobianMethod = "auto",
-) -> FragilityResult:
+) -> SampledFragility:
     """Fraction of random relative coefficient perturbations that keep the linear loop stable.
 
     Parameters
@@ -224,7 +224,7 @@ def fragility(
             k = tuple(m * (1.0 + delta * rng.uniform(-1.0, 1.0, m.shape)) for m in mats)
             radii.append(_radius(closed_loop_matrix(np.asarray(p.A), np.asarray(p.B), c_fb, k)))
     stable = sum(r < 1.0 for r in radii)
-    return FragilityResult(
+    return SampledFragility(
         controller=str(getattr(policy, "name", type(policy).__name__)),
         delta=float(delta),
         n_samples=int(n_samples),
@@ -238,4 +238,4 @@ def fragility(
     )
 
 
-__all__ = ["FragilityResult", "fragility"]
+__all__ = ["SampledFragility", "fragility"]

@@ -30,7 +30,7 @@ from armbench.analysis.loops import (
 )
 from armbench.evaluate.closedloop import ClosedLoopLinearization, linearize_loop
 from armbench.evaluate.equilibrium import Equilibrium, EquilibriumError, find_equilibrium
-from armbench.evaluate.fragility import FragilityResult, fragility
+from armbench.evaluate.fragility import SampledFragility, fragility
 from armbench.evaluate.jacobian import JacobianMethod, env_base
 
 
@@ -251,7 +251,7 @@ def linear_rows(
     input_weight: tuple[Sequence[float], Sequence[float]] | None = None,
 ) -> list[tuple[str, float]]:
     """``(metric, value)`` rows of :meth:`LinearAnalysis.metrics` and
-    :meth:`FragilityResult.metrics` (``delta`` 1 %, 100 samples, seed 0 by default).
+    :meth:`SampledFragility.metrics` (``delta`` 1 %, 100 samples, seed 0 by default).
 
     With ``input_weight = (num, den)``, a continuous weight ``W(s)`` of input-multiplicative
     uncertainty ``P (I + W Δ)`` (one per input, ``‖Δ‖∞ <= 1`` diagonal), also
@@ -284,8 +284,8 @@ __all__ = [
     "ClosedLoopLinearization",
     "Equilibrium",
     "EquilibriumError",
-    "FragilityResult",
     "LinearAnalysis",
+    "SampledFragility",
     "find_equilibrium",
     "fragility",
     "linear_analysis",

@@ -69,7 +69,8 @@ class Trajectory:
     y, r, u : (N, n) true output, reference and applied (saturated) input per joint.
     u_max : (n,) actuator limits, > 0 (``inf`` = unlimited).
     dt : sample step [s], > 0.
-    y0 : (n,) output at reset (needed by `step_metrics` when no sample precedes the step).
+    y0 : (n,) output at reset (needed by `trajectory_step_metrics` when no sample precedes
+        the step).
     diverged, success : whole-loop outcomes (``success=None``: the task defines none).
     """
 
@@ -144,8 +145,8 @@ def tracking_metrics(
     Parameters
     ----------
     traj : the recorded episode.
-    settling_band : validated (in (0, 1)) for a call signature uniform with `step_metrics`;
-        no tracking metric depends on it.
+    settling_band : validated (in (0, 1)) for a call signature uniform with
+        `trajectory_step_metrics`; no tracking metric depends on it.
     window : ``(t0, t1)`` in seconds, inclusive (to 1e-6 dt); ``None`` = the whole record.
         It must contain at least 2 samples.
     """
@@ -282,7 +283,7 @@ def _step_split(traj: Trajectory, step_time: float) -> tuple[FloatArray, FloatAr
     return y_initial, r_f, post
 
 
-def step_metrics(
+def trajectory_step_metrics(
     traj: Trajectory, *, settling_band: float = 0.02, step_time: float = 0.0
 ) -> dict[str, FloatArray]:
     """Step-response metrics per joint for a reference stepping at ``step_time`` to ``r_f``.

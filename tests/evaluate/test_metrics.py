@@ -26,8 +26,8 @@ from armbench.evaluate.metrics import (
     disturbance_attenuation,
     disturbance_error_rms,
     recovery_time,
-    step_metrics,
     tracking_metrics,
+    trajectory_step_metrics,
     worst_case,
 )
 
@@ -144,7 +144,7 @@ def test_second_order_overshoot_closed_form(zeta):
     t = grid(30_000, start=0.0)
     y_init, r_f = 0.5, -1.0  # a negative step of -1.5: overshoot is measured below r_f
     traj = make_traj(t, y_init + (r_f - y_init) * second_order(t, zeta, 2.0), r_f)
-    m = step_metrics(traj)
+    m = trajectory_step_metrics(traj)
     expected = 100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
     assert m["overshoot_pct"][0] == pytest.approx(expected, abs=1e-3)  # peak sampled to O(dt²)
     assert abs(m["steady_state_error"][0]) < 1e-4  # ζ = 0.2 envelope at 27 s: 2e-5 · 1.5
@@ -155,7 +155,7 @@ def test_first_order_rise_settling_closed_form():
     t = grid(n)  # record starts at dt; y0 supplies the output at the step (t = 0)
     y = 1 - np.exp(-t / tau)
     traj = make_traj(t, y, 1.0, y0=np.zeros(1))
-    m = step_metrics(traj)
+    m = trajectory_step_metrics(traj)
     assert m["rise_time_s"][0] == pytest.approx(math.log(9) * tau, abs=1e-6)  # interpolated
     ts = tau * math.log(50)  # |y - 1| = exp(-t/τ) <= 0.02
     assert ts <= m["settling_time_s"][0] < ts + DT  # first sample inside the band
@@ -163,18 +163,18 @@ def test_first_order_rise_settling_closed_form():
     k = math.ceil(n / 10)
     assert m["steady_state_error"][0] == pytest.approx(np.mean(1 - y[-k:]), rel=1e-12)
     with pytest.raises(ValueError, match="y0"):
-        step_metrics(make_traj(t, y, 1.0))
+        trajectory_step_metrics(make_traj(t, y, 1.0))
 
 
 def test_delayed_step():
     tau, t = 0.2, grid(4000)
     r = np.where(t > 1.0 + DT / 2, 2.0, 0.0)
     y = np.where(t > 1.0, 2 * (1 - np.exp(-(t - 1.0) / tau)), 0.0)
-    m = step_metrics(make_traj(t, y, r), step_time=1.0)
+    m = trajectory_step_metrics(make_traj(t, y, r), step_time=1.0)
     assert m["rise_time_s"][0] == pytest.approx(math.log(9) * tau, abs=1e-6)
     assert m["settling_time_s"][0] == pytest.approx(tau * math.log(50), abs=DT)
     with pytest.raises(ValueError, match="not constant"):
-        step_metrics(make_traj(t, y, r), step_time=0.5)
+        trajectory_step_metrics(make_traj(t, y, r), step_time=0.5)
 
 
 @pytest.mark.parametrize("band", [0.02, 0.05])
@@ -183,7 +183,7 @@ def test_against_control_step_info(band):
     zetas = [0.3, 0.6]
     ys = [control.step_response(control.tf([4.0], [1, 4 * z, 4.0]), T).outputs for z in zetas]
     traj = make_traj(T, np.column_stack(ys), np.ones(2))
-    m = step_metrics(traj, settling_band=band)
+    m = trajectory_step_metrics(traj, settling_band=band)
     for j, y in enumerate(ys):
         info = control.step_info(y, T, yfinal=1.0, SettlingTimeThreshold=band)
         assert m["overshoot_pct"][j] == pytest.approx(info["Overshoot"], rel=1e-9)
@@ -195,7 +195,7 @@ def test_against_control_step_info(band):
 
 def test_non_settling_oscillation_is_inf():
     t = grid(10_000, start=0.0)
-    m = step_metrics(make_traj(t, 1 - np.cos(2 * t), 1.0))
+    m = trajectory_step_metrics(make_traj(t, 1 - np.cos(2 * t), 1.0))
     assert m["settling_time_s"][0] == math.inf
     assert m["overshoot_pct"][0] == pytest.approx(100.0, abs=1e-3)
 
@@ -203,7 +203,7 @@ def test_non_settling_oscillation_is_inf():
 def test_never_rising_is_inf_and_zero_step_is_nan():
     t = grid(1000, start=0.0)
     y = np.column_stack([0.5 * (1 - np.exp(-t / 0.1)), np.full(t.size, 0.3)])
-    m = step_metrics(make_traj(t, y, np.array([1.0, 0.3])))
+    m = trajectory_step_metrics(make_traj(t, y, np.array([1.0, 0.3])))
     assert m["rise_time_s"][0] == math.inf and m["settling_time_s"][0] == math.inf
     assert all(math.isnan(m[k][1]) for k in ("overshoot_pct", "rise_time_s", "settling_time_s"))
     assert m["steady_state_error"][1] == pytest.approx(0.0, abs=1e-15)
@@ -238,7 +238,7 @@ def test_disturbance_error_rms_is_the_rms_of_the_added_error():
 
 def test_flat_response_has_infinite_rise_time():
     t = grid(200, start=0.0)
-    m = step_metrics(make_traj(t, np.zeros(t.size), 1.0))
+    m = trajectory_step_metrics(make_traj(t, np.zeros(t.size), 1.0))
     assert m["rise_time_s"][0] == math.inf  # neither 10 % nor 90 % is reached (not nan)
 
 
