@@ -165,13 +165,18 @@ def _cmd_design(args: argparse.Namespace) -> int:
     kwargs = {"task": args.task} if args.task else {"arm": args.arm}
     env = gym.make(f"armbench/{family}", **kwargs)
     policy = make(args.name, env)
-    summary = design_summary(policy, env)
+    if args.loop == "evaluator":  # the loop armbench evaluate's *-linear scenarios analyse
+        from armbench.evaluate.closedloop import EVALUATOR_LOOP, linearize_loop
+
+        loop = linearize_loop(policy, env).loop
+        summary = design_summary(policy, env, loop, EVALUATOR_LOOP)
+    else:
+        loop = linear_loop(policy, env)
+        summary = design_summary(policy, env, loop)
     if args.plot:
         from armbench.analysis.plots import save_standard_figures
 
-        paths = save_standard_figures(
-            linear_loop(policy, env), args.plot, f"{args.name} / {args.arm}"
-        )
+        paths = save_standard_figures(loop, args.plot, f"{args.name} / {args.arm}")
         summary["figures"] = [str(p) for p in paths]
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -183,7 +188,8 @@ def _cmd_design(args: argparse.Namespace) -> int:
 def _format_design(summary: dict[str, object]) -> str:
     lines = [
         f"{summary['controller']} on {summary['plant']} (task {summary['task']}, "
-        f"T = {summary['control_period_s']} s)"
+        f"T = {summary['control_period_s']} s)",
+        f"  loop: {summary['loop']}",
     ]
     for key in ("gamma_min", "epsilon_max", "gamma", "mu"):
         if key in summary:
@@ -508,6 +514,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_design.add_argument("--task", help="task name (default: the arm's default task)")
     p_design.add_argument("--json", action="store_true", help="print the design as JSON")
+    p_design.add_argument(
+        "--loop",
+        choices=("design", "evaluator"),
+        default="design",
+        help="which linear loop the poles and margins are of: the design's own (default; "
+        "continuous-time for the state-feedback designs, as the documents print them) or the "
+        "evaluator's (discrete-time at the control period, linearised about the closed loop's "
+        "equilibrium: what armbench evaluate's *-linear scenarios report)",
+    )
     p_design.add_argument("--plot", metavar="DIR", help="save the standard figures to DIR")
     p_design.set_defaults(func=_cmd_design)
     p_train = sub.add_parser("train", help="train an SB3 agent on a task (native vector env)")

@@ -101,6 +101,43 @@ def test_design_json_reproduces_bhadra_lqr(capsys: pytest.CaptureFixture[str]) -
     poles = np.asarray(data["closed_loop_poles"])
     assert poles.shape == (6, 2) and np.all(poles[:, 0] < 0)
     assert {m["channel"] for m in data["margins_at_plant_input"]} == {0, 1, "all"}
+    assert data["loop"].startswith("continuous-time, the design's loop")
+
+
+def test_design_and_evaluate_name_their_loop_and_agree_on_the_same_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """issue 12: the design's continuous loop (the documents' margins) and the evaluator's
+    discrete loop differ (64.2 deg against 61.8 deg for LQR on bhadra); each is named, and asked
+    for the evaluator's loop, ``design`` gives the ``bhadra-upright-linear`` numbers."""
+    from armbench.evaluate.controllers import resolve
+    from armbench.evaluate.episodes import design_env
+    from armbench.evaluate.linear import linear_analysis
+    from armbench.evaluate.scenarios import get_scenario
+
+    args = ["design", "lqr", "--arm", "bhadra", "--task", "bhadra-upright", "--json"]
+    assert main(args) == 0
+    ours = json.loads(capsys.readouterr().out)
+    assert main([*args, "--loop", "evaluator"]) == 0
+    theirs = json.loads(capsys.readouterr().out)
+    sc = get_scenario("bhadra-upright-linear")
+    env = design_env(sc.design_config(sc.cases[0]))
+    lin = linear_analysis(resolve("lqr").build(env), env)
+    assert theirs["loop"] == lin.loop and lin.loop.startswith("discrete-time at T = 0.01 s")
+    pm = {m["channel"]: m["phase_margin_deg"] for m in theirs["margins_at_plant_input"]}
+    assert pm["all"] == pytest.approx(lin.phase_margin_deg, rel=1e-9)
+    for ch in lin.channels:
+        assert pm[ch.channel] == pytest.approx(ch.phase_margin_deg, rel=1e-9)
+    assert pm[0] == pytest.approx(61.8, abs=0.05)
+    design_pm = {m["channel"]: m["phase_margin_deg"] for m in ours["margins_at_plant_input"]}
+    assert design_pm[0] == pytest.approx(64.2, abs=0.05)  # the continuous loop: another loop
+    # the report names the loop of its linear tables the same way
+    from armbench.evaluate import evaluate
+
+    res = evaluate(
+        scenarios=["bhadra-upright-linear"], controllers=["lqr"], out_dir=tmp_path, figures=False
+    )
+    assert f"Loop: {lin.loop}; broken at the plant input." in res.report
 
 
 def test_design_lqg_and_loopshaping_fields(

@@ -121,11 +121,30 @@ def _gain_entry(policy: ControllerPolicy) -> dict[str, Any]:
     return {}
 
 
-def design_summary(policy: ControllerPolicy, env: Any) -> dict[str, Any]:
-    """Gains or realisation, closed-loop poles, margins (and ε/γ, target poles) as plain data."""
-    loop = linear_loop(policy, env)
+#: where the loop of :func:`linear_loop` comes from (named in every summary)
+DESIGN_LOOP = "the design's loop (armbench.baselines.summary.linear_loop)"
+
+
+def loop_name(loop: Loop, origin: str) -> str:
+    """``continuous-time`` or ``discrete-time at T = ... s``, and where the loop comes from."""
+    time_base = f"discrete-time at T = {loop.dt:g} s" if loop.dt else "continuous-time"
+    return f"{time_base}, {origin}"
+
+
+def design_summary(
+    policy: ControllerPolicy, env: Any, loop: Loop | None = None, origin: str = DESIGN_LOOP
+) -> dict[str, Any]:
+    """Gains or realisation, closed-loop poles, margins (and ε/γ, target poles) as plain data.
+
+    The margins and poles are those of ``loop`` (default: :func:`linear_loop`, the design's
+    own loop); ``origin`` says where a given loop comes from. The summary's ``loop`` entry
+    names it (continuous-time, or discrete-time at its sample time).
+    """
+    if loop is None:
+        loop = linear_loop(policy, env)
     out: dict[str, Any] = {
         "controller": policy.name,
+        "loop": loop_name(loop, origin),
         "plant": env.unwrapped.task.plant,
         "task": env.unwrapped.task.name,
         "control_period_s": policy.dt,

@@ -90,6 +90,12 @@ from armbench.evaluate.jacobian import (
 
 FloatArray = npt.NDArray[np.float64]
 
+#: The loop :func:`linearize_loop` builds, as reports name it (with its sample time)
+EVALUATOR_LOOP = (
+    "the evaluator's loop: ZOH plant and the controller as it runs, linearised about the "
+    "closed loop's equilibrium (armbench.evaluate.closedloop.linearize_loop)"
+)
+
 
 # ----------------------------------------------------------------------------- plant
 def _lifted_plant(

@@ -28,7 +28,7 @@ from armbench.analysis.loops import (
     robust_stability_input_multiplicative,
     sensitivity_peaks,
 )
-from armbench.evaluate.closedloop import ClosedLoopLinearization, linearize_loop
+from armbench.evaluate.closedloop import EVALUATOR_LOOP, ClosedLoopLinearization, linearize_loop
 from armbench.evaluate.equilibrium import Equilibrium, EquilibriumError, find_equilibrium
 from armbench.evaluate.fragility import SampledFragility, fragility
 from armbench.evaluate.jacobian import JacobianMethod, env_base
@@ -175,6 +175,12 @@ class LinearAnalysis:
         for ch in self.channels:
             out.update({f"u{ch.channel + 1}_{k}": float(getattr(ch, k)) for k in _MARGIN_FIELDS})
         return out
+
+    @property
+    def loop(self) -> str:
+        """Which loop these numbers are of (the name ``armbench design --loop evaluator``
+        prints for the same loop)."""
+        return f"discrete-time at T = {self.decision_period_s:g} s, {EVALUATOR_LOOP}"
 
 
 def linear_analysis(policy: Any, env: Any, *, jacobian: JacobianMethod = "auto") -> LinearAnalysis:

@@ -344,6 +344,18 @@ def _scenario_tables(rows: Sequence[Row]) -> list[str]:
     return out
 
 
+def _linear_loop_name(label: str) -> str:
+    """The loop a ``*-linear`` scenario's rows are of (discrete at the control period)."""
+    from armbench.evaluate.closedloop import EVALUATOR_LOOP
+
+    base, _, case_label = label.partition("/")
+    scenario = SCENARIOS.get(base)
+    if scenario is None:
+        return EVALUATOR_LOOP
+    case = next((c for c in scenario.cases if c.label == case_label), scenario.cases[0])
+    return f"discrete-time at T = {scenario.config(case).dt:g} s, {EVALUATOR_LOOP}"
+
+
 def _linear_tables(rows: Sequence[Row]) -> list[str]:
     groups = index(rows)
     labels = sorted({label for _, label in groups if category(label) == "linear"})
@@ -351,6 +363,8 @@ def _linear_tables(rows: Sequence[Row]) -> list[str]:
     for label in labels:
         out += [
             f"### {label}",
+            "",
+            f"Loop: {_linear_loop_name(label)}; broken at the plant input.",
             "",
             "| controller | " + " | ".join(h for _, h in LINEAR_COLUMNS) + " |",
             "|---|" + "---:|" * len(LINEAR_COLUMNS),
