@@ -12,14 +12,17 @@ Kernels are private; the public entry points are :mod:`armbench.envs.models` and
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numba as nb
 import numpy as np
 
+from armbench.envs.jit_cache import purge_stale
 from armbench.envs.params import KIND_TWO_LINK
 
 # cache=True: numba keys a cached function on its own file's timestamp only; functions here are
-# inlined into stepper.py, so after editing this file delete armbench/envs/__pycache__/*.nb[ic]
+# inlined into stepper.py, so the cache of both files is dropped when either source changes
+purge_stale(Path(__file__).resolve().parent)
 jit_kernel = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 jit_inline = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 
