@@ -22,7 +22,15 @@ from scipy.sparse.csgraph import connected_components
 PACKAGE = Path(__file__).resolve().parents[1] / "armbench"
 
 #: each subpackage's rank: a module may import modules of a lower rank or its own subpackage
-RANK = {"errors": 0, "_names": 0, "analysis": 1, "envs": 2, "baselines": 3, "agents": 3}
+RANK = {
+    "errors": 0,
+    "_names": 0,
+    "predict_adapter": 0,
+    "analysis": 1,
+    "envs": 2,
+    "baselines": 3,
+    "agents": 3,
+}
 RANK |= {"evaluate": 4, "cli": 5, "__main__": 6}
 #: third-party packages the linear analysis may use (matplotlib for its optional figures)
 ANALYSIS_THIRD_PARTY = {"numpy", "scipy", "control", "slycot", "matplotlib"}

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from armbench.agents.artifact import Layer
+from armbench.predict_adapter import as_batch, recurrent_state, unbatch
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -25,6 +27,11 @@ def mlp_forward(layers: list[Layer], x: FloatArray) -> FloatArray:
         elif layer.kind == "hardtanh":
             h = np.clip(h, layer.low, layer.high)
     return h
+
+
+def _zeros(n_states: int) -> Callable[[int], FloatArray]:
+    """The hold state at an episode's start: no step taken, no action held."""
+    return lambda n_envs: np.zeros((n_envs, n_states))
 
 
 class LearnedPolicy:
@@ -88,23 +95,18 @@ class LearnedPolicy:
         deterministic: bool = True,
     ) -> tuple[npt.NDArray[np.float32], FloatArray | None]:
         """SB3-compatible: actions (and the hold state when ``action_repeat > 1``)."""
-        obs = np.asarray(observation)
-        single = obs.ndim == 1
-        batch = obs[None, :] if single else obs
+        batch, single = as_batch(observation)
         a = self.actions(batch)
         next_state = None
-        if self.action_repeat > 1:
-            b = batch.shape[0]
-            held = np.zeros((b, 1 + self.n_actions)) if state is None else np.array(state, float)
-            if held.shape != (b, 1 + self.n_actions):
-                raise ValueError(f"state must have shape ({b}, {1 + self.n_actions})")
-            if episode_start is not None:
-                held[np.asarray(episode_start, dtype=bool).reshape(-1)] = 0.0
+        if self.action_repeat > 1:  # state: [steps since the decision, held action]
+            n_held = 1 + self.n_actions
+            held = recurrent_state(
+                state, batch.shape[0], n_held, episode_start, _zeros(n_held), self.name
+            )
             decide = held[:, 0] % self.action_repeat == 0
             a = np.where(decide[:, None], a, held[:, 1:])
             held[:, 1:] = a
             held[:, 0] += 1
             next_state = held
         out = a if self.normalized_actions else a * self.u_max
-        action = np.asarray(out, dtype=np.float32)
-        return (action[0], next_state) if single else (action, next_state)
+        return unbatch(np.asarray(out, dtype=np.float32), next_state, single)

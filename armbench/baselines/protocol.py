@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench.errors import ControllerDivergedError, DesignError
+from armbench.predict_adapter import as_batch, recurrent_state, unbatch
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -198,11 +199,10 @@ class ControllerPolicy(ABC):
         deterministic: bool = True,
     ) -> tuple[npt.NDArray[np.float32], FloatArray | None]:
         """SB3-compatible: actions (and the next state) for a (batch of) observation(s)."""
-        obs = np.asarray(observation)
-        single = obs.ndim == 1
-        batch = obs[None, :] if single else obs
-        b = batch.shape[0]
-        x = self._state_batch(state, b, episode_start)
+        batch, single = as_batch(observation)
+        x = recurrent_state(
+            state, batch.shape[0], self.n_states, episode_start, self.initial_state, self.name
+        )
         m = self.obs_map.decode(batch)
         with np.errstate(over="ignore", invalid="ignore"):
             u, x_next = self.control(m, x)
@@ -213,27 +213,4 @@ class ControllerPolicy(ABC):
             )
         u_sat = np.clip(u, -self.obs_map.u_max, self.obs_map.u_max)
         x_next = self.update_state_after_saturation(x, x_next, u, u_sat)
-        action = self.obs_map.encode(u_sat)
-        next_state = x_next if self.n_states else None
-        return (action[0], next_state) if single else (action, next_state)
-
-    def _state_batch(
-        self, state: Any, b: int, episode_start: npt.NDArray[Any] | None
-    ) -> FloatArray:
-        if self.n_states == 0:
-            return np.zeros((b, 0))
-        if state is None:
-            return self.initial_state(b)
-        x = np.array(state, dtype=np.float64, copy=True)
-        if x.shape != (b, self.n_states):
-            raise ValueError(
-                f"{self.name}: state must have shape ({b}, {self.n_states}), got {x.shape}; pass "
-                "back the state returned by the previous predict() call"
-            )
-        if episode_start is not None:
-            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
-            if starts.shape != (b,):
-                raise ValueError(f"episode_start must have shape ({b},), got {starts.shape}")
-            if starts.any():
-                x[starts] = self.initial_state(int(starts.sum()))
-        return x
+        return unbatch(self.obs_map.encode(u_sat), x_next if self.n_states else None, single)
