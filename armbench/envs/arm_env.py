@@ -119,16 +119,8 @@ class ArmEnv(gym.Env[ObsType, ActType]):
 
     def step(self, action: ActType) -> tuple[ObsType, float, bool, bool, dict[str, Any]]:
         """Apply ``action`` for one control period ``dt``."""
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != self._scale.shape:
-            a = a.reshape(-1) if a.size == self._scale.size and a.ndim <= 2 else a
-            if a.shape != self._scale.shape:
-                raise ValueError(
-                    f"action must have shape {self._scale.shape} (one input per "
-                    f"joint), got {np.shape(action)}"
-                )
         sim = self.sim
-        sim.u_cmd[0] = a * self._scale
+        sim.set_actions(action, self._scale, batched=False)
         sim.step()
         status = int(sim.status[0])
         drawing = self.render_mode in ("human", "rgb_array_list")

@@ -32,6 +32,78 @@ FloatArray = npt.NDArray[np.float64]
 RESET_OPTIONS = ("initial_state", "reference", "disturbance", "params")
 
 _ANGLE_MODES = {"raw": 0, "wrapped": 1, "sincos": 2}
+#: numpy dtype kinds accepted as actions: signed/unsigned integers and floats
+_ACTION_KINDS = "iuf"
+
+
+def _numeric_elements(action: Any) -> bool:
+    """True if ``action`` (a number or nested lists/tuples of numbers) holds only real numbers."""
+    if isinstance(action, (list, tuple)):
+        return all(_numeric_elements(a) for a in action)
+    if isinstance(action, np.ndarray):
+        return action.dtype.kind in _ACTION_KINDS
+    return isinstance(action, (int, float, np.integer, np.floating)) and not isinstance(
+        action, (bool, np.bool_)
+    )
+
+
+def checked_actions(
+    actions: Any, shape: tuple[int, ...], what: str = "action"
+) -> npt.NDArray[np.float64]:
+    """Validate actions and return them as a float64 array of exactly ``shape``.
+
+    The one check of every action that enters a simulator (single and vector env).
+
+    Parameters
+    ----------
+    actions : array_like
+        Real numbers (int or float dtypes, or Python numbers / nested lists of numbers), actuator
+        input units (N m, N or V), or normalised units with ``normalize_actions=True``.
+    shape : tuple of int
+        The expected shape: ``(n,)`` for a single env (``n = 1`` also accepts a scalar, as
+        Gymnasium's ``Box`` does), ``(num_envs, n)`` for the vector env.
+    what : str
+        Name used in messages.
+
+    Returns
+    -------
+    ndarray of float64, shape ``shape``
+
+    Raises
+    ------
+    TypeError
+        None, strings, bools, complex numbers, objects or ragged lists.
+    ValueError
+        Another shape (no silent reshaping of extra or missing axes) or NaN/inf entries.
+    """
+    expected = f"a real (int or float) array of shape {shape}"
+    if actions is None or isinstance(actions, (str, bytes)):
+        raise TypeError(f"{what} must be {expected}, got {actions!r}")
+    if isinstance(actions, (list, tuple)) and not _numeric_elements(actions):
+        raise TypeError(f"{what} must be {expected} (numbers only), got {actions!r}")
+    try:
+        arr = np.asarray(actions)
+    except (TypeError, ValueError) as e:
+        raise TypeError(f"{what} must be {expected}, got {actions!r} ({e})") from e
+    if arr.dtype.kind not in _ACTION_KINDS:
+        raise TypeError(
+            f"{what} must be {expected}, got dtype {arr.dtype} ({type(actions).__name__}); "
+            "bools, complex numbers, strings and objects are not actuator inputs"
+        )
+    if arr.shape != shape and not (len(shape) == 1 and shape == (1,) and arr.shape == ()):
+        raise ValueError(
+            f"{what} must have shape {shape} (one input per joint"
+            f"{' per sub-environment' if len(shape) == 2 else ''}), got {arr.shape}"
+        )
+    out = np.asarray(arr, dtype=np.float64).reshape(shape)
+    if not np.all(np.isfinite(out)):
+        row = int(np.flatnonzero(~np.all(np.isfinite(out.reshape(-1, shape[-1])), axis=1))[0])
+        raise ValueError(
+            f"action of environment {row} is not finite: "
+            f"{out.reshape(-1, shape[-1])[row].tolist()}; actions must be finite actuator "
+            "inputs (NaN/inf are rejected, large values are saturated)"
+        )
+    return out
 
 
 def observation_names(task: TaskConfig, n: int) -> tuple[str, ...]:
@@ -253,6 +325,15 @@ class ArmSimulator:
             self.cfg_i,
             self.obs,
         )
+        bad = ~np.all(np.isfinite(self.obs[rows]), axis=1)
+        if np.any(bad):
+            i = int(rows[np.flatnonzero(bad)[0]])
+            raise ValueError(
+                f"the initial observation of environment {i} is not finite in float32: "
+                f"{dict(zip(self.obs_names, self.obs[i].tolist(), strict=True))}; the reference, "
+                "initial state or parameters are too large (float32 holds magnitudes up to "
+                "3.4e38): choose values in the plant's range"
+            )
 
     def _reset_one(self, i: int, rng: np.random.Generator, opts: Mapping[str, Any]) -> None:
         """General reset of row ``i`` (options, randomisation or an episode-dependent reference)."""
@@ -338,6 +419,17 @@ class ArmSimulator:
         return x0
 
     # ------------------------------------------------------------------ stepping
+    def set_actions(self, actions: Any, scale: FloatArray, batched: bool) -> None:
+        """Validate ``actions`` (:func:`checked_actions`) and store ``actions * scale``.
+
+        ``batched``: shape ``(num_envs, n)`` (the vector env), else ``(n,)`` for row 0.
+        """
+        if batched:
+            a = checked_actions(actions, self.u_cmd.shape, "actions")
+            np.multiply(a, scale, out=self.u_cmd)
+        else:
+            self.u_cmd[0] = checked_actions(actions, (self.n,), "action") * scale
+
     def step(self) -> None:
         """Advance all rows by one control period with the inputs in :attr:`u_cmd`."""
         bad = step_batch(

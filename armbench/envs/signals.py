@@ -38,6 +38,25 @@ def _finite(arr: npt.NDArray[np.float64], what: str) -> npt.NDArray[np.float64]:
     return arr
 
 
+def _finite_scalar(value: float, what: str, positive: bool = False) -> float:
+    """A finite real scalar (``> 0`` if ``positive``), else a ValueError naming ``what``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{what} must be a finite number, got {value!r} ({type(value).__name__})")
+    v = float(value)
+    if not math.isfinite(v) or (positive and not v > 0.0):
+        raise ValueError(f"{what} must be finite{' and > 0' if positive else ''}, got {value!r}")
+    return v
+
+
+def _not_nan(value: float, what: str, allowed: str = "a time in s or inf (never)") -> float:
+    """A real scalar that is not NaN (it may be infinite; callers check their ranges)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{what} must be {allowed}, got {value!r} ({type(value).__name__})")
+    if math.isnan(value):
+        raise ValueError(f"{what} must be {allowed}, got nan")
+    return float(value)
+
+
 @dataclass(frozen=True)
 class Reference:
     """Base class: subclasses encode themselves as kernel rows via :meth:`encode`."""
@@ -126,9 +145,13 @@ class MultiStep(Reference):
             raise ValueError(
                 f"MultiStep needs low <= high, got low={lo.tolist()}, high={hi.tolist()}"
             )
-        if not self.interval > 0.0:
+        if not _not_nan(self.interval, "MultiStep.interval", "> 0 s (inf: one setpoint)") > 0.0:
             raise ValueError(f"MultiStep.interval must be > 0 s, got {self.interval}")
-        first = np.full(n, np.nan) if self.first is None else per_joint(self.first, n, "first")
+        first = (
+            np.full(n, np.nan)
+            if self.first is None
+            else _finite(per_joint(self.first, n, "MultiStep.first"), "MultiStep.first")
+        )
         return _rows(K.REF_MULTISTEP, n, lo, hi, np.full(n, self.interval), first)
 
 
@@ -185,15 +208,15 @@ class SquareWave(Reference):
     def encode(
         self, n: int, rng: np.random.Generator, y0: npt.NDArray[np.float64]
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
-        if not self.period > 0.0:
-            raise ValueError(f"SquareWave.period must be > 0 s, got {self.period}")
+        if not _not_nan(self.period, "SquareWave.period", "> 0 s") > 0.0 or math.isinf(self.period):
+            raise ValueError(f"SquareWave.period must be > 0 s and finite, got {self.period}")
         return _rows(
             K.REF_SQUARE,
             n,
-            per_joint(self.offset, n, "SquareWave.offset"),
-            per_joint(self.amplitude, n, "SquareWave.amplitude"),
+            _finite(per_joint(self.offset, n, "SquareWave.offset"), "SquareWave.offset"),
+            _finite(per_joint(self.amplitude, n, "SquareWave.amplitude"), "SquareWave.amplitude"),
             np.full(n, self.period),
-            np.full(n, -self.delay),
+            np.full(n, -_finite_scalar(self.delay, "SquareWave.delay")),
         )
 
 
@@ -212,10 +235,10 @@ class Sinusoid(Reference):
         return _rows(
             K.REF_SINE,
             n,
-            per_joint(self.offset, n, "Sinusoid.offset"),
-            per_joint(self.amplitude, n, "Sinusoid.amplitude"),
-            np.full(n, self.frequency),
-            per_joint(self.phase, n, "Sinusoid.phase"),
+            _finite(per_joint(self.offset, n, "Sinusoid.offset"), "Sinusoid.offset"),
+            _finite(per_joint(self.amplitude, n, "Sinusoid.amplitude"), "Sinusoid.amplitude"),
+            np.full(n, _finite_scalar(self.frequency, "Sinusoid.frequency")),
+            _finite(per_joint(self.phase, n, "Sinusoid.phase"), "Sinusoid.phase"),
         )
 
 
@@ -235,15 +258,17 @@ class Quintic(Reference):
     def encode(
         self, n: int, rng: np.random.Generator, y0: npt.NDArray[np.float64]
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
-        if not self.duration > 0.0:
-            raise ValueError(f"Quintic.duration must be > 0 s, got {self.duration}")
+        if not _not_nan(self.duration, "Quintic.duration", "> 0 s") > 0.0 or math.isinf(
+            self.duration
+        ):
+            raise ValueError(f"Quintic.duration must be > 0 s and finite, got {self.duration}")
         a = y0 if self.start is None else per_joint(self.start, n, "Quintic.start")
         return _rows(
             K.REF_QUINTIC,
             n,
-            a,
-            per_joint(self.end, n, "Quintic.end"),
-            np.full(n, self.t_start),
+            _finite(a, "Quintic.start"),
+            _finite(per_joint(self.end, n, "Quintic.end"), "Quintic.end"),
+            np.full(n, _finite_scalar(self.t_start, "Quintic.t_start")),
             np.full(n, self.duration),
         )
 
@@ -259,8 +284,12 @@ class RandomQuintic(Reference):
     def encode(
         self, n: int, rng: np.random.Generator, y0: npt.NDArray[np.float64]
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
-        lo = per_joint(self.low, n, "RandomQuintic.low")
-        hi = per_joint(self.high, n, "RandomQuintic.high")
+        lo = _finite(per_joint(self.low, n, "RandomQuintic.low"), "RandomQuintic.low")
+        hi = _finite(per_joint(self.high, n, "RandomQuintic.high"), "RandomQuintic.high")
+        if np.any(hi < lo):
+            raise ValueError(
+                f"RandomQuintic needs low <= high, got low={lo.tolist()}, high={hi.tolist()}"
+            )
         end = lo + (hi - lo) * rng.random(n)
         return Quintic(end=tuple(end), duration=self.duration).encode(n, rng, y0)
 
@@ -291,6 +320,8 @@ class Disturbance:
 
     def encode(self, n: int) -> npt.NDArray[np.float64]:
         """Kernel rows, shape (n, 11)."""
+        _not_nan(self.step_time, "Disturbance.step_time")
+        _not_nan(self.push_time, "Disturbance.push_time")
         if self.push_duration < 0.0 or not self.noise_bandwidth > 0.0:
             raise ValueError(
                 "Disturbance.push_duration must be >= 0 and noise_bandwidth > 0, got "
@@ -341,7 +372,8 @@ class SensorNoise:
         """Per-joint standard deviations, checked non-negative and finite."""
         pos = _finite(per_joint(self.position_std, n, "SensorNoise.position_std"), "position_std")
         vel = _finite(per_joint(self.velocity_std, n, "SensorNoise.velocity_std"), "velocity_std")
-        if np.any(pos < 0) or np.any(vel < 0) or not (0.0 <= self.quantum < math.inf):
+        quantum = _not_nan(self.quantum, "SensorNoise.quantum", "a step >= 0 (0: none)")
+        if np.any(pos < 0) or np.any(vel < 0) or not (0.0 <= quantum < math.inf):
             raise ValueError("SensorNoise standard deviations and quantum must be finite and >= 0")
         return pos, vel
 

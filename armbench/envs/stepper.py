@@ -30,6 +30,15 @@ def check_actions(u_cmd):
 
 
 @_jit_inline
+def row_finite(obs, i):
+    """True if every entry of row ``i`` of ``obs`` is finite (after its float32 cast)."""
+    for k in range(obs.shape[1]):  # noqa: SIM110 (numba compiles loops, not generators)
+        if not math.isfinite(obs[i, k]):
+            return False
+    return True
+
+
+@_jit_inline
 def _measure(i, j, gain, x, t, counter, key, ref_kind, ref_par, cfg_f, angle_mode):
     """Joint ``j`` of row ``i``: measured output, velocity noise, reference and true error."""
     y_true = gain * x[i, j]
@@ -248,6 +257,9 @@ def step_batch(  # noqa: C901 (one compiled kernel: splitting it costs speed)
             cfg_i,
             obs,
         )
+        if st != K.STATUS_NONFINITE and not row_finite(obs, i):
+            st = K.STATUS_NONFINITE  # a finite state whose observation overflows float32
+            status[i] = st
         if score:  # the benchmark score's step c_k (armbench.envs.tasks)
             cost = effort + rate + (e0 / cfg_f[K.CF_SCORE_BAND]) ** 2
             if n == 2:
@@ -266,6 +278,8 @@ def step_batch(  # noqa: C901 (one compiled kernel: splitting it costs speed)
             if n == 2:
                 g = 0.5 * (g + math.exp(-((e1 / cfg_f[K.CF_BONUS_BAND + 1]) ** 2)))
             cost -= bonus * g
+        if not math.isfinite(cost):
+            status[i] = K.STATUS_NONFINITE  # flagged, never silent
         reward[i] = -cost
     return -1
 

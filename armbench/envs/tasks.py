@@ -222,42 +222,40 @@ class TaskConfig:
     description: str = ""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
-            raise ValueError(
-                f"TaskConfig.dt must be a positive control period in s, got {self.dt!r}"
-            )
-        if not isinstance(self.substeps, int) or self.substeps < 1:
-            raise ValueError(f"TaskConfig.substeps must be an integer >= 1, got {self.substeps!r}")
+        self._check_types()
+        _positive_number("dt", self.dt, "control period in s")
+        _integer("substeps", self.substeps, 1)
+        _integer("max_episode_steps", self.max_episode_steps, 1)
         if self.angle_encoding not in ("raw", "wrapped", "sincos"):
             raise ValueError(
                 f"TaskConfig.angle_encoding must be 'raw', 'wrapped' or 'sincos', "
                 f"got {self.angle_encoding!r}"
             )
-        if self.reference_derivatives not in (0, 1, 2):
+        if isinstance(self.reference_derivatives, bool) or self.reference_derivatives not in (
+            0,
+            1,
+            2,
+        ):
             raise ValueError(
                 "TaskConfig.reference_derivatives must be 0, 1 or 2, got "
                 f"{self.reference_derivatives!r}"
             )
-        if not isinstance(self.max_episode_steps, int) or self.max_episode_steps < 1:
-            raise ValueError(
-                f"TaskConfig.max_episode_steps must be an integer >= 1, got "
-                f"{self.max_episode_steps!r}"
-            )
-        if not isinstance(self.reference, Reference):
-            raise TypeError(
-                f"TaskConfig.reference must be a Reference (Hold, Step, MultiStep, "
-                f"...), got {type(self.reference).__name__}"
-            )
-        if not (
-            self.effort_weight >= 0.0
-            and self.termination_cost >= 0.0
-            and self.precision_bonus >= 0.0
-        ):
-            raise ValueError(
-                "TaskConfig.effort_weight, termination_cost and precision_bonus must be >= 0"
-            )
+        _positive_number("integral_clip", self.integral_clip, "bound in output units * s")
+        for name in ("effort_weight", "termination_cost", "precision_bonus"):
+            _number(name, getattr(self, name), ">= 0 (a finite weight)", low=0.0)
+        _per_joint_values("action_limit", self.action_limit, "finite and > 0", positive=True)
+        _per_joint_values("operating_point", self.operating_point, "finite (rad)")
+        _per_joint_values("error_scale", self.error_scale, "finite and > 0", positive=True)
+        _per_joint_values("qd_max", self.qd_max, "finite and > 0 rad/s", positive=True)
+        if self.precision_band is not None:
+            _per_joint_values("precision_band", self.precision_band, "finite and > 0", True)
         self._check_score_fields()
         if self.randomization == "default":
+            if self.plant not in RANDOMIZATION_PRESETS:
+                raise ValueError(
+                    f"TaskConfig.randomization='default' needs a plant with a preset "
+                    f"({', '.join(RANDOMIZATION_PRESETS)}), got plant {self.plant!r}"
+                )
             object.__setattr__(self, "randomization", RANDOMIZATION_PRESETS[self.plant])
         elif self.randomization is not None and not isinstance(self.randomization, Randomization):
             raise TypeError(
@@ -266,19 +264,41 @@ class TaskConfig:
             )
         self._check_safe_region()
 
+    def _check_types(self) -> None:
+        """Fields that must be instances of a given class (messages name field, value, fix)."""
+        expected: tuple[tuple[str, type | tuple[type, ...], str], ...] = (
+            ("name", str, "a str"),
+            ("plant", str, "a parameter-set name (str)"),
+            ("description", str, "a str"),
+            ("initial", InitialState, "an InitialState(q=..., q_spread=...)"),
+            ("reference", Reference, "a Reference (Hold, Step, MultiStep, Quintic, ...)"),
+            ("disturbance", Disturbance, "a Disturbance(...)"),
+            ("noise", SensorNoise, "a SensorNoise(position_std=..., ...)"),
+            ("output_feedback", bool, "True or False"),
+            ("integral_error", bool, "True or False"),
+            ("params", dict, "a dict of parameter field -> value"),
+        )
+        for name, kind, allowed in expected:
+            value = getattr(self, name)
+            if not isinstance(value, kind):
+                raise TypeError(
+                    f"TaskConfig.{name} must be {allowed}, got {value!r} ({type(value).__name__})"
+                )
+        for key, value in self.params.items():
+            if not isinstance(key, str):
+                raise TypeError(f"TaskConfig.params keys must be field names (str), got {key!r}")
+            _number(f"params[{key!r}]", value, "a finite number (SI units)")
+
     def _check_score_fields(self) -> None:
         if self.reward not in ("cost", "score"):
             raise ValueError(f"TaskConfig.reward must be 'cost' or 'score', got {self.reward!r}")
         for name in ("success_band", "success_window_s"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (_is_real(value) and math.isfinite(value) and value > 0):
                 raise ValueError(f"TaskConfig.{name} must be finite and > 0, got {value!r}")
-        bw = np.asarray(self.actuator_bandwidth, dtype=np.float64)
-        if not np.all(np.isfinite(bw) & (bw > 0)):
-            raise ValueError(
-                f"TaskConfig.actuator_bandwidth must be finite and > 0 rad/s, got "
-                f"{self.actuator_bandwidth!r}"
-            )
+        _per_joint_values(
+            "actuator_bandwidth", self.actuator_bandwidth, "finite and > 0 rad/s", positive=True
+        )
 
     def score_scales(self) -> ScoreScales:
         """The score's tracking, effort and rate scales per joint (module docstring)."""
@@ -291,15 +311,18 @@ class TaskConfig:
         )
 
     def _check_safe_region(self) -> None:
-        bounds = np.asarray(self.q_bounds, dtype=np.float64)
+        try:
+            bounds = np.asarray(self.q_bounds, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise ValueError(
+                f"TaskConfig.q_bounds must be finite (low, high) pairs, got {self.q_bounds!r}"
+            ) from e
         if bounds.ndim != 2 or bounds.shape[1] != 2 or not np.all(np.isfinite(bounds)):
             raise ValueError(
                 f"TaskConfig.q_bounds must be finite (low, high) pairs, got {self.q_bounds!r}"
             )
         if np.any(bounds[:, 0] >= bounds[:, 1]):
             raise ValueError(f"TaskConfig.q_bounds needs low < high, got {self.q_bounds!r}")
-        if not np.all(np.isfinite(np.asarray(self.qd_max, dtype=np.float64))):
-            raise ValueError(f"TaskConfig.qd_max must be finite, got {self.qd_max!r}")
 
     def replace(self, **overrides: Any) -> TaskConfig:
         """Return a copy with fields replaced; unknown fields raise ``ValueError``."""
@@ -311,6 +334,54 @@ class TaskConfig:
                     f"options: {', '.join(valid)}"
                 )
         return dataclasses.replace(self, **overrides)
+
+
+def _is_real(value: object) -> bool:
+    """A real number that is not a bool (``True`` is an int to Python, not a number here)."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
+def _number(name: str, value: object, allowed: str, low: float | None = None) -> None:
+    """Check a finite real scalar field (``>= low`` if given)."""
+    if not _is_real(value):
+        raise TypeError(
+            f"TaskConfig.{name} must be {allowed}, got {value!r} ({type(value).__name__})"
+        )
+    v = float(value)  # type: ignore[arg-type]
+    if not math.isfinite(v) or (low is not None and v < low):
+        raise ValueError(f"TaskConfig.{name} must be {allowed}, got {value!r}")
+
+
+def _positive_number(name: str, value: object, what: str) -> None:
+    """Check a finite real scalar field > 0."""
+    allowed = f"a positive {what} (finite, > 0)"
+    _number(name, value, allowed)
+    if not float(value) > 0.0:  # type: ignore[arg-type]
+        raise ValueError(f"TaskConfig.{name} must be {allowed}, got {value!r}")
+
+
+def _integer(name: str, value: object, low: int) -> None:
+    """Check an integer field ``>= low`` (bools are not integers here)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(
+            f"TaskConfig.{name} must be an integer >= {low}, got {value!r} ({type(value).__name__})"
+        )
+    if value < low:
+        raise ValueError(f"TaskConfig.{name} must be an integer >= {low}, got {value!r}")
+
+
+def _per_joint_values(name: str, value: object, allowed: str, positive: bool = False) -> None:
+    """Check a scalar-or-per-joint field: 1 or 2 finite real numbers (``> 0`` if positive)."""
+    items = list(value) if isinstance(value, (tuple, list, np.ndarray)) else [value]
+    if not 1 <= len(items) <= 2 or not all(_is_real(v) for v in items):
+        raise TypeError(
+            f"TaskConfig.{name} must be a number or one number per joint, {allowed}; got {value!r}"
+        )
+    arr = np.asarray(items, dtype=np.float64)
+    if not np.all(np.isfinite(arr)) or (positive and not np.all(arr > 0)):
+        raise ValueError(f"TaskConfig.{name} must be {allowed} (per joint), got {value!r}")
 
 
 #: Documented per-episode parameter ranges (``randomization="default"``). Multiplicative

@@ -136,13 +136,8 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         dict[str, Any],
     ]:
         """Step every sub-environment; see the class docstring for the autoreset modes."""
-        a = np.asarray(actions, dtype=np.float64)
         sim = self.sim
-        if a.shape != sim.u_cmd.shape:
-            raise ValueError(
-                f"actions must have shape {sim.u_cmd.shape} (num_envs, joints), got {a.shape}"
-            )
-        np.multiply(a, self._scale, out=sim.u_cmd)
+        sim.set_actions(actions, self._scale, batched=True)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and self._autoreset.any():
             sim.u_cmd[self._autoreset] = 0.0  # the action of a resetting env is ignored
         sim.step()
