@@ -16,6 +16,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
+import zipfile
+import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +29,20 @@ import numpy.typing as npt
 
 FORMAT_VERSION = 1
 FILES = ("agent.json", "weights.npz")
+#: Size limit of ``agent.json`` and ``manifest.json`` [bytes], checked before reading.
+MAX_JSON_BYTES = 1 << 20
+#: Nesting limit of the JSON files, checked before parsing.
+MAX_JSON_DEPTH = 32
+#: Size limit of ``weights.npz`` [bytes], checked before hashing or opening it.
+MAX_WEIGHTS_BYTES = 64 << 20
+#: Limit of the weights of one linear layer (``out * in``).
+MAX_ARRAY_ELEMENTS = 1 << 22
+#: Limit of the members of ``weights.npz``.
+MAX_ARCHIVE_MEMBERS = 256
+#: Limit of the magnitude of one actor weight (trained actors stay far below it).
+MAX_ABS_WEIGHT = 1e6
+#: Limit of a ``.npy`` header [bytes].
+NPY_HEADER_MAX = 10_000
 
 
 class AgentFileError(ValueError):
@@ -99,46 +117,286 @@ def write_agent(directory: Path, meta: dict[str, Any], layers: list[Layer]) -> P
 
 
 def read_agent(directory: Path) -> tuple[dict[str, Any], list[Layer]]:
-    """Read and verify an agent directory (hashes, format, layer shapes)."""
+    """Read and verify an agent directory: sizes, hashes, format, layers and their chaining.
+
+    Raises
+    ------
+    AgentFileError
+        For every malformed directory: a missing file, a file above its size limit
+        (:data:`MAX_JSON_BYTES`, :data:`MAX_WEIGHTS_BYTES`), JSON nested deeper than
+        :data:`MAX_JSON_DEPTH` or not of the documented schema, a hash that differs from
+        ``manifest.json``, an unreadable archive, an array above :data:`MAX_ARRAY_ELEMENTS` or
+        of another shape or dtype than its layer states, layers that do not chain, an
+        observation normalisation or ``u_max`` of the wrong length, non-finite numbers or
+        negative variances. Nothing is read before its size is checked.
+    """
     if not directory.is_dir():
         raise AgentFileError(f"agent directory {directory} does not exist")
-    try:
-        manifest = json.loads((directory / "manifest.json").read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise AgentFileError(f"{directory}: missing or unreadable manifest.json ({e})") from e
+    manifest = read_json(directory / "manifest.json")
+    if not isinstance(manifest, dict):
+        raise AgentFileError(f"{directory}/manifest.json must be a JSON object of file -> hash")
     for name in FILES:
         path = directory / name
         if not path.is_file():
             raise AgentFileError(f"{directory}: {name} is missing")
+        limit = MAX_WEIGHTS_BYTES if name == "weights.npz" else MAX_JSON_BYTES
+        _check_size(path, limit)
         if manifest.get(name) != sha256(path):
             raise AgentFileError(
                 f"{path}: SHA-256 does not match manifest.json (corrupt, truncated or modified "
                 "file); re-export the agent or restore the file"
             )
-    return _read_verified(directory)
+    return read_verified(directory)
 
 
-def _read_verified(directory: Path) -> tuple[dict[str, Any], list[Layer]]:
-    meta = json.loads((directory / "agent.json").read_text())
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise AgentFileError(f"{directory}: unsupported agent format {meta.get('format_version')}")
+def read_verified(directory: Path) -> tuple[dict[str, Any], list[Layer]]:
+    """Read an agent directory whose hashes were checked (see :func:`read_agent`)."""
+    meta = read_json(directory / "agent.json")
+    if not isinstance(meta, dict):
+        raise AgentFileError(f"{directory}/agent.json must be a JSON object")
+    version = meta.get("format_version")
+    if type(version) is not int or version != FORMAT_VERSION:
+        raise AgentFileError(
+            f"{directory}: unsupported agent format {version!r} (this armbench reads "
+            f"format_version {FORMAT_VERSION})"
+        )
     try:
-        with np.load(directory / "weights.npz", allow_pickle=False) as data:
-            arrays = {k: np.asarray(data[k], dtype=np.float64) for k in data.files}
-    except (OSError, ValueError) as e:
-        raise AgentFileError(f"{directory}: weights.npz cannot be read ({e})") from e
+        specs = layer_specs(meta)
+        check_metadata(meta, specs)
+        arrays = read_weights(directory / "weights.npz", specs)
+    except AgentFileError as e:
+        raise AgentFileError(f"{directory}: {e}") from e
     layers = []
-    for i, entry in enumerate(meta["layers"]):
-        kind = entry["kind"]
+    for i, spec in enumerate(specs):
+        kind = spec["kind"]
         if kind == "linear":
-            w, b = arrays.get(f"w{i}"), arrays.get(f"b{i}")
-            if w is None or b is None or list(w.shape) != entry["shape"] or b.shape != w.shape[:1]:
-                raise AgentFileError(f"{directory}: layer {i} weights are missing or misshapen")
-            layers.append(Layer("linear", w, b))
-        elif kind in ("tanh", "relu"):
-            layers.append(Layer(kind))
+            layers.append(Layer("linear", arrays[f"w{i}"], arrays[f"b{i}"]))
         elif kind == "hardtanh":
-            layers.append(Layer(kind, low=float(entry["low"]), high=float(entry["high"])))
+            layers.append(Layer(kind, low=float(spec["low"]), high=float(spec["high"])))
         else:
-            raise AgentFileError(f"{directory}: unknown layer kind {kind!r}")
+            layers.append(Layer(kind))
     return meta, layers
+
+
+def _check_size(path: Path, limit: int) -> None:
+    size = path.stat().st_size
+    if size > limit:
+        raise AgentFileError(
+            f"{path} is {size} bytes, above the limit of {limit} bytes for this file; it is "
+            "not an armbench agent (or a corrupt one): re-export the agent"
+        )
+
+
+def json_depth_exceeds(text: str, limit: int) -> bool:
+    """True if the JSON text nests arrays/objects deeper than ``limit`` (strings skipped)."""
+    depth = 0
+    in_string = escaped = False
+    for ch in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == '"':
+                in_string = False
+        elif ch == '"':
+            in_string = True
+        elif ch in "[{":
+            depth += 1
+            if depth > limit:
+                return True
+        elif ch in "]}":
+            depth -= 1
+    return False
+
+
+def read_json(path: Path) -> Any:
+    """Parse a JSON file after checking its size and nesting depth (``AgentFileError``)."""
+    try:
+        _check_size(path, MAX_JSON_BYTES)
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise AgentFileError(f"{path}: missing or unreadable ({e})") from e
+    if json_depth_exceeds(text, MAX_JSON_DEPTH):
+        raise AgentFileError(
+            f"{path} nests JSON deeper than {MAX_JSON_DEPTH} levels; an agent file never does "
+            "(corrupt or hostile file): re-export the agent"
+        )
+    try:
+        return json.loads(text)
+    except (ValueError, RecursionError) as e:  # JSONDecodeError is a ValueError
+        raise AgentFileError(f"{path}: not valid JSON ({e})") from e
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def layer_specs(meta: dict[str, Any]) -> list[dict[str, Any]]:
+    """The checked ``layers`` entries of ``agent.json`` (kinds, shapes, chaining)."""
+    specs = meta.get("layers")
+    if not isinstance(specs, list) or not specs or not all(isinstance(e, dict) for e in specs):
+        raise AgentFileError("'layers' must be a non-empty list of layer objects")
+    width: int | None = None
+    for i, entry in enumerate(specs):
+        kind = entry.get("kind")
+        if kind == "linear":
+            shape = entry.get("shape")
+            if not (
+                isinstance(shape, list)
+                and len(shape) == 2
+                and all(type(d) is int and d > 0 for d in shape)
+            ):
+                raise AgentFileError(
+                    f"layer {i}: 'shape' must be [out, in] (two integers > 0), got {shape!r}"
+                )
+            if shape[0] * shape[1] > MAX_ARRAY_ELEMENTS:
+                raise AgentFileError(
+                    f"layer {i}: shape {shape} exceeds {MAX_ARRAY_ELEMENTS} weights per layer"
+                )
+            if width is not None and shape[1] != width:
+                raise AgentFileError(
+                    f"layer {i} takes {shape[1]} inputs but the layer before gives {width}: "
+                    "the layers do not chain"
+                )
+            width = shape[0]
+        elif kind == "hardtanh":
+            low, high = entry.get("low"), entry.get("high")
+            if not (
+                _is_number(low)
+                and _is_number(high)
+                and math.isfinite(low)
+                and math.isfinite(high)
+                and low < high
+            ):
+                raise AgentFileError(
+                    f"layer {i}: hardtanh needs finite numbers low < high, got {low!r}, {high!r}"
+                )
+        elif kind not in ("tanh", "relu"):
+            raise AgentFileError(
+                f"unknown layer kind {kind!r} in layer {i} (linear, tanh, relu, hardtanh)"
+            )
+    if width is None:
+        raise AgentFileError("the actor has no linear layer")
+    return specs
+
+
+def _linear_shapes(specs: list[dict[str, Any]]) -> list[list[int]]:
+    return [e["shape"] for e in specs if e["kind"] == "linear"]
+
+
+def check_metadata(meta: dict[str, Any], specs: list[dict[str, Any]]) -> None:
+    """Check the fields a policy reads against the layers (``AgentFileError``)."""
+    shapes = _linear_shapes(specs)
+    n_in, n_out = shapes[0][1], shapes[-1][0]
+    names = meta.get("obs_names")
+    if not isinstance(names, list) or not all(isinstance(x, str) for x in names):
+        raise AgentFileError(f"'obs_names' must be a list of str, got {names!r}")
+    if len(names) != n_in:
+        raise AgentFileError(
+            f"'obs_names' has {len(names)} entries but the first layer takes {n_in} inputs"
+        )
+    _number_list(meta.get("u_max"), "u_max", n_out, "> 0", lambda a: bool(np.all(a > 0)))
+    if meta.get("squash") not in ("tanh", "clip"):
+        raise AgentFileError(f"'squash' must be 'tanh' or 'clip', got {meta.get('squash')!r}")
+    repeat = meta.get("action_repeat", 1)
+    if type(repeat) is not int or repeat < 1:
+        raise AgentFileError(f"'action_repeat' must be an integer >= 1, got {repeat!r}")
+    if "name" in meta and not isinstance(meta["name"], str):
+        raise AgentFileError(f"'name' must be a str, got {meta['name']!r}")
+    norm = meta.get("obs_normalization")
+    if norm is None:
+        return
+    if not isinstance(norm, dict):
+        raise AgentFileError(f"'obs_normalization' must be an object or null, got {norm!r}")
+    _number_list(norm.get("mean"), "obs_normalization.mean", n_in, "finite", lambda a: True)
+    _number_list(
+        norm.get("var"), "obs_normalization.var", n_in, ">= 0", lambda a: bool(np.all(a >= 0))
+    )
+    for key in ("epsilon", "clip"):
+        value: Any = norm.get(key)
+        if not (_is_number(value) and math.isfinite(value) and value > 0):
+            raise AgentFileError(
+                f"'obs_normalization.{key}' must be a finite number > 0, got {value!r}"
+            )
+
+
+def _number_list(
+    value: Any, what: str, length: int, allowed: str, ok: Callable[[npt.NDArray[Any]], bool]
+) -> None:
+    if not isinstance(value, list) or not all(_is_number(v) for v in value):
+        raise AgentFileError(f"'{what}' must be a list of {length} numbers, got {value!r}")
+    if len(value) != length:
+        raise AgentFileError(
+            f"'{what}' has {len(value)} entries but the actor has {length} "
+            f"{'outputs' if what == 'u_max' else 'inputs'}"
+        )
+    arr = np.asarray(value, dtype=np.float64)
+    if not (np.all(np.isfinite(arr)) and ok(arr)):
+        raise AgentFileError(f"'{what}' entries must be finite and {allowed}, got {value!r}")
+
+
+def read_weights(path: Path, specs: list[dict[str, Any]]) -> dict[str, npt.NDArray[np.float64]]:
+    """Read only the arrays the layers name, each checked (size, header, shape) before reading."""
+    wanted: dict[str, tuple[int, ...]] = {}
+    for i, entry in enumerate(specs):
+        if entry["kind"] == "linear":
+            out, inp = entry["shape"]
+            wanted[f"w{i}"], wanted[f"b{i}"] = (out, inp), (out,)
+    try:
+        with zipfile.ZipFile(path) as archive:
+            infos = archive.infolist()
+            if len(infos) > MAX_ARCHIVE_MEMBERS:
+                raise AgentFileError(f"weights.npz has {len(infos)} members, not an actor")
+            members = {info.filename: info for info in infos}
+            arrays = {}
+            for name, shape in wanted.items():
+                info = members.get(f"{name}.npy")
+                if info is None:
+                    raise AgentFileError(f"weights.npz has no array {name!r} (a linear layer)")
+                arrays[name] = _read_member(archive, info, shape)
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, zlib.error) as e:
+        raise AgentFileError(f"weights.npz cannot be read ({type(e).__name__}: {e})") from e
+    except (ValueError, NotImplementedError) as e:  # bad .npy header, unsupported compression
+        raise AgentFileError(f"weights.npz cannot be read ({type(e).__name__}: {e})") from e
+    return arrays
+
+
+def _read_member(
+    archive: zipfile.ZipFile, info: zipfile.ZipInfo, shape: tuple[int, ...]
+) -> npt.NDArray[np.float64]:
+    name = info.filename
+    n = math.prod(shape)
+    if info.file_size > n * 8 + NPY_HEADER_MAX:
+        raise AgentFileError(
+            f"{name} declares {info.file_size} bytes uncompressed, more than a {shape} float "
+            "array needs"
+        )
+    with archive.open(info) as f:
+        version = np.lib.format.read_magic(f)
+        if version == (1, 0):
+            header = np.lib.format.read_array_header_1_0(f, max_header_size=NPY_HEADER_MAX)
+        elif version in ((2, 0), (3, 0)):
+            header = np.lib.format.read_array_header_2_0(f, max_header_size=NPY_HEADER_MAX)
+        else:
+            raise AgentFileError(f"{name}: unsupported .npy version {version}")
+        found, fortran, dtype = header
+        if tuple(found) != shape:
+            raise AgentFileError(f"{name} has shape {tuple(found)}, its layer needs {shape}")
+        if dtype.kind != "f" or dtype.hasobject or dtype.itemsize > 8:
+            raise AgentFileError(f"{name} has dtype {dtype}, a float array is needed")
+        data = f.read(n * dtype.itemsize)
+        if len(data) != n * dtype.itemsize:
+            raise AgentFileError(f"{name} is truncated ({len(data)} of {n * dtype.itemsize} bytes)")
+        if f.read(1):  # reading to the end also makes zipfile check the member's CRC-32
+            raise AgentFileError(f"{name} has data after its {shape} array")
+    arr = np.frombuffer(data, dtype=dtype).reshape(shape, order="F" if fortran else "C")
+    out = np.array(arr, dtype=np.float64)
+    if not np.all(np.isfinite(out)):
+        raise AgentFileError(f"{name} holds non-finite weights (NaN/inf)")
+    if out.size and float(np.max(np.abs(out))) > MAX_ABS_WEIGHT:
+        raise AgentFileError(
+            f"{name} holds a weight of magnitude {float(np.max(np.abs(out))):.3g}, above "
+            f"{MAX_ABS_WEIGHT:g}: a trained actor never does (corrupt file)"
+        )
+    return out
