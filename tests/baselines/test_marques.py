@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import control
 import gymnasium as gym
 import numpy as np
@@ -9,39 +11,126 @@ import pytest
 
 import armbench  # noqa: F401
 from armbench.baselines import ControllerDivergedError, make
-from armbench.baselines.marques import (
-    DISCRETE_1MS_DEN,
-    DISCRETE_1MS_NUM,
-    DISCRETE_20MS_DEN,
-    continuous_controller,
-    marques_controller,
-)
+from armbench.baselines.marques import continuous_controller, marques_controller
 from armbench.envs import Step
 
 A = 6.96 / (2 * np.pi)  # potentiometer V/rad (models.md §3)
 PERTURBED = {"numerator_scale": [3, 3, 1, 1, 1, 1, 1], "denominator_scale": [4, 1, 1, 1, 1, 1, 1]}
 
 
-def test_1ms_controller_is_the_tustin_transform_of_the_continuous_one() -> None:
-    d = control.c2d(continuous_controller(), 0.001, method="tustin")
-    num = np.asarray(d.num[0][0]) / d.den[0][0][0]
-    den = np.asarray(d.den[0][0]) / d.den[0][0][0]
-    np.testing.assert_allclose(num, DISCRETE_1MS_NUM, rtol=2e-6)
-    np.testing.assert_allclose(den, DISCRETE_1MS_DEN, rtol=2e-6, atol=1e-8)
+# [Marques] design 2 as published (controllers.md, "Published design-2 controller" and
+# "Discrete versions"), highest power first, written here literally: the oracle of the tests
+# below, independent of armbench.baselines.marques
+PUBLISHED_CONTINUOUS_NUM = [
+    -0.0000448675,
+    453.7661307045,
+    30543021.9355337,
+    642725722.2467380,
+    4491215385.0456200,
+    13168465210.1525,
+    20552318849.3999,
+]
+PUBLISHED_CONTINUOUS_DEN = [
+    1.0000000000,
+    2022.5859937073,
+    641140.0816065320,
+    61667185.4113773,
+    440026902.6730430,
+    263657243.1399680,
+    80308161.8533135,
+]
+PUBLISHED_1MS_NUM = [
+    3.644823913,
+    -7.423533978,
+    -3.094237079,
+    14.01486777,
+    -3.914123767,
+    -6.590674972,
+    3.362878124,
+]
+PUBLISHED_1MS_DEN = [
+    1,
+    -4.756399191,
+    9.118937422,
+    -8.883057048,
+    4.499740736,
+    -1.04406394,
+    0.064842021,
+]
+PUBLISHED_20MS_NUM = [24.75, -39.83, 33.00, 79.49, -7.924, -39.66, 16.18]
+PUBLISHED_20MS_DEN = [1.00, -1.362, -0.9064, 1.445, 0.1996, -0.2947, -0.08192]
+
+
+def _normalised(tf: control.TransferFunction) -> tuple[np.ndarray, np.ndarray]:
+    num, den = np.asarray(tf.num[0][0], float), np.asarray(tf.den[0][0], float)
+    return num / den[0], den / den[0]
+
+
+@pytest.mark.parametrize(
+    ("variant", "dt", "num", "den"),
+    [
+        ("discrete-1ms", 0.001, PUBLISHED_1MS_NUM, PUBLISHED_1MS_DEN),
+        ("discrete-20ms", 0.02, PUBLISHED_20MS_NUM, PUBLISHED_20MS_DEN),
+    ],
+)
+def test_the_built_controllers_are_the_published_ones(
+    variant: str, dt: float, num: list[float], den: list[float]
+) -> None:
+    ctl = marques_controller(variant, dt=dt)  # type: ignore[arg-type]
+    got_num, got_den = _normalised(ctl.transfer_function)
+    np.testing.assert_allclose(got_num, num, rtol=1e-12)
+    np.testing.assert_allclose(got_den, den, rtol=1e-12)
+    assert ctl.transfer_function.dt == dt
+
+
+def test_the_built_continuous_controller_is_the_published_one() -> None:
+    got_num, got_den = _normalised(continuous_controller())
+    np.testing.assert_allclose(got_num, PUBLISHED_CONTINUOUS_NUM, rtol=1e-12)
+    np.testing.assert_allclose(got_den, PUBLISHED_CONTINUOUS_DEN, rtol=1e-12)
+
+
+def test_published_1ms_controller_is_the_tustin_transform_of_the_published_continuous_one() -> None:
+    # the document's own consistency (python-control's Tustin on the literal coefficients),
+    # and armbench's continuous variant at 1 ms reproduces it
+    published = control.tf(PUBLISHED_CONTINUOUS_NUM, PUBLISHED_CONTINUOUS_DEN)
+    num, den = _normalised(control.c2d(published, 0.001, method="tustin"))
+    np.testing.assert_allclose(num, PUBLISHED_1MS_NUM, rtol=2e-6)
+    np.testing.assert_allclose(den, PUBLISHED_1MS_DEN, rtol=2e-6, atol=1e-8)
+    ours = _normalised(marques_controller("continuous", dt=0.001).transfer_function)
+    np.testing.assert_allclose(ours[0], PUBLISHED_1MS_NUM, rtol=2e-6)
+    np.testing.assert_allclose(ours[1], PUBLISHED_1MS_DEN, rtol=2e-6, atol=1e-8)
 
 
 def test_20ms_controller_has_a_pole_outside_the_unit_circle() -> None:
-    poles = np.roots(DISCRETE_20MS_DEN)
+    poles = np.roots(PUBLISHED_20MS_DEN)
     assert np.max(np.abs(poles)) == pytest.approx(1.0238, abs=1e-3)
-    assert np.all(np.abs(np.roots(DISCRETE_1MS_DEN)) < 1.0)
+    assert np.all(np.abs(np.roots(PUBLISHED_1MS_DEN)) < 1.0)
 
 
 def closed_loop(
-    task: str, step_v: float, seconds: float = 3.0, dt: float | None = None, **design: object
+    task: str,
+    step_v: float,
+    seconds: float = 3.0,
+    dt: float | None = None,
+    raw: list[float] | None = None,
+    **design: object,
 ) -> tuple[bool, np.ndarray, np.ndarray]:
-    """Step of ``step_v`` volts from the operating point; returns (lost, y [V], u [V])."""
+    """Step of ``step_v`` volts from the operating point; returns (lost, y [V], u [V]).
+
+    ``u`` is the applied (saturated) input; ``raw``, if given, receives the controller's own
+    output before the policy clips it to the action space.
+    """
     env = gym.make(task, max_episode_steps=100_000, **({} if dt is None else {"dt": dt}))
     pol = make("marques-hinf", env, **design)
+    if raw is not None:
+        control = pol.control
+
+        def recording(m: Any, state: Any) -> Any:
+            u, state_next = control(m, state)
+            raw.append(float(np.asarray(u).reshape(-1)[0]))
+            return u, state_next
+
+        pol.control = recording  # type: ignore[method-assign]
     op = float(env.unwrapped.sim.q_op[0])
     obs, _ = env.reset(
         seed=0,
@@ -64,9 +153,19 @@ def closed_loop(
     + [("armbench/MarquesInverted-v0", s) for s in (1.0, 1.5, 1.7)],
 )  # scenarios.md: the document's step sizes in each region
 def test_1ms_controller_holds_both_regions_within_10_volts(task: str, step_v: float) -> None:
-    lost, y, u = closed_loop(task, step_v)
-    assert not lost
-    assert np.all(np.abs(u) <= 10.0)
+    raw: list[float] = []
+    lost, y, u = closed_loop(task, step_v, raw=raw)
+    c = np.asarray(raw)
+    assert not lost and c.shape == u.shape
+    # the applied input is what the +-10 V amplifier makes of the controller's output
+    np.testing.assert_allclose(u, np.clip(c, -10.0, 10.0), rtol=0, atol=1e-5)
+    # the controller's first output is D e: q6 / p6 of the printed 1 ms controller
+    # (controllers.md, 3.644823913 V/V) times the step (the first error, noise-free enough)
+    assert c[0] == pytest.approx(3.644823913 * step_v, rel=1e-3)
+    assert np.max(np.abs(c)) > 10.0  # then it asks for more than the amplifier gives...
+    saturated = np.flatnonzero(np.abs(c) > 10.0)
+    assert saturated[-1] < 200  # ... only in the first 0.2 s of the step (0.2 s at 1 ms)
+    assert np.max(np.abs(c[1500:])) < 5.0  # and holds the step within the limit afterwards
     assert y[-1] == pytest.approx(step_v, abs=0.01)
 
 

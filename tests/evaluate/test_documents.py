@@ -58,14 +58,23 @@ def test_bhadra_lqr_step_responses(
 
 
 def test_marques_controller_holds_the_documents_steps() -> None:
-    # scenarios.md: steps of 1-4 V hanging and 1, 1.5, 1.7 V inverted are held within 10 V
+    # scenarios.md: steps of 1-4 V hanging and 1, 1.5, 1.7 V inverted are held within 10 V.
+    # The applied input is clipped to +-10 V by construction, so "max |u| <= 10" cannot fail;
+    # what can: the controller's own output exceeds 10 V at each step (about 39 V per volt of
+    # step, see tests/baselines/test_marques.py), so the applied peak is exactly the limit, the
+    # saturation is brief (under 5 % of the episode: the loop is not pinned at the limit) and
+    # lasts longer for a larger step; and the step is held (success).
     for label in ["marques-steps-stable", "marques-steps-inverted"]:
+        fractions = []
         for scenario, case in select([label]):
             result = run_unit(Unit(resolve("marques-hinf"), scenario, case, (0,)))
-            values = {r["metric"]: r["value"] for r in result.rows if r["joint"] is None}
+            values = {r["metric"]: r["value"] for r in result.rows if r["joint"] in (None, 1)}
             assert values["diverged"] == 0.0, scenario.label(case)
-            peak = [r["value"] for r in result.rows if r["metric"] == "peak_input"]
-            assert max(peak) <= 10.0
+            assert values["success"] == 1.0, scenario.label(case)
+            assert values["peak_input"] == 10.0, scenario.label(case)
+            assert 0.0 < values["saturated_fraction"] < 0.05, scenario.label(case)
+            fractions.append(values["saturated_fraction"])
+        assert fractions == sorted(fractions) and fractions[0] < fractions[-1], fractions
 
 
 def test_marques_perturbed_controller_behaves_like_the_nominal_one() -> None:
