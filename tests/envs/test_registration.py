@@ -4,20 +4,68 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 
 import gymnasium as gym
+import numpy as np
+import pytest
 
 from armbench.envs import env_entries
 
+# The registered ids and what each must give, written out (README / registration docstring):
+# (id, env class, plant, reward, episode length in control periods, control period [s])
+EXPECTED = [
+    ("armbench/TwoLinkArm-v0", "TwoLinkArmEnv", "bhadra", "cost", 500, 0.01),
+    ("armbench/OneLinkArm-v0", "OneLinkArmEnv", "marques", "cost", 5000, 0.001),
+    ("armbench/BhadraUpright-v0", "TwoLinkArmEnv", "bhadra", "cost", 500, 0.01),
+    ("armbench/KhanTracking-v0", "TwoLinkArmEnv", "khan", "cost", 500, 0.01),
+    ("armbench/MarquesStable-v0", "OneLinkArmEnv", "marques", "cost", 6000, 0.001),
+    ("armbench/MarquesInverted-v0", "OneLinkArmEnv", "marques", "cost", 6000, 0.001),
+    ("armbench/TextbookRR-v0", "TwoLinkArmEnv", "textbook-rr", "cost", 400, 0.005),
+    ("armbench/CS223ABlock-v0", "OneLinkArmEnv", "cs223a-block", "cost", 3000, 0.001),
+    (
+        "armbench/CS223ABlockCoulomb-v0",
+        "OneLinkArmEnv",
+        "cs223a-block-coulomb",
+        "cost",
+        3000,
+        0.001,
+    ),
+    ("armbench/BhadraUpright-v1", "TwoLinkArmEnv", "bhadra", "score", 500, 0.01),
+    ("armbench/KhanTracking-v1", "TwoLinkArmEnv", "khan", "score", 500, 0.01),
+    ("armbench/MarquesStable-v1", "OneLinkArmEnv", "marques", "score", 6000, 0.001),
+    ("armbench/MarquesInverted-v1", "OneLinkArmEnv", "marques", "score", 6000, 0.001),
+]
 
-def test_all_ids_registered_with_their_entry_points() -> None:
+
+def test_the_registered_ids_are_the_documented_ones() -> None:
     import armbench  # noqa: F401
 
-    for entry in env_entries():
-        spec = gym.spec(entry.id)
-        assert spec.entry_point.startswith("armbench.envs.arm_env:")
-        assert str(spec.vector_entry_point).startswith("armbench.envs.vector:")
-        assert spec.max_episode_steps == entry.max_episode_steps
+    ours = sorted(k for k in gym.registry if k.startswith("armbench/"))
+    assert ours == sorted(e[0] for e in EXPECTED)
+    assert sorted(e.id for e in env_entries()) == ours
+
+
+@pytest.mark.parametrize(("env_id", "cls", "plant", "reward", "steps", "dt"), EXPECTED)
+def test_each_id_makes_the_documented_env(
+    env_id: str, cls: str, plant: str, reward: str, steps: int, dt: float
+) -> None:
+    env = gym.make(env_id)
+    base = env.unwrapped
+    assert type(base).__name__ == cls
+    assert (base.task.plant, base.task.reward, base.dt) == (plant, reward, dt)
+    # the episode is truncated by the TimeLimit after exactly `steps` control periods
+    env.reset(seed=0)
+    zero = np.zeros(env.action_space.shape, np.float32)
+    for k in range(1, steps + 1):
+        _, _, terminated, truncated, _ = env.step(zero)
+        if terminated:  # an unstable plant may fall: then the limit is read from the spec
+            assert env.spec is not None and env.spec.max_episode_steps == steps
+            break
+        assert truncated == (k == steps), k
+    venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    assert type(venv.unwrapped).__name__ == cls.replace("Env", "VectorEnv")
+    assert venv.unwrapped.max_episode_steps == steps
 
 
 def test_make_from_a_process_that_has_not_imported_armbench() -> None:
@@ -35,6 +83,17 @@ def test_make_from_a_process_that_has_not_imported_armbench() -> None:
 def test_register_is_idempotent() -> None:
     from armbench.envs import register_envs
 
-    before = len(gym.registry)
-    register_envs()
-    assert len(gym.registry) == before
+    def armbench_specs() -> dict[str, tuple[object, ...]]:
+        return {
+            k: (s.entry_point, s.vector_entry_point, s.max_episode_steps, dict(s.kwargs))
+            for k, s in gym.registry.items()
+            if k.startswith("armbench/")
+        }
+
+    before = armbench_specs()
+    objects = {k: gym.registry[k] for k in before}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # Gymnasium warns "Overriding environment ..."
+        register_envs()
+    assert armbench_specs() == before
+    assert all(gym.registry[k] is spec for k, spec in objects.items())  # not re-registered
