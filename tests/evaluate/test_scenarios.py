@@ -8,6 +8,7 @@ import pytest
 
 from armbench.baselines import make
 from armbench.envs import RandomWalk
+from armbench.envs.vector import ArmVectorEnv
 from armbench.evaluate.episodes import design_env, simulate
 from armbench.evaluate.scenarios import SCENARIOS, SUITES, get_scenario, select, suite
 
@@ -105,7 +106,48 @@ def test_batched_seeds_equal_single_env_episodes() -> None:
         assert batch.cost[i] == one.cost[0]
 
 
-def test_measurement_delay_is_applied() -> None:
+class _OpenLoop:
+    """A policy that ignores what it sees (a fixed input sequence) and records it."""
+
+    def __init__(self, n_joints: int) -> None:
+        self.n = n_joints
+        self.seen: list[np.ndarray] = []
+
+    def predict(
+        self, obs: np.ndarray, state: object = None, episode_start: object = None, **_: object
+    ) -> tuple[np.ndarray, None]:
+        k = len(self.seen)
+        self.seen.append(np.array(obs, copy=True))
+        u = 50.0 * np.sin(0.05 * k + np.arange(self.n))
+        return np.tile(u, (obs.shape[0], 1)).astype(np.float32), None
+
+
+@pytest.mark.parametrize("delay", [1, 4])
+def test_measurement_delay_shows_the_observation_of_d_steps_before(delay: int) -> None:
+    # open loop, so the plant does the same with and without the delay: the delayed policy's
+    # observation at step k is exactly the undelayed one at step k - d (the reset observation
+    # before that), noise and all
+    cfg = get_scenario("khan-quintic").config().replace(max_episode_steps=40)
+    fresh, late = _OpenLoop(2), _OpenLoop(2)
+    a = simulate(fresh, cfg, [0, 1]).trajectories
+    b = simulate(late, cfg, [0, 1], delay_steps=delay).trajectories
+    for ta, tb in zip(a, b, strict=True):
+        np.testing.assert_array_equal(ta.y, tb.y)
+    assert len(late.seen) == len(fresh.seen) == 40
+    # without delay, the policy sees the env's observation of the same step
+    venv = ArmVectorEnv(2, task=cfg, autoreset_mode="Disabled")
+    obs, _ = venv.reset(seed=[0, 1])
+    replay = _OpenLoop(2)
+    for k in range(40):
+        np.testing.assert_array_equal(fresh.seen[k], obs, err_msg=f"step {k}")
+        obs, *_ = venv.step(replay.predict(obs)[0])
+    for k in range(40):
+        expected = fresh.seen[max(k - delay, 0)]
+        np.testing.assert_array_equal(late.seen[k], expected, err_msg=f"step {k}")
+    assert not np.array_equal(fresh.seen[delay], fresh.seen[0])  # the observation moves
+
+
+def test_measurement_delay_changes_the_closed_loop() -> None:
     sc = get_scenario("khan-quintic")
     cfg = sc.config().replace(max_episode_steps=150)
     pol = make("pd", design_env(sc.design_config()))
