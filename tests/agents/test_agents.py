@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -95,8 +96,26 @@ def test_evaluate_policy_runs_an_agent_and_a_baseline_on_the_same_env(tmp_path: 
     run = tiny_run(tmp_path, "ppo")
     env = Monitor(gym.make("armbench/KhanTracking-v0", normalize_actions=True))
     for policy in (load(run, env=env), make("lqr", env)):
+        env.reset(seed=0)
         mean, _ = evaluate_policy(policy, env, n_eval_episodes=2)  # type: ignore[arg-type]
-        assert np.isfinite(mean)
+        # SB3's loop gives the returns of armbench's own loop over the same two episodes
+        env.reset(seed=0)
+        returns = [_episode_return(env, policy) for _ in range(2)]
+        assert mean == pytest.approx(np.mean(returns), rel=1e-6, abs=1e-6)
+        assert mean < 0.0  # minus a cost
+
+
+def _episode_return(env: gym.Env, policy: Any) -> float:
+    """Return of one episode (reset without a seed: continuing the env's generator)."""
+    obs, _ = env.reset()
+    state, start, total = None, np.array([True]), 0.0
+    while True:
+        action, state = policy.predict(obs[None, :], state, episode_start=start)
+        start = np.array([False])
+        obs, reward, terminated, truncated, _ = env.step(action[0])
+        total += float(reward)
+        if terminated or truncated:
+            return total
 
 
 def test_action_repeat_holds_actions(tmp_path: Path) -> None:

@@ -37,11 +37,29 @@ def test_shipped_agent_loads_and_runs_under_evaluate_policy(name: str) -> None:
     from armbench.baselines import make
 
     agent = load(name)
-    env = Monitor(gym.make(agent.meta["env_id"], max_episode_steps=200))
+    steps = round(2.0 / gym.make(agent.meta["env_id"]).unwrapped.dt)  # 2 s episodes
+    env = Monitor(gym.make(agent.meta["env_id"], max_episode_steps=steps))
     agent.for_env(env)
-    for policy in (agent, make("lqr", env)):  # the same env and the same SB3 loop for both
-        mean, _ = evaluate_policy(policy, env, n_eval_episodes=2)  # type: ignore[arg-type]
-        assert np.isfinite(mean)
+    means = {}
+    for key, policy in (("agent", agent), ("lqr", make("lqr", env)), ("zero", _Zero(env))):
+        env.reset(seed=0)  # the same two episodes for each policy (the resets continue the seed)
+        means[key], _ = evaluate_policy(policy, env, n_eval_episodes=2)  # type: ignore[arg-type]
+    # the -v0 reward is minus a cost (<= 0); an arm left without input falls or drifts off its
+    # reference (on these episodes: 0.5 to 35000 cost units), a working controller costs under
+    # 10 % of that (measured: at most 2.7 %, sac-marques-stable)
+    assert means["zero"] < 0.0
+    for key in ("agent", "lqr"):
+        assert 0.1 * means["zero"] < means[key] <= 0.0, (key, means)
+
+
+class _Zero:
+    """The policy that applies no input."""
+
+    def __init__(self, env: gym.Env) -> None:
+        self.shape = env.action_space.shape
+
+    def predict(self, obs: np.ndarray, *args: object, **kwargs: object) -> tuple[np.ndarray, None]:
+        return np.zeros((np.asarray(obs).shape[0], *self.shape), np.float32), None
 
 
 @pytest.mark.parametrize("name", SHIPPED)
