@@ -78,9 +78,12 @@ def test_design_time_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_eval_suite_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    # a smoke test: it runs and prints its table. Whether the suite fits its wall-time budget
+    # (exit status 1 and "OVER BUDGET" otherwise) depends on the machine's load, so it is the
+    # benchmark's verdict to read, not a unit test's assertion
     module = _load_benchmark("eval_suite")
-    assert (
-        module.main(["--suite", "quick", "--seeds", "1", "--controllers", "pd", "--jobs", "1"]) == 0
-    )
+    rc = module.main(["--suite", "quick", "--seeds", "1", "--controllers", "pd", "--jobs", "1"])
     out = capsys.readouterr().out
+    assert rc == (1 if "OVER BUDGET" in out else 0)
+    assert "suite quick:" in out and "wall time" in out and "(budget 60 s)" in out
     assert "controller-steps/s" in out and "ratio evaluator / anchor" in out
