@@ -203,7 +203,10 @@ class TwoLinkArmEnv(ArmEnv):
     ``bhadra`` (2000, 600) (above the 1275 / 245 N m static gravity torque of the horizontal arm),
     ``khan`` (200, 200) (the paper's disturbance tests inject 100 N m), ``textbook-rr``
     (100, 100). Torques outside are saturated (``info["saturation"]`` is the clipped amount);
-    NaN/inf raise ``ValueError``. With ``normalize_actions=True`` the space is ``[-1, 1]^2``,
+    NaN/inf raise ``ValueError``; an action must be real numbers (int or float dtype, or a list
+    of numbers) of shape ``(2,)``: strings, bools, complex numbers, ``None`` and other shapes
+    raise ``TypeError``/``ValueError`` (:func:`armbench.envs.core.checked_actions`). With
+    ``normalize_actions=True`` the space is ``[-1, 1]^2``,
     scaled by ``tau_max``.
 
     ## Observation Space
@@ -248,7 +251,9 @@ class TwoLinkArmEnv(ArmEnv):
     ## Episode End
     Terminated when an angle leaves ``q_bounds`` or a speed exceeds ``qd_max`` (``bhadra``:
     ±60° about upright, 5 rad/s), or the state becomes non-finite (``info["diverged"]``,
-    ``info["nonfinite"]``; the observation keeps the last finite state). Truncated by
+    ``info["nonfinite"]``; the observation keeps the last finite state), or a finite state's
+    observation overflows float32 or the reward overflows (also ``info["nonfinite"]``; the
+    native vector env flags the same steps). Truncated by
     ``max_episode_steps`` (``TimeLimit``; 500 steps = 5 s for both document arms).
 
     ## Rendering
@@ -297,7 +302,8 @@ class OneLinkArmEnv(ArmEnv):
 
     ## Action Space
     ``Box(-10, 10, (1,), float32)``: motor voltage [V] (``marques``; the block: force [N],
-    limit 100). Saturated like an amplifier; NaN/inf raise ``ValueError``;
+    limit 100). Saturated like an amplifier; NaN/inf raise ``ValueError``; a scalar or shape
+    ``(1,)`` of real numbers is accepted, other shapes and dtypes are errors;
     ``normalize_actions=True``
     gives ``[-1, 1]``.
 
