@@ -18,6 +18,7 @@ from typing import Any, Literal
 import yaml
 
 from armbench._names import suggest, unknown_name
+from armbench.envs.tasks import TASKS
 
 Algo = Literal["ppo", "sac", "td3"]
 ALGOS: tuple[Algo, ...] = ("ppo", "sac", "td3")
@@ -25,35 +26,20 @@ ALGOS: tuple[Algo, ...] = ("ppo", "sac", "td3")
 
 @dataclass(frozen=True)
 class AgentTask:
-    """How agents train on a headline task.
-
-    ``train_env_kwargs`` change only the training reward's shaping and the control period the
-    agent acts at (the plant, noise, limits and references are the task's): the [Marques]
-    tasks run at 1 ms, an agent decides
-    every 10 ms (``dt=0.01`` with 10 RK4 substeps of 1 ms, exactly the physics of holding its
-    action for 10 steps) and is deployed with ``action_repeat=10`` on the 1 ms env.
-    """
+    """How agents train on a headline task: its registered id and its
+    :class:`armbench.envs.tasks.AgentDefaults` (``TaskConfig.agent``, the one place of the
+    fact). The agent is deployed with ``action_repeat`` on the task's own env."""
 
     env_id: str
     train_env_kwargs: dict[str, Any] = field(default_factory=dict)
     action_repeat: int = 1
 
 
+#: The headline tasks' training setups, read from their task configs.
 AGENT_TASKS: dict[str, AgentTask] = {
-    # training-only shaping: a precision bonus inside the task's success band
-    # (``TaskConfig.success_band``); the benchmark evaluates every controller on the unshaped reward
-    "bhadra-upright": AgentTask(
-        "armbench/BhadraUpright-v0", {"precision_bonus": 3.0, "precision_band": 0.2 * math.pi / 180}
-    ),
-    "khan-tracking": AgentTask(
-        "armbench/KhanTracking-v0", {"precision_bonus": 1.0, "precision_band": 0.03}
-    ),
-    "marques-stable": AgentTask(
-        "armbench/MarquesStable-v0", {"dt": 0.01, "substeps": 10, "max_episode_steps": 600}, 10
-    ),
-    "marques-inverted": AgentTask(
-        "armbench/MarquesInverted-v0", {"dt": 0.01, "substeps": 10, "max_episode_steps": 600}, 10
-    ),
+    name: AgentTask(cfg.env_id, dict(cfg.agent.train_env_kwargs), cfg.agent.action_repeat)
+    for name, cfg in TASKS.items()
+    if cfg.agent is not None and cfg.env_id is not None
 }
 
 # keys rl-zoo understands in a hyperparameter entry, besides the algorithm's own arguments

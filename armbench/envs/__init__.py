@@ -28,7 +28,7 @@ from armbench.envs.signals import (
     SquareWave,
     Step,
 )
-from armbench.envs.tasks import TASKS, TaskConfig, get_task
+from armbench.envs.tasks import TASKS, AgentDefaults, TaskConfig, get_task
 from armbench.envs.vector import ArmVectorEnv
 
 register_envs()
@@ -36,6 +36,7 @@ register_envs()
 __all__ = [
     "PARAMETER_SETS",
     "TASKS",
+    "AgentDefaults",
     "ArmEnv",
     "ArmModel",
     "ArmVectorEnv",

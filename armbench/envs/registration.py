@@ -50,40 +50,21 @@ _GENERIC = (
     ),
 )
 
-_HEADLINE = {
-    "armbench/BhadraUpright-v0": "bhadra-upright",
-    "armbench/KhanTracking-v0": "khan-tracking",
-    "armbench/MarquesStable-v0": "marques-stable",
-    "armbench/MarquesInverted-v0": "marques-inverted",
-    "armbench/TextbookRR-v0": "textbook-rr",
-    "armbench/CS223ABlock-v0": "cs223a-block",
-    "armbench/CS223ABlockCoulomb-v0": "cs223a-block-coulomb",
-}
-
-#: The headline tasks registered again with the benchmark score as reward.
-_SCORE_V1 = {
-    "armbench/BhadraUpright-v1": "bhadra-upright",
-    "armbench/KhanTracking-v1": "khan-tracking",
-    "armbench/MarquesStable-v1": "marques-stable",
-    "armbench/MarquesInverted-v1": "marques-inverted",
-}
-
 
 def env_entries() -> list[EnvEntry]:
     """Every id this package registers, with its description."""
     entries = list(_GENERIC)
-    for env_id, task in _HEADLINE.items():
-        cfg = TASKS[task]
-        entries.append(
-            EnvEntry(
-                env_id, task, get_params(cfg.plant).kind, cfg.description, cfg.max_episode_steps
+    for task, cfg in TASKS.items():  # the ids are facts of the tasks (TaskConfig.env_id)
+        if cfg.env_id is not None:
+            kind = get_params(cfg.plant).kind
+            entries.append(EnvEntry(cfg.env_id, task, kind, cfg.description, cfg.max_episode_steps))
+    for task, cfg in TASKS.items():
+        if cfg.score_env_id is not None:
+            desc = f"{cfg.description}; reward: minus the benchmark score"
+            kind = get_params(cfg.plant).kind
+            entries.append(
+                EnvEntry(cfg.score_env_id, task, kind, desc, cfg.max_episode_steps, "score")
             )
-        )
-    for env_id, task in _SCORE_V1.items():
-        cfg = TASKS[task]
-        desc = f"{cfg.description}; reward: minus the benchmark score"
-        kind = get_params(cfg.plant).kind
-        entries.append(EnvEntry(env_id, task, kind, desc, cfg.max_episode_steps, "score"))
     return entries
 
 

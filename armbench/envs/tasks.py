@@ -112,6 +112,37 @@ class ScoreScales:
 
 
 @dataclass(frozen=True)
+class AgentDefaults:
+    """How the shipped agents train on a task (a fact of the task, next to its config).
+
+    Attributes
+    ----------
+    train_env_kwargs : dict
+        :class:`TaskConfig` overrides used only while training: the reward's shaping (a
+        precision bonus inside the success band; the benchmark evaluates every controller on the
+        unshaped reward) and the control period the agent acts at. The [Marques] tasks run at
+        1 ms, an agent decides every 10 ms (``dt=0.01`` with 10 RK4 substeps of 1 ms, exactly
+        the physics of holding its action for 10 steps).
+    action_repeat : int
+        The agent decides every ``action_repeat``-th step of the task's own env and holds its
+        action in between (10 for the [Marques] tasks).
+    """
+
+    train_env_kwargs: dict[str, Any] = field(default_factory=dict)
+    action_repeat: int = 1
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.train_env_kwargs, dict) or not all(
+            isinstance(k, str) for k in self.train_env_kwargs
+        ):
+            raise TypeError(
+                "AgentDefaults.train_env_kwargs must be a dict of TaskConfig field -> value, "
+                f"got {self.train_env_kwargs!r}"
+            )
+        _integer("action_repeat", self.action_repeat, 1)
+
+
+@dataclass(frozen=True)
 class TaskConfig:
     """Configuration of one arm task.
 
@@ -188,6 +219,13 @@ class TaskConfig:
         remaining step of ``max_episode_steps`` (the arm is charged as if it stayed where it
         left), so ending an episode early never pays. The evaluator scores a lost episode
         ``inf``.
+    env_id : str, optional
+        The Gymnasium id the task is registered under (``armbench/...-v0``); None for a task
+        reachable only through the generic ``TwoLinkArm-v0``/``OneLinkArm-v0`` ids.
+    score_env_id : str, optional
+        The id of the task with the benchmark score as reward (``-v1``), if registered.
+    agent : AgentDefaults, optional
+        How the shipped agents train on the task (the headline tasks); None: no shipped agent.
     """
 
     name: str
@@ -220,6 +258,9 @@ class TaskConfig:
     success_window_s: float = 1.0
     reward: RewardKind = "cost"
     description: str = ""
+    env_id: str | None = None
+    score_env_id: str | None = None
+    agent: AgentDefaults | None = None
 
     def __post_init__(self) -> None:
         self._check_types()
@@ -277,6 +318,9 @@ class TaskConfig:
             ("output_feedback", bool, "True or False"),
             ("integral_error", bool, "True or False"),
             ("params", dict, "a dict of parameter field -> value"),
+            ("env_id", (str, type(None)), "an 'armbench/Name-v0' id or None"),
+            ("score_env_id", (str, type(None)), "an 'armbench/Name-v1' id or None"),
+            ("agent", (AgentDefaults, type(None)), "an AgentDefaults(...) or None"),
         )
         for name, kind, allowed in expected:
             value = getattr(self, name)
@@ -418,6 +462,9 @@ RANDOMIZATION_PRESETS: dict[str, Randomization] = {
 _MARQUES_A = MARQUES_POT_GAIN_V_PER_RAD
 _MARQUES_NOISE = SensorNoise(position_std=0.002, velocity_std=0.05, quantum=6.96 / 1024)
 
+#: the [Marques] agents act every 10 ms: 10 RK4 substeps of 1 ms, 600 decisions per episode
+_MARQUES_AGENT_KWARGS = {"dt": 0.01, "substeps": 10, "max_episode_steps": 600}
+
 TASKS: dict[str, TaskConfig] = {
     "bhadra-upright": TaskConfig(
         name="bhadra-upright",
@@ -435,6 +482,9 @@ TASKS: dict[str, TaskConfig] = {
         max_episode_steps=500,
         success_band=0.2 * DEG,
         actuator_bandwidth=20.0,
+        env_id="armbench/BhadraUpright-v0",
+        score_env_id="armbench/BhadraUpright-v1",
+        agent=AgentDefaults({"precision_bonus": 3.0, "precision_band": 0.2 * math.pi / 180}),
     ),
     "khan-tracking": TaskConfig(
         name="khan-tracking",
@@ -453,6 +503,9 @@ TASKS: dict[str, TaskConfig] = {
         max_episode_steps=500,
         success_band=0.03,
         actuator_bandwidth=10.0,
+        env_id="armbench/KhanTracking-v0",
+        score_env_id="armbench/KhanTracking-v1",
+        agent=AgentDefaults({"precision_bonus": 1.0, "precision_band": 0.03}),
     ),
     "textbook-rr": TaskConfig(
         name="textbook-rr",
@@ -471,6 +524,7 @@ TASKS: dict[str, TaskConfig] = {
         max_episode_steps=400,
         success_band=0.05,
         actuator_bandwidth=200.0,
+        env_id="armbench/TextbookRR-v0",
     ),
     "marques-stable": TaskConfig(
         name="marques-stable",
@@ -490,6 +544,9 @@ TASKS: dict[str, TaskConfig] = {
         success_band=0.08,
         actuator_bandwidth=100.0,
         success_window_s=0.5,
+        env_id="armbench/MarquesStable-v0",
+        score_env_id="armbench/MarquesStable-v1",
+        agent=AgentDefaults(_MARQUES_AGENT_KWARGS, action_repeat=10),
     ),
     "marques-inverted": TaskConfig(
         name="marques-inverted",
@@ -514,6 +571,9 @@ TASKS: dict[str, TaskConfig] = {
         success_band=0.04,
         actuator_bandwidth=100.0,
         success_window_s=0.5,
+        env_id="armbench/MarquesInverted-v0",
+        score_env_id="armbench/MarquesInverted-v1",
+        agent=AgentDefaults(_MARQUES_AGENT_KWARGS, action_repeat=10),
     ),
     "cs223a-block": TaskConfig(
         name="cs223a-block",
@@ -531,12 +591,14 @@ TASKS: dict[str, TaskConfig] = {
         max_episode_steps=3000,
         success_band=0.05,
         actuator_bandwidth=30.0,
+        env_id="armbench/CS223ABlock-v0",
     ),
 }
 TASKS["cs223a-block-coulomb"] = TASKS["cs223a-block"].replace(
     name="cs223a-block-coulomb",
     plant="cs223a-block-coulomb",
     description="[CS223A] 1-DOF block with Coulomb friction 4 xdd + 30 sign(xd) + 25 x = f",
+    env_id="armbench/CS223ABlockCoulomb-v0",
 )
 
 #: Default task of each plant (used by ``TwoLinkArm-v0(arm=...)`` and ``OneLinkArm-v0(arm=...)``).

@@ -22,7 +22,8 @@ import numpy as np
 from armbench.envs.registration import env_entries
 from armbench.envs.tasks import TASKS
 
-_HEADLINE_TASKS = ("bhadra-upright", "khan-tracking", "marques-stable", "marques-inverted")
+#: the tasks with shipped agents (``TaskConfig.agent``)
+_HEADLINE_TASKS = tuple(name for name, cfg in TASKS.items() if cfg.agent is not None)
 
 
 @dataclass(frozen=True)

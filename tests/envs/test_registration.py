@@ -97,3 +97,41 @@ def test_register_is_idempotent() -> None:
         register_envs()
     assert armbench_specs() == before
     assert all(gym.registry[k] is spec for k, spec in objects.items())  # not re-registered
+
+
+def test_a_task_s_ids_and_agent_defaults_are_written_once_in_its_task_config() -> None:
+    """issue 12: the registered ids and the agents' training setup are fields of
+    ``TaskConfig``; registration and the agents read them from there (no second table)."""
+    import ast
+    import re
+    from pathlib import Path
+
+    import armbench
+    from armbench.agents.config import AGENT_TASKS
+    from armbench.envs.tasks import TASKS
+
+    for name, cfg in TASKS.items():
+        for env_id in (cfg.env_id, cfg.score_env_id):
+            if env_id is not None:
+                assert gym.spec(env_id).kwargs.get("task") == name
+    assert {n: t.env_id for n, t in AGENT_TASKS.items()} == {
+        n: c.env_id for n, c in TASKS.items() if c.agent is not None
+    }
+    pattern = re.compile(r"armbench/[A-Z][A-Za-z0-9]+-v\d+")
+    package = Path(armbench.__file__).parent
+    literal = {}
+    for path in package.rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        docs = {
+            id(node.body[0].value)
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef)
+            and node.body
+            and isinstance(node.body[0], ast.Expr)
+        }
+        for node in ast.walk(tree):
+            text = node.value if isinstance(node, ast.Constant) else None
+            if isinstance(text, str) and id(node) not in docs and pattern.fullmatch(text):
+                literal.setdefault(text, set()).add(path.name)
+    headline = {c.env_id for c in TASKS.values()} | {c.score_env_id for c in TASKS.values()}
+    assert all(literal[i] == {"tasks.py"} for i in headline if i is not None), literal
