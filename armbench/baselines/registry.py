@@ -39,7 +39,7 @@ from armbench.baselines.policies import (
 )
 from armbench.baselines.protocol import ControllerPolicy, ObservationMap
 from armbench.envs.models import ArmModel
-from armbench.envs.params import KIND_SINGLE_AXIS
+from armbench.envs.params import KIND_SINGLE_AXIS, P_FV1, P_FV2, S_B, S_MGL
 from armbench.errors import DesignError
 
 #: Default closed-loop natural frequency per plant [rad/s] for the PD/PID and computed torque
@@ -64,7 +64,7 @@ def _viscous_friction(model: ArmModel) -> np.ndarray:
     """Viscous friction per joint [N m s/rad] from the parameters (not the linearisation, whose
     damping also holds the slope of the smoothed Coulomb friction)."""
     p = model.lumped
-    return np.array([p[1]]) if model.kind == KIND_SINGLE_AXIS else np.array([p[7], p[8]])
+    return np.array([p[S_B]]) if model.kind == KIND_SINGLE_AXIS else np.array([p[P_FV1], p[P_FV2]])
 
 
 def _build_pid(env: Any, integral: bool, **kw: Any) -> ControllerPolicy:
@@ -74,7 +74,7 @@ def _build_pid(env: Any, integral: bool, **kw: Any) -> ControllerPolicy:
     km = model.actuator_gain
     inertia = np.diag(model.mass_matrix(q_op)) / km
     damping = _viscous_friction(model) / km
-    has_gravity = model.kind != KIND_SINGLE_AXIS or model.lumped[4] > 0
+    has_gravity = model.kind != KIND_SINGLE_AXIS or model.lumped[S_MGL] > 0
     gravity = bool(kw.pop("gravity_compensation", has_gravity))
     # the linear stiffness the PD must add to: the spring (blocks), or nothing when gravity is
     # compensated (arms); without compensation the gravity Jacobian counts as stiffness

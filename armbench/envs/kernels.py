@@ -18,7 +18,30 @@ import numba as nb
 import numpy as np
 
 from armbench.envs.jit_cache import purge_stale
-from armbench.envs.params import KIND_TWO_LINK
+from armbench.envs.params import (
+    KIND_TWO_LINK,
+    P_ALPHA11,
+    P_ALPHA12,
+    P_ALPHA22,
+    P_BETA11,
+    P_BETA12,
+    P_FC1,
+    P_FC2,
+    P_FV1,
+    P_FV2,
+    P_GAMMA1,
+    P_GAMMA12,
+    P_KM1,
+    P_KM2,
+    P_V_COULOMB,
+    S_B,
+    S_FC,
+    S_J,
+    S_K,
+    S_KM,
+    S_MGL,
+    S_V_COULOMB,
+)
 
 # cache=True: numba keys a cached function on its own file's timestamp only; functions here are
 # inlined into stepper.py, so the cache of both files is dropped when either source changes
@@ -38,10 +61,25 @@ REF_QUINTIC = 5
 REF_WALK = 6
 N_REF_PAR = 6
 
-# --- disturbance parameter layout ---
-# [constant, step_amp, step_time, sin_amp, sin_omega, sin_phase, push_amp, push_time,
-#  push_duration, noise_std, noise_bandwidth]
+# --- disturbance parameter layout: N_DIST_PAR slots per row and joint (D_* below) ---
 N_DIST_PAR = 11
+# --- slots of a disturbance row (armbench.envs.signals.Disturbance.encode): per joint
+D_CONSTANT = 0  # constant input disturbance
+D_STEP_AMPLITUDE = 1  # step added from D_STEP_TIME on
+D_STEP_TIME = 2  # [s]
+D_SIN_AMPLITUDE = 3
+D_SIN_FREQUENCY = 4  # [rad/s]
+D_SIN_PHASE = 5  # [rad]
+D_PUSH_AMPLITUDE = 6  # a pulse on [D_PUSH_TIME, D_PUSH_TIME + D_PUSH_DURATION)
+D_PUSH_TIME = 7  # [s]
+D_PUSH_DURATION = 8  # [s]
+D_NOISE_STD = 9  # stationary std of the band-limited (Ornstein-Uhlenbeck) noise
+D_NOISE_BANDWIDTH = 10  # [rad/s]
+
+# --- counter-based random streams: draw k of a row uses counter STREAMS_PER_STEP * k + stream
+STREAMS_PER_STEP = 8
+STREAM_SENSOR = 0  # + joint: one normal pair (position, velocity noise) per joint
+STREAM_DISTURBANCE = 4  # + joint: the disturbance noise's innovation
 
 # --- float configuration layout (cfg_f) ---
 CF_POS_STD = 0  # 2 entries, output units
@@ -97,26 +135,28 @@ def accel(kind, q1, q2, qd1, qd2, f1, f2, p):
         s2 = np.sin(q2)
         c1 = np.cos(q1)
         c12 = c1 * c2 - np.sin(q1) * s2
-        m11 = p[0] + p[1] * c2
-        m12 = p[2] + p[3] * c2
-        m22 = p[4]
-        cq1 = -p[1] * s2 * qd1 * qd2 - p[3] * s2 * qd2 * qd2
-        cq2 = 0.5 * p[1] * s2 * qd1 * qd1
-        g1 = p[5] * c1 + p[6] * c12
-        g2 = p[6] * c12
-        fr1 = p[7] * qd1
-        fr2 = p[8] * qd2
-        if p[9] != 0.0 or p[10] != 0.0:  # branch on parameters only (complex step stays exact)
-            fr1 = fr1 + p[9] * np.tanh(qd1 / p[11])
-            fr2 = fr2 + p[10] * np.tanh(qd2 / p[11])
-        r1 = p[12] * f1 - cq1 - fr1 - g1
-        r2 = p[13] * f2 - cq2 - fr2 - g2
+        m11 = p[P_ALPHA11] + p[P_BETA11] * c2
+        m12 = p[P_ALPHA12] + p[P_BETA12] * c2
+        m22 = p[P_ALPHA22]
+        cq1 = -p[P_BETA11] * s2 * qd1 * qd2 - p[P_BETA12] * s2 * qd2 * qd2
+        cq2 = 0.5 * p[P_BETA11] * s2 * qd1 * qd1
+        g1 = p[P_GAMMA1] * c1 + p[P_GAMMA12] * c12
+        g2 = p[P_GAMMA12] * c12
+        fr1 = p[P_FV1] * qd1
+        fr2 = p[P_FV2] * qd2
+        if (
+            p[P_FC1] != 0.0 or p[P_FC2] != 0.0
+        ):  # branch on parameters only (complex step stays exact)
+            fr1 = fr1 + p[P_FC1] * np.tanh(qd1 / p[P_V_COULOMB])
+            fr2 = fr2 + p[P_FC2] * np.tanh(qd2 / p[P_V_COULOMB])
+        r1 = p[P_KM1] * f1 - cq1 - fr1 - g1
+        r2 = p[P_KM2] * f2 - cq2 - fr2 - g2
         det = m11 * m22 - m12 * m12
         return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
-    tq = p[5] * f1 - p[1] * qd1 - p[3] * q1 - p[4] * np.sin(q1)
-    if p[2] != 0.0:
-        tq = tq - p[2] * np.tanh(qd1 / p[7])
-    return tq / p[0], 0.0 * q2
+    tq = p[S_KM] * f1 - p[S_B] * qd1 - p[S_K] * q1 - p[S_MGL] * np.sin(q1)
+    if p[S_FC] != 0.0:
+        tq = tq - p[S_FC] * np.tanh(qd1 / p[S_V_COULOMB])
+    return tq / p[S_J], 0.0 * q2
 
 
 @jit_inline
@@ -275,14 +315,16 @@ def reference(kind, par, i, t, key, joint):
 @jit_inline
 def disturbance(par, i, j, t, filtered):
     """Deterministic part of row ``i``, joint ``j``'s input disturbance at ``t`` [s] plus the
-    filtered-noise state; ``par`` is the (N, n, 11) parameter array."""
-    d = par[i, j, 0] + filtered
-    if t >= par[i, j, 2]:
-        d += par[i, j, 1]
-    if par[i, j, 3] != 0.0:
-        d += par[i, j, 3] * math.sin(par[i, j, 4] * t + par[i, j, 5])
-    if par[i, j, 7] <= t < par[i, j, 7] + par[i, j, 8]:
-        d += par[i, j, 6]
+    filtered-noise state; ``par`` is the (N, n, N_DIST_PAR) parameter array (``D_*`` slots)."""
+    d = par[i, j, D_CONSTANT] + filtered
+    if t >= par[i, j, D_STEP_TIME]:
+        d += par[i, j, D_STEP_AMPLITUDE]
+    if par[i, j, D_SIN_AMPLITUDE] != 0.0:
+        d += par[i, j, D_SIN_AMPLITUDE] * math.sin(
+            par[i, j, D_SIN_FREQUENCY] * t + par[i, j, D_SIN_PHASE]
+        )
+    if par[i, j, D_PUSH_TIME] <= t < par[i, j, D_PUSH_TIME] + par[i, j, D_PUSH_DURATION]:
+        d += par[i, j, D_PUSH_AMPLITUDE]
     return d
 
 

@@ -17,7 +17,18 @@ from armbench.envs.params import (
     KIND_SINGLE_AXIS,
     KIND_TWO_LINK,
     N_LUMPED,
+    P_ALPHA11,
+    P_ALPHA12,
+    P_ALPHA22,
+    P_BETA11,
+    P_BETA12,
+    P_GAMMA1,
+    P_GAMMA12,
     PARAMETER_SETS,
+    S_J,
+    S_K,
+    S_KM,
+    S_MGL,
     Params,
     SingleAxisParams,
     get_params,
@@ -68,7 +79,7 @@ class ArmModel:
     @property
     def actuator_gain(self) -> float:
         """Torque per unit input ``Km`` (N m/V for ``marques``; 1 for torque- or force-driven)."""
-        return float(self.lumped[5]) if self.kind == KIND_SINGLE_AXIS else 1.0
+        return float(self.lumped[S_KM]) if self.kind == KIND_SINGLE_AXIS else 1.0
 
     @property
     def lumped(self) -> FloatArray:
@@ -94,12 +105,12 @@ class ArmModel:
         qa = np.asarray(self._as_batch(q, "q"), dtype=np.float64)
         p = self.lumped
         if self.kind == KIND_SINGLE_AXIS:
-            return np.broadcast_to(np.full((1, 1), p[0]), (*qa.shape[:-1], 1, 1)).copy()
+            return np.broadcast_to(np.full((1, 1), p[S_J]), (*qa.shape[:-1], 1, 1)).copy()
         c2 = np.cos(qa[..., 1])
         m = np.empty((*qa.shape[:-1], 2, 2))
-        m[..., 0, 0] = p[0] + p[1] * c2
-        m[..., 0, 1] = m[..., 1, 0] = p[2] + p[3] * c2
-        m[..., 1, 1] = p[4]
+        m[..., 0, 0] = p[P_ALPHA11] + p[P_BETA11] * c2
+        m[..., 0, 1] = m[..., 1, 0] = p[P_ALPHA12] + p[P_BETA12] * c2
+        m[..., 1, 1] = p[P_ALPHA22]
         return m
 
     def coriolis_matrix(self, q: npt.ArrayLike, qd: npt.ArrayLike) -> FloatArray:
@@ -114,9 +125,9 @@ class ArmModel:
         qda = np.broadcast_to(qda, shape)
         s2 = np.sin(qa[..., 1])
         c = np.zeros((*shape[:-1], 2, 2))
-        c[..., 0, 0] = -0.5 * p[1] * s2 * qda[..., 1]
-        c[..., 0, 1] = -0.5 * p[1] * s2 * qda[..., 0] - p[3] * s2 * qda[..., 1]
-        c[..., 1, 0] = 0.5 * p[1] * s2 * qda[..., 0]
+        c[..., 0, 0] = -0.5 * p[P_BETA11] * s2 * qda[..., 1]
+        c[..., 0, 1] = -0.5 * p[P_BETA11] * s2 * qda[..., 0] - p[P_BETA12] * s2 * qda[..., 1]
+        c[..., 1, 0] = 0.5 * p[P_BETA11] * s2 * qda[..., 0]
         return c
 
     def forward_dynamics(
@@ -158,7 +169,7 @@ class ArmModel:
         # qdd(q, 0, 0) = -M^-1 g(q)/Km  ->  g/Km = -M qdd / Km
         qdd = np.asarray(self.forward_dynamics(qa, zero, zero), dtype=np.float64)
         m = self.mass_matrix(qa)
-        km = self.lumped[5] if self.kind == KIND_SINGLE_AXIS else 1.0
+        km = self.lumped[S_KM] if self.kind == KIND_SINGLE_AXIS else 1.0
         return np.asarray(-np.einsum("...ij,...j->...i", m, qdd) / km, dtype=np.float64)
 
     def equilibrium_input(self, q: npt.ArrayLike) -> FloatArray:
@@ -222,9 +233,11 @@ class ArmModel:
         kinetic = 0.5 * np.einsum("...i,...ij,...j->...", qda, m, qda)
         p = self.lumped
         if self.kind == KIND_SINGLE_AXIS:
-            potential = 0.5 * p[3] * qa[..., 0] ** 2 + p[4] * (1.0 - np.cos(qa[..., 0]))
+            potential = 0.5 * p[S_K] * qa[..., 0] ** 2 + p[S_MGL] * (1.0 - np.cos(qa[..., 0]))
         else:
-            potential = p[5] * np.sin(qa[..., 0]) + p[6] * np.sin(qa[..., 0] + qa[..., 1])
+            potential = p[P_GAMMA1] * np.sin(qa[..., 0]) + p[P_GAMMA12] * np.sin(
+                qa[..., 0] + qa[..., 1]
+            )
         return np.asarray(kinetic + potential, dtype=np.float64)
 
 

@@ -35,11 +35,16 @@ MARQUES_POT_GAIN_V_PER_RAD = 6.96 / (2.0 * math.pi)
 KIND_TWO_LINK = 0
 KIND_SINGLE_AXIS = 1
 
-# Layout of the lumped vector (shared by both plant kinds, unused slots are zero):
-#   two-link:    [alpha11, beta11, alpha12, beta12, alpha22, gamma1, gamma12,
-#                 fv1, fv2, fc1, fc2, v_coulomb, km1, km2, out1, out2]
-#   single-axis: [J, B, Fc, k, MgL, Km, out_gain, v_coulomb, ...zeros]
+# Layout of the lumped vector (shared by both plant kinds, unused slots are zero); the kernels
+# read it through these names.
 N_LUMPED = 16
+#: two-link: M11 = alpha11 + beta11 c2, M12 = alpha12 + beta12 c2, M22 = alpha22 [kg m^2];
+#: gravity gamma1 cos q1 + gamma12 cos(q1 + q2) [N m]; viscous fv, Coulomb fc (smoothed over
+#: v_coulomb [rad/s]); actuator gains km; output gains out
+P_ALPHA11, P_BETA11, P_ALPHA12, P_BETA12, P_ALPHA22, P_GAMMA1, P_GAMMA12 = range(7)
+P_FV1, P_FV2, P_FC1, P_FC2, P_V_COULOMB, P_KM1, P_KM2, P_OUT1, P_OUT2 = range(7, 16)
+#: single-axis ``J thdd + B thd + Fc tanh(thd / v) + k th + MgL sin th = Km f``, output gain
+S_J, S_B, S_FC, S_K, S_MGL, S_KM, S_OUT_GAIN, S_V_COULOMB = range(8)
 
 
 def _check_fields(obj: Any, positive: tuple[str, ...], nonnegative: tuple[str, ...]) -> None:
@@ -291,14 +296,14 @@ Params = TwoLinkParams | LumpedTwoLinkParams | SingleAxisParams
 
 def _checked_two_link(p: npt.NDArray[np.float64], name: str) -> npt.NDArray[np.float64]:
     """Check that ``M(q)`` is positive definite for every ``q2`` (det > 0 at c2 = ±1)."""
-    for c2 in (-1.0, 1.0, -p[3] / p[1] if p[1] != 0 else 0.0):
+    for c2 in (-1.0, 1.0, -p[P_BETA12] / p[P_BETA11] if p[P_BETA11] != 0 else 0.0):
         c2 = min(1.0, max(-1.0, c2))
-        m11 = p[0] + p[1] * c2
-        m12 = p[2] + p[3] * c2
-        if m11 <= 0.0 or m11 * p[4] - m12**2 <= 0.0:
+        m11 = p[P_ALPHA11] + p[P_BETA11] * c2
+        m12 = p[P_ALPHA12] + p[P_BETA12] * c2
+        if m11 <= 0.0 or m11 * p[P_ALPHA22] - m12**2 <= 0.0:
             raise ValueError(
                 f"{name}: the mass matrix is not positive definite at cos(q2) = {c2:+.3f} "
-                f"(M11 = {m11:.4g}, det = {m11 * p[4] - m12**2:.4g}); check the masses and "
+                f"(M11 = {m11:.4g}, det = {m11 * p[P_ALPHA22] - m12**2:.4g}); check the masses and "
                 "inertias"
             )
     return p

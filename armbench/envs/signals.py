@@ -319,7 +319,7 @@ class Disturbance:
     noise_bandwidth: float = 10.0
 
     def encode(self, n: int) -> npt.NDArray[np.float64]:
-        """Kernel rows, shape (n, 11)."""
+        """Kernel rows, shape (n, N_DIST_PAR): the ``D_*`` slots of :mod:`armbench.envs.kernels`."""
         _not_nan(self.step_time, "Disturbance.step_time")
         _not_nan(self.push_time, "Disturbance.push_time")
         if self.push_duration < 0.0 or not self.noise_bandwidth > 0.0:
@@ -330,21 +330,20 @@ class Disturbance:
         std = per_joint(self.noise_std, n, "Disturbance.noise_std")
         if np.any(std < 0.0):
             raise ValueError(f"Disturbance.noise_std must be >= 0, got {std.tolist()}")
-        cols = [
-            per_joint(self.constant, n, "constant"),
-            per_joint(self.step_amplitude, n, "step"),
-            np.full(n, self.step_time),
-            per_joint(self.sin_amplitude, n, "sin_amplitude"),
-            np.full(n, self.sin_frequency),
-            per_joint(self.sin_phase, n, "sin_phase"),
-            per_joint(self.push_amplitude, n, "push_amplitude"),
-            np.full(n, self.push_time),
-            np.full(n, self.push_duration),
-            std,
-            np.full(n, self.noise_bandwidth),
-        ]
-        out = np.stack(cols, axis=1)
-        finite_cols = [0, 1, 3, 4, 5, 6, 8, 9, 10]
+        out = np.zeros((n, K.N_DIST_PAR))
+        out[:, K.D_CONSTANT] = per_joint(self.constant, n, "constant")
+        out[:, K.D_STEP_AMPLITUDE] = per_joint(self.step_amplitude, n, "step")
+        out[:, K.D_STEP_TIME] = self.step_time
+        out[:, K.D_SIN_AMPLITUDE] = per_joint(self.sin_amplitude, n, "sin_amplitude")
+        out[:, K.D_SIN_FREQUENCY] = self.sin_frequency
+        out[:, K.D_SIN_PHASE] = per_joint(self.sin_phase, n, "sin_phase")
+        out[:, K.D_PUSH_AMPLITUDE] = per_joint(self.push_amplitude, n, "push_amplitude")
+        out[:, K.D_PUSH_TIME] = self.push_time
+        out[:, K.D_PUSH_DURATION] = self.push_duration
+        out[:, K.D_NOISE_STD] = std
+        out[:, K.D_NOISE_BANDWIDTH] = self.noise_bandwidth
+        times = [K.D_STEP_TIME, K.D_PUSH_TIME]  # may be inf (never)
+        finite_cols = [c for c in range(K.N_DIST_PAR) if c not in times]
         if not np.all(np.isfinite(out[:, finite_cols])):
             raise ValueError("Disturbance amplitudes, frequencies and durations must be finite")
         return out

@@ -47,7 +47,7 @@ def _measure(i, j, gain, x, t, counter, key, ref_kind, ref_par, cfg_f, angle_mod
     pos_std = cfg_f[K.CF_POS_STD + j]
     vel_std = cfg_f[K.CF_VEL_STD + j]
     if pos_std > 0.0 or vel_std > 0.0:
-        w_pos, w_vel = K.normal_pair(key, counter * 8 + j)
+        w_pos, w_vel = K.normal_pair(key, counter * K.STREAMS_PER_STEP + K.STREAM_SENSOR + j)
         y += pos_std * w_pos
         w_vel *= vel_std
     quantum = cfg_f[K.CF_QUANTUM]
@@ -179,10 +179,11 @@ def step_batch(  # noqa: C901 (one compiled kernel: splitting it costs speed)
         key = keys[i]
         # band-limited noise: exact discretisation of a first-order (Ornstein-Uhlenbeck) filter
         for j in range(n):
-            std = dist_par[i, j, 9]
+            std = dist_par[i, j, K.D_NOISE_STD]
             if std > 0.0:
-                a = math.exp(-dist_par[i, j, 10] * dt)
-                w = K.normal(key, steps[i] * 8 + 4 + j)
+                a = math.exp(-dist_par[i, j, K.D_NOISE_BANDWIDTH] * dt)
+                stream = steps[i] * K.STREAMS_PER_STEP + K.STREAM_DISTURBANCE + j
+                w = K.normal(key, stream)
                 dist_state[i, j] = a * dist_state[i, j] + std * math.sqrt(1.0 - a * a) * w
         # inputs and disturbances stay in scalars until the end (arrays may alias)
         u1 = min(umax[0], max(-umax[0], u_cmd[i, 0]))

@@ -52,3 +52,24 @@ def test_wrong_type() -> None:
 def test_unknown_set_suggests() -> None:
     with pytest.raises(ValueError, match=r"unknown parameter set 'kahn' \(did you mean 'khan'\?\)"):
         make_model("kahn")
+
+
+def test_the_named_slots_of_the_lumped_vector_hold_their_parameters() -> None:
+    """The kernels read the lumped vector through named slots (issue 12): each slot holds the
+    parameter its name says, for every parameter set."""
+    from armbench.envs import params as P
+
+    for name in P.PARAMETER_SETS:
+        prm = P.get_params(name)
+        lump = prm.lumped()
+        if isinstance(prm, P.SingleAxisParams):
+            expected = {P.S_J: prm.J, P.S_B: prm.B, P.S_FC: prm.Fc, P.S_K: prm.k}
+            expected |= {P.S_MGL: prm.MgL, P.S_KM: prm.Km, P.S_OUT_GAIN: prm.output_gain}
+            expected |= {P.S_V_COULOMB: prm.v_coulomb}
+        else:
+            expected = {P.P_FV1: prm.fv1, P.P_FV2: prm.fv2, P.P_FC1: prm.fc1, P.P_FC2: prm.fc2}
+            expected |= {P.P_V_COULOMB: prm.v_coulomb}
+        assert {k: lump[k] for k in expected} == expected, name
+    assert len({P.P_ALPHA11, P.P_BETA11, P.P_ALPHA12, P.P_BETA12, P.P_ALPHA22, P.P_GAMMA1,
+                P.P_GAMMA12, P.P_FV1, P.P_FV2, P.P_FC1, P.P_FC2, P.P_V_COULOMB, P.P_KM1,
+                P.P_KM2, P.P_OUT1, P.P_OUT2}) == P.N_LUMPED  # fmt: skip
