@@ -65,9 +65,16 @@ def test_sizes_are_validated(bench: ModuleType) -> None:
 
 def test_train_throughput_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
     mod = _load_benchmark("train_throughput")
-    assert mod.main(["--steps-ppo", "256", "--steps-sac", "64", "--n-envs", "2"]) == 0
+    args = ["--steps-ppo", "256", "--steps-sac", "64", "--n-envs", "2"]
+    small = ["--breakdown-steps", "32", "--learning-starts", "16", "--batch-size", "16"]
+    assert mod.main([*args, *small]) == 0
     out = capsys.readouterr().out
     assert "ppo: native vector env" in out and "sac: native vector env" in out
+    rows = [ln for ln in out.splitlines() if ln.startswith("| n_envs")]
+    assert len(rows) == 4
+    for row in rows:  # env + gradient steps + rest = the whole run
+        shares = [float(c.strip().rstrip("%")) for c in row.split("|")[4:7]]
+        assert sum(shares) == pytest.approx(100.0, abs=2.0) and min(shares) >= 0.0
 
 
 def test_design_time_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
