@@ -124,14 +124,7 @@ def _build_lqr(env: Any, **kw: Any) -> ControllerPolicy:
     obs_map, model, q_op, plant = _env_parts(env)
     n = model.n_joints
     lin = model.linearize(q_op)
-    if plant == "bhadra":  # [Bhadra]: degree units, Q = diag(1,1,1,1,0,0), R = 1e-4 I
-        scale = 180.0 / math.pi
-        q = np.diag([1.0, 1.0, 1.0, 1.0, 0.0, 0.0])
-        r = 1e-4 * np.eye(2)
-    else:  # Bryson-style weights in rad (V for marques): 0.01 units of error, 10 % of u_max
-        scale = model.output_gain
-        q = np.diag(np.concatenate([np.full(n, 1e3), np.full(n, 1e4), np.full(n, 1.0)]))
-        r = np.diag(1.0 / (0.1 * obs_map.u_max) ** 2)
+    scale, q, r = _lqr_weights(plant, model, obs_map)
     design = design_servo_lqr(
         lin.A[n:, :n],
         lin.B[n:, :],
@@ -142,6 +135,50 @@ def _build_lqr(env: Any, **kw: Any) -> ControllerPolicy:
     )
     u_ff = model.equilibrium_input(q_op)
     return ServoLQRPolicy(obs_map, design, u_ff, prefilter_rad_s=kw.pop("prefilter_rad_s", None))
+
+
+def _lqr_weights(
+    plant: str, model: ArmModel, obs_map: ObservationMap
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """The ``lqr`` baseline's design units (per rad) and weights on ``(z, y, yd)`` and ``u``."""
+    n = model.n_joints
+    if plant == "bhadra":  # [Bhadra]: degree units, Q = diag(1,1,1,1,0,0), R = 1e-4 I
+        return 180.0 / math.pi, np.diag([1.0, 1.0, 1.0, 1.0, 0.0, 0.0]), 1e-4 * np.eye(2)
+    # Bryson-style weights in rad (V for marques): 0.01 units of error, 10 % of u_max
+    q = np.diag(np.concatenate([np.full(n, 1e3), np.full(n, 1e4), np.full(n, 1.0)]))
+    return model.output_gain, q, np.diag(1.0 / (0.1 * obs_map.u_max) ** 2)
+
+
+#: MPC horizon per plant [control periods]: about a tenth of the closed loop's settling time
+#: and long enough for the limits to bind inside it (0.2 s on ``khan``'s 2 s move, 0.3 s on
+#: ``bhadra``'s 3 s settling, 40 ms at ``marques``'s 1 ms period).
+MPC_HORIZON = {"bhadra": 30, "khan": 20, "textbook-rr": 20, "marques": 40}
+
+
+def _build_mpc(env: Any, **kw: Any) -> ControllerPolicy:
+    from armbench.baselines.mpc import (
+        MPCOptions,
+        MPCPolicy,
+        design_mpc,
+        discrete_servo_model,
+        options_from_kwargs,
+    )
+
+    obs_map, model, q_op, plant = _env_parts(env)
+    if plant not in MPC_HORIZON:
+        raise DesignError(
+            f"mpc applies to the two-link arms and marques, not to {plant!r}; use 'lqr' there"
+        )
+    opts = options_from_kwargs("mpc", MPCOptions(horizon=MPC_HORIZON[plant]), kw)
+    n = model.n_joints
+    lin = model.linearize(q_op)
+    scale, q, r = _lqr_weights(plant, model, obs_map)
+    q = q if opts.q is None else np.asarray(opts.q, dtype=float)
+    r = r if opts.r is None else np.asarray(opts.r, dtype=float)
+    a, b = discrete_servo_model(lin.A[n:, :n], lin.B[n:, :], obs_map.dt, scale, lin.A[n:, n:])
+    u_ff = model.equilibrium_input(q_op)
+    problem = design_mpc(a, b, q, r, -obs_map.u_max - u_ff, obs_map.u_max - u_ff, opts.horizon)
+    return MPCPolicy(obs_map, problem, u_ff, scale, opts)
 
 
 def _build_marques_hinf(env: Any, variant: Variant = "discrete-1ms", **kw: Any) -> ControllerPolicy:
@@ -306,7 +343,11 @@ BUILDERS: dict[str, Callable[..., ControllerPolicy]] = {
     "lqg-ltr": _build_lqg_ltr,
     "hinf-loopshaping": _build_loopshaping,
     "hinf-mixsyn": _build_mixsyn,
+    "mpc": _build_mpc,
 }
 
 #: Where a shipped baseline applies (absent: every task); see ``catalog.applies``.
-BUILTIN_APPLIES_TO: dict[str, tuple[str, ...]] = {"marques-hinf": ("marques",)}
+BUILTIN_APPLIES_TO: dict[str, tuple[str, ...]] = {
+    "marques-hinf": ("marques",),
+    "mpc": ("two-link", "marques"),
+}
