@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from armbench.envs import kernels as K
-from armbench.envs.kernels import jit_kernel, jit_inline
+from armbench.envs.kernels import jit_inline, jit_kernel
 
 
 @jit_kernel

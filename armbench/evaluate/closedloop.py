@@ -83,8 +83,8 @@ from armbench.evaluate.equilibrium import (
 from armbench.evaluate.jacobian import (
     ControllerJacobian,
     JacobianMethod,
-    env_base,
     controller_jacobian,
+    env_base,
     policy_map,
 )
 
