@@ -5,7 +5,8 @@ episodes it decided for (the seeds of a unit run as one batch where the controll
 batches; a controller that takes one observation at a time is called once per seed and step),
 and stores its median and 99th percentile in microseconds. A controller whose p99 exceeds the
 control period could not run in real time at that period on this machine; the simulation still
-holds the plant while it decides, so its tracking is reported as if it could, and flagged.
+holds the plant while it decides, so its tracking is reported as if it could, and flagged
+"not real-time" (with the median when even a typical step overruns the period).
 """
 
 from __future__ import annotations
@@ -31,6 +32,15 @@ class DecisionTime:
     def real_time(self) -> bool:
         """Whether the 99th percentile fits in the control period."""
         return self.p99_us <= self.period_us
+
+    def verdict(self) -> str:
+        """``yes``, or ``**not real-time**`` with the worst statistic over the period: the
+        median when even a typical step does not fit, else the p99."""
+        if self.real_time:
+            return "yes"
+        if self.median_us > self.period_us:
+            return f"**not real-time**: median > period ({self.median_us / self.period_us:.1f}x)"
+        return f"**not real-time**: p99 > period ({self.p99_us / self.period_us:.1f}x)"
 
 
 def decision_times(
@@ -70,9 +80,8 @@ def decision_time_markdown(times: Iterable[DecisionTime]) -> list[str]:
         "|---|---|---:|---:|---:|---|",
     ]
     for t in entries:
-        verdict = "yes" if t.real_time else f"**no**: p99 > period ({t.p99_us / t.period_us:.1f}x)"
         lines.append(
             f"| {t.controller} | {t.task} | {t.median_us:.3g} | {t.p99_us:.3g} | "
-            f"{t.period_us:.0f} | {verdict} |"
+            f"{t.period_us:.0f} | {t.verdict()} |"
         )
     return lines

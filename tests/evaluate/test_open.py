@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -240,7 +241,7 @@ def test_decision_time_is_recorded_and_a_slow_controller_is_flagged(tmp_path: Pa
     assert timing["slow"]["control_period_us"] == pytest.approx(1000.0)
     assert "| slow | marques-stable |" in result.report
     line = next(x for x in result.report.splitlines() if x.startswith("| slow | marques-stable"))
-    assert "**no**" in line
+    assert "**not real-time**" in line
     # results tables stay deterministic: timing is not a row
     assert not any("decision" in r["metric"] for r in result.rows)
 
@@ -259,7 +260,11 @@ def test_decision_time_aggregation_by_hand() -> None:
     ]
     (t,) = decision_times(units, lambda label: "khan-tracking")
     assert (t.median_us, t.p99_us, t.units, t.real_time) == (20.0, 20000.0, 3, False)
-    assert "**no**: p99 > period (2.0x)" in decision_time_markdown([t])[2]
+    assert "**not real-time**: p99 > period (2.0x)" in decision_time_markdown([t])[2]
+    slow = dataclasses.replace(t, median_us=30000.0)
+    assert "**not real-time**: median > period (3.0x)" in decision_time_markdown([slow])[2]
+    fast = dataclasses.replace(t, p99_us=10000.0)
+    assert decision_time_markdown([fast])[2].endswith("| yes |")
 
 
 def test_default_controllers_include_registered_ones(registry: list[str]) -> None:
