@@ -27,7 +27,11 @@ Optional attributes a controller (or a factory) may carry:
   source file of the factory or class is used; an entry with neither is never reused);
 * ``applies_to`` (sequence of task names, plant names or plant families, e.g.
   ``("khan-tracking",)``, ``("marques",)``, ``("two-link",)``; or a callable ``env -> bool``):
-  where it runs (default: every task whose design env it accepts).
+  where it runs (default: every task whose design env it accepts);
+* ``episode_diagnostics()`` (method): a dict whose ``"solver_failures"`` entry is an array of
+  one count per row of the last ``predict`` batch, the steps since that row's episode started
+  whose optimisation failed (the ``mpc`` baseline's); the evaluator stores it as the episode's
+  ``solver_failures`` row (0 for controllers without the method).
 
 Registering
 -----------

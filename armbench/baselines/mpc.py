@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import importlib.util
 from dataclasses import dataclass
 from typing import Any
 
@@ -392,6 +393,18 @@ def linear_cost(
         )
     free = problem.phi @ x + problem.gamma_c @ off.ravel() - ref.ravel()
     return np.asarray(problem.cost_map @ free, dtype=np.float64)
+
+
+#: The shipped controllers that need the ``armbench[mpc]`` extra, and the module each imports.
+NEEDS_EXTRA = {"mpc": "osqp"}
+
+
+def solver_installed(controller: str) -> bool:
+    """Whether the solver ``controller`` (a key of :data:`NEEDS_EXTRA`) needs can be imported."""
+    try:
+        return importlib.util.find_spec(NEEDS_EXTRA[controller]) is not None
+    except ValueError:  # a module set to None in sys.modules: its import is blocked
+        return False
 
 
 def import_osqp() -> Any:

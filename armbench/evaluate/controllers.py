@@ -47,7 +47,9 @@ from armbench.baselines.catalog import (
     registered,
 )
 from armbench.baselines.marques import PERTURBED_SCALES
+from armbench.baselines.mpc import NEEDS_EXTRA, solver_installed
 from armbench.baselines.targets import ControllerSpecError, code_digest, is_target, load_target
+from armbench.evaluate.notices import notify
 
 #: Classical variants worth comparing by name: registry name and design options.
 ALIASES: dict[str, tuple[str, dict[str, Any]]] = {
@@ -534,9 +536,19 @@ def check_action(action: Any, shape: tuple[int, ...], name: str, task: str) -> n
 
 def default_controllers() -> list[ControllerSpec]:
     """Every classical baseline, every registered or plugin controller, every shipped agent
-    (each runs where it applies)."""
+    (each runs where it applies). A baseline whose optional solver is not installed (``mpc``
+    without ``armbench[mpc]``) is left out with a one-line notice."""
+    classical = []
+    for name in builtins():
+        if name in NEEDS_EXTRA and not solver_installed(name):
+            notify(
+                f"{name!r} is left out: its solver {NEEDS_EXTRA[name]} is not installed "
+                '(pip install "armbench[mpc]")'
+            )
+            continue
+        classical.append(name)
     return (
-        [resolve(name) for name in builtins()]
+        [resolve(name) for name in classical]
         + [resolve(name) for name in registered()]
         + [resolve(name) for name in shipped_agents()]
     )

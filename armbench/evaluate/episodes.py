@@ -43,9 +43,18 @@ from armbench.evaluate.scenarios import Case, Scenario
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Whole-loop metrics of an episode (``joint`` empty): 1/0 flags, the task cost and the
-#: benchmark score with its terms (:func:`armbench.evaluate.metrics.episode_score`).
-EPISODE_METRICS = ("success", "diverged", "controller_diverged", "cost", *SCORE_METRICS)
+#: Whole-loop metrics of an episode (``joint`` empty): 1/0 flags, the task cost, the
+#: benchmark score with its terms (:func:`armbench.evaluate.metrics.episode_score`) and the
+#: controller's solver failures (steps whose optimisation failed; 0 for controllers without
+#: an ``episode_diagnostics`` method, see :mod:`armbench.baselines.catalog`).
+EPISODE_METRICS = (
+    "success",
+    "diverged",
+    "controller_diverged",
+    "cost",
+    *SCORE_METRICS,
+    "solver_failures",
+)
 
 
 @dataclass(frozen=True)
@@ -54,7 +63,9 @@ class Episodes:
 
     ``cost`` is minus the env's return (the task's tracking + effort cost, plus the termination
     cost when the arm leaves its safe region); ``controller_diverged`` marks seeds where the
-    controller's own state stopped being finite (the episode stops there).
+    controller's own state stopped being finite (the episode stops there); ``solver_failures``
+    counts the steps of each seed whose solve failed (the controller's
+    ``episode_diagnostics()``; zeros for controllers without one).
     """
 
     seeds: tuple[int, ...]
@@ -63,6 +74,35 @@ class Episodes:
     controller_diverged: npt.NDArray[np.bool_]
     steps: int
     decision_time_s: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    solver_failures: FloatArray | None = None
+
+    def failures(self) -> FloatArray:
+        """Solver failures per seed (zeros when the controller reports none)."""
+        if self.solver_failures is None:
+            return np.zeros(len(self.seeds))
+        return self.solver_failures
+
+
+def episode_diagnostics(policy: Any, rows: int) -> FloatArray | None:
+    """The controller's ``solver_failures`` per row since its episode started, if it reports
+    them (``episode_diagnostics()``, see :mod:`armbench.baselines.catalog`); None otherwise.
+
+    Raises
+    ------
+    ValueError
+        The controller reports diagnostics of the wrong shape.
+    """
+    report = getattr(policy, "episode_diagnostics", None)
+    if not callable(report):
+        return None
+    counts = np.asarray(report().get("solver_failures", np.zeros(rows)), dtype=np.float64)
+    if counts.shape != (rows,):
+        raise ValueError(
+            f"{getattr(policy, 'name', type(policy).__name__)}: episode_diagnostics() gave "
+            f"solver_failures of shape {counts.shape} for {rows} episodes; give one count per "
+            "row of the last predict() batch"
+        )
+    return counts
 
 
 def design_env(config: TaskConfig) -> Any:
@@ -95,6 +135,7 @@ def simulate(
         np.concatenate([p.controller_diverged for p in parts]),
         sum(p.steps for p in parts),
         np.concatenate([p.decision_time_s for p in parts]),
+        np.concatenate([p.failures() for p in parts]),
     )
 
 
@@ -126,6 +167,7 @@ def _simulate_batch(
     seen = obs.copy()
     steps = 0
     decision_s = np.zeros(horizon)
+    failures = np.zeros(b)
     for k in range(horizon):
         seen[alive] = history[0][alive]  # finished rows keep their last observation
         tick = time.perf_counter()
@@ -138,6 +180,9 @@ def _simulate_batch(
             length[alive] = k
             break
         decision_s[k] = (time.perf_counter() - tick) / b
+        counts = episode_diagnostics(policy, b)
+        if counts is not None:  # rows whose episode ended keep the count they ended with
+            failures[alive] = counts[alive]
         start = np.zeros(b, dtype=bool)
         u = np.array(action, dtype=np.float32).reshape(b, n)
         u[~alive] = 0.0  # rows whose episode ended are parked (their actions are not used)
@@ -172,7 +217,7 @@ def _simulate_batch(
             )
         )
     timed = decision_s[: max(int(length.max()), 0)]
-    return Episodes(seeds, tuple(trajectories), cost, ctrl_div, steps, timed)
+    return Episodes(seeds, tuple(trajectories), cost, ctrl_div, steps, timed, failures)
 
 
 def episode_success(traj: Trajectory, band: float, window_s: float) -> bool:
@@ -218,6 +263,7 @@ def score(
             else episode_score(traj, scales)
         )
         rows += [(seed, m, None, terms[m]) for m in SCORE_METRICS]
+        rows.append((seed, "solver_failures", None, float(episodes.failures()[i])))
         per_joint = _joint_metrics(scenario, traj, band, twin.trajectories[i] if twin else None)
         for metric, values in per_joint.items():
             rows += [(seed, metric, j + 1, float(v)) for j, v in enumerate(values)]

@@ -57,7 +57,7 @@ from armbench.evaluate.storage import (
 Row = dict[str, Any]
 COLUMNS = ("controller", "scenario", "seed", "metric", "joint", "value")
 TRACE_SEEDS = 1  # time responses of the first seed are kept for the report's figures
-SCHEMA = "units-v4"  # bumped when what a unit stores changes
+SCHEMA = "units-v5"  # bumped when what a unit stores changes (v5: solver_failures rows)
 
 
 @functools.cache

@@ -239,3 +239,33 @@ def test_condensed_cost_matches_the_prediction_it_condenses() -> None:
     np.testing.assert_allclose(
         condensed[0] - condensed[1], 0.5 * (direct(u1) - direct(u2)), rtol=1e-10
     )
+
+
+def test_solver_failures_are_an_episode_row() -> None:
+    """The evaluator stores each episode's count: every step with max_iter=1, none with the
+    default options, 0 for a controller that reports no diagnostics (lqr)."""
+    sc = get_scenario("khan-saturation")
+    case = next(c for c in sc.cases if c.label == "40Nm")
+    env = design_env(sc.design_config(case))
+    steps = sc.config(case).max_episode_steps
+
+    def failures(policy: Any) -> list[float]:
+        rows, _ = run_case(policy, sc, case, [0, 1])
+        return [v for _, m, _, v in rows if m == "solver_failures"]
+
+    assert failures(make("mpc", env, max_iter=1)) == [float(steps)] * 2
+    assert failures(make("mpc", env)) == [0.0, 0.0]
+    assert failures(make("lqr", env)) == [0.0, 0.0]
+
+
+def test_main_job_leaves_mpc_out_with_a_notice_without_osqp(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from armbench.evaluate.controllers import default_controllers
+    from armbench.evaluate.notices import EvaluationNotice
+
+    assert "mpc" in [c.name for c in default_controllers()]
+    monkeypatch.setitem(sys.modules, "osqp", None)
+    with pytest.warns(EvaluationNotice, match=r"'mpc' is left out: .*armbench\[mpc\]"):
+        names = [c.name for c in default_controllers()]
+    assert "mpc" not in names and "lqr" in names
