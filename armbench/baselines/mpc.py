@@ -396,7 +396,7 @@ def linear_cost(
 
 
 #: The shipped controllers that need the ``armbench[mpc]`` extra, and the module each imports.
-NEEDS_EXTRA = {"mpc": "osqp"}
+NEEDS_EXTRA = {"mpc": "osqp", "nmpc": "casadi"}
 
 
 def solver_installed(controller: str) -> bool:
@@ -444,6 +444,7 @@ class MPCPolicy(ControllerPolicy):
         u_ff: FloatArray,
         state_scale: float,
         options: MPCOptions,
+        needs_osqp: bool = True,
     ) -> None:
         if not obs_map.has_velocity:
             raise DesignError(
@@ -455,7 +456,7 @@ class MPCPolicy(ControllerPolicy):
                 f"the MPC problem must have {3 * n} states and {n} inputs for this env, got "
                 f"{problem.nx} and {problem.nu}"
             )
-        self._osqp = import_osqp()
+        self._osqp: Any = import_osqp() if needs_osqp else None
         super().__init__(obs_map, n_states=n + problem.horizon * n + 1)
         self.problem = problem
         self.u_ff = np.asarray(u_ff, dtype=np.float64)
@@ -497,11 +498,14 @@ class MPCPolicy(ControllerPolicy):
                 return super().predict(observation, state, episode_start, deterministic)
         for i in np.flatnonzero(starts):
             self._failures[i] = 0
-            if i < len(self.solvers):
-                pr = self.problem
-                size = pr.horizon * pr.nu
-                self.solvers[i].warm_start(x=np.zeros(size), y=np.zeros(size))
+            self.reset_row(int(i))
         return super().predict(observation, state, episode_start, deterministic)
+
+    def reset_row(self, i: int) -> None:
+        """Reset row ``i``'s solver warm start (its episode starts)."""
+        if i < len(self.solvers):
+            size = self.problem.horizon * self.problem.nu
+            self.solvers[i].warm_start(x=np.zeros(size), y=np.zeros(size))
 
     def _solver(self, i: int) -> Any:
         while len(self.solvers) <= i:
@@ -540,7 +544,8 @@ class MPCPolicy(ControllerPolicy):
         off[:, :nj] = -self.dt * s * dr[:n]
         return ref, off
 
-    def _solve(self, i: int, x0: FloatArray, m: Measurements) -> FloatArray | None:
+    def solve_row(self, i: int, x0: FloatArray, m: Measurements) -> FloatArray | None:
+        """Row ``i``'s plan: input deviations (N, m) from its QP, None when the solve failed."""
         pr = self.problem
         solver = self._solver(i)
         ref, off = self._preview(m, i)
@@ -569,7 +574,7 @@ class MPCPolicy(ControllerPolicy):
         du = np.zeros((rows, nj))
         nxt = state.copy()
         for i in range(rows):
-            plan = self._solve(i, x[i], m)
+            plan = self.solve_row(i, x[i], m)
             age = int(state[i, -1])
             if plan is not None:
                 du[i] = plan[0]

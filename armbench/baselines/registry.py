@@ -155,30 +155,48 @@ def _lqr_weights(
 MPC_HORIZON = {"bhadra": 30, "khan": 20, "textbook-rr": 20, "marques": 40}
 
 
-def _build_mpc(env: Any, **kw: Any) -> ControllerPolicy:
-    from armbench.baselines.mpc import (
-        MPCOptions,
-        MPCPolicy,
-        design_mpc,
-        discrete_servo_model,
-        options_from_kwargs,
-    )
+def _linear_mpc(env: Any, name: str, horizon: int, q: Any, r: Any) -> tuple[Any, ...]:
+    """The linear MPC design of ``env`` (also the NMPC's weights, limits and fallback)."""
+    from armbench.baselines.mpc import design_mpc, discrete_servo_model
 
     obs_map, model, q_op, plant = _env_parts(env)
     if plant not in MPC_HORIZON:
         raise DesignError(
-            f"mpc applies to the two-link arms and marques, not to {plant!r}; use 'lqr' there"
+            f"{name} applies to the two-link arms and marques, not to {plant!r}; use 'lqr' there"
         )
-    opts = options_from_kwargs("mpc", MPCOptions(horizon=MPC_HORIZON[plant]), kw)
     n = model.n_joints
     lin = model.linearize(q_op)
-    scale, q, r = _lqr_weights(plant, model, obs_map)
-    q = q if opts.q is None else np.asarray(opts.q, dtype=float)
-    r = r if opts.r is None else np.asarray(opts.r, dtype=float)
+    scale, q_lqr, r_lqr = _lqr_weights(plant, model, obs_map)
+    q = q_lqr if q is None else np.asarray(q, dtype=float)
+    r = r_lqr if r is None else np.asarray(r, dtype=float)
     a, b = discrete_servo_model(lin.A[n:, :n], lin.B[n:, :], obs_map.dt, scale, lin.A[n:, n:])
     u_ff = model.equilibrium_input(q_op)
-    problem = design_mpc(a, b, q, r, -obs_map.u_max - u_ff, obs_map.u_max - u_ff, opts.horizon)
+    problem = design_mpc(a, b, q, r, -obs_map.u_max - u_ff, obs_map.u_max - u_ff, horizon)
+    return obs_map, model, problem, u_ff, scale
+
+
+def _build_mpc(env: Any, **kw: Any) -> ControllerPolicy:
+    from armbench.baselines.mpc import MPCOptions, MPCPolicy, options_from_kwargs
+
+    plant = env.unwrapped.task.plant
+    opts = options_from_kwargs("mpc", MPCOptions(horizon=MPC_HORIZON.get(plant, 20)), kw)
+    obs_map, _, problem, u_ff, scale = _linear_mpc(env, "mpc", opts.horizon, opts.q, opts.r)
     return MPCPolicy(obs_map, problem, u_ff, scale, opts)
+
+
+#: NMPC horizon per plant [control periods] (each IPOPT solve grows with it): 0.1 s on the
+#: 10 ms arms, 20 ms on ``marques``.
+NMPC_HORIZON = {"bhadra": 10, "khan": 10, "textbook-rr": 10, "marques": 20}
+
+
+def _build_nmpc(env: Any, **kw: Any) -> ControllerPolicy:
+    from armbench.baselines.nmpc import NMPCOptions, NMPCPolicy, nmpc_options_from_kwargs
+
+    plant = env.unwrapped.task.plant
+    opts = nmpc_options_from_kwargs(NMPCOptions(horizon=NMPC_HORIZON.get(plant, 10)), kw)
+    obs_map, model, problem, u_ff, scale = _linear_mpc(env, "nmpc", opts.horizon, None, None)
+    substeps = int(env.unwrapped.task.substeps)
+    return NMPCPolicy(obs_map, problem, u_ff, scale, model, substeps, opts)
 
 
 def _build_marques_hinf(env: Any, variant: Variant = "discrete-1ms", **kw: Any) -> ControllerPolicy:
@@ -344,10 +362,12 @@ BUILDERS: dict[str, Callable[..., ControllerPolicy]] = {
     "hinf-loopshaping": _build_loopshaping,
     "hinf-mixsyn": _build_mixsyn,
     "mpc": _build_mpc,
+    "nmpc": _build_nmpc,
 }
 
 #: Where a shipped baseline applies (absent: every task); see ``catalog.applies``.
 BUILTIN_APPLIES_TO: dict[str, tuple[str, ...]] = {
     "marques-hinf": ("marques",),
     "mpc": ("two-link", "marques"),
+    "nmpc": ("two-link", "marques"),
 }

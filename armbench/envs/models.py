@@ -6,6 +6,7 @@ environments integrate, so the linearisation is the linearisation of the simulat
 
 from __future__ import annotations
 
+import types
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -214,6 +215,43 @@ class ArmModel:
 
         return control.ss(a, b, c, np.zeros((n, n)))
 
+    def step_expression(
+        self, q: list[Any], qd: list[Any], u: list[Any], dt: float, substeps: int
+    ) -> tuple[list[Any], list[Any]]:
+        """One control period of the plant on symbolic scalars (e.g. casadi ``SX``).
+
+        Runs the Python source of the simulation kernel itself (``rk4`` of
+        :mod:`armbench.envs.kernels`, not compiled): ``substeps`` RK4 steps of ``dt / substeps``
+        with the input ``u`` held, exactly what the environment integrates, so a prediction
+        model built from it is no second copy of the physics. The scalars must support
+        arithmetic and numpy's ``sin``, ``cos`` and ``tanh``.
+
+        Parameters
+        ----------
+        q, qd, u : lists of n scalars
+            Joint angles [rad], velocities [rad/s] and actuator inputs (N m or V).
+        dt : float
+            Control period [s].
+        substeps : int
+            RK4 steps per period (the task's ``substeps``).
+
+        Returns
+        -------
+        q_next, qd_next : lists of n scalars
+        """
+        n = self.n_joints
+        if not (len(q) == len(qd) == len(u) == n):
+            raise ValueError(f"step_expression needs {n} entries of q, qd and u")
+        if not isinstance(substeps, int) or substeps < 1 or not dt > 0.0:
+            raise ValueError(f"need dt > 0 and an integer substeps >= 1, got {dt!r}, {substeps!r}")
+        rk4 = _python_rk4()
+        q1, qd1 = q[0], qd[0]
+        q2, qd2, f2 = (q[1], qd[1], u[1]) if n == 2 else (0.0 * q1, 0.0 * qd1, 0.0)
+        h = dt / substeps
+        for _ in range(substeps):
+            q1, q2, qd1, qd2 = rk4(self.kind, q1, q2, qd1, qd2, u[0], f2, self.lumped, h)
+        return ([q1, q2], [qd1, qd2]) if n == 2 else ([q1], [qd1])
+
     def energy(self, q: npt.ArrayLike, qd: npt.ArrayLike) -> FloatArray:
         """Kinetic plus potential energy [J] (potential zero at ``q = 0``), shape (...,)."""
         qa = np.asarray(self._as_batch(q, "q"), dtype=np.float64)
@@ -226,6 +264,14 @@ class ArmModel:
         else:
             potential = p[5] * np.sin(qa[..., 0]) + p[6] * np.sin(qa[..., 0] + qa[..., 1])
         return np.asarray(kinetic + potential, dtype=np.float64)
+
+
+def _python_rk4() -> Any:
+    """The kernels' ``rk4`` as plain Python calling the plain-Python ``accel`` (same code
+    objects, uncompiled, so they run on symbolic scalars)."""
+    plain = K.rk4.py_func
+    scope = {**plain.__globals__, "accel": K.accel.py_func}
+    return types.FunctionType(plain.__code__, scope, plain.__name__, plain.__defaults__)
 
 
 def make_model(name: str, **overrides: float) -> ArmModel:
