@@ -467,7 +467,8 @@ def build_parser() -> argparse.ArgumentParser:
         "(`armbench agents import` makes one from an SB3 zip or rl_zoo3 run), or import paths "
         "module:attr / path/file.py:attr of a factory env -> controller, a class taking the env, "
         "or a controller object; NAME=ENTRY sets the display name (my-mpc=mylab.mpc:make). "
-        "Default: every classical baseline, plugin and shipped agent, each where it applies",
+        "Default: every classical baseline (nmpc only when named), plugin and shipped agent, "
+        "each where it applies",
     )
     p_ev.add_argument(
         "--seeds",

@@ -365,6 +365,10 @@ BUILDERS: dict[str, Callable[..., ControllerPolicy]] = {
     "nmpc": _build_nmpc,
 }
 
+#: Shipped baselines the main job runs only when named in ``--controllers`` (``nmpc`` solves
+#: a nonlinear program per step: 10-20 ms, several minutes on the quick suite).
+OPT_IN: tuple[str, ...] = ("nmpc",)
+
 #: Where a shipped baseline applies (absent: every task); see ``catalog.applies``.
 BUILTIN_APPLIES_TO: dict[str, tuple[str, ...]] = {
     "marques-hinf": ("marques",),

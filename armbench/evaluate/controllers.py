@@ -48,6 +48,7 @@ from armbench.baselines.catalog import (
 )
 from armbench.baselines.marques import PERTURBED_SCALES
 from armbench.baselines.mpc import NEEDS_EXTRA, solver_installed
+from armbench.baselines.registry import OPT_IN
 from armbench.baselines.targets import ControllerSpecError, code_digest, is_target, load_target
 from armbench.evaluate.notices import notify
 
@@ -537,9 +538,12 @@ def check_action(action: Any, shape: tuple[int, ...], name: str, task: str) -> n
 def default_controllers() -> list[ControllerSpec]:
     """Every classical baseline, every registered or plugin controller, every shipped agent
     (each runs where it applies). A baseline whose optional solver is not installed (``mpc``
-    without ``armbench[mpc]``) is left out with a one-line notice."""
+    without ``armbench[mpc]``) is left out with a one-line notice; the opt-in ones
+    (``registry.OPT_IN``: ``nmpc``) run only when named."""
     classical = []
     for name in builtins():
+        if name in OPT_IN:
+            continue
         if name in NEEDS_EXTRA and not solver_installed(name):
             notify(
                 f"{name!r} is left out: its solver {NEEDS_EXTRA[name]} is not installed "

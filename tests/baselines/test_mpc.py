@@ -265,6 +265,7 @@ def test_main_job_leaves_mpc_out_with_a_notice_without_osqp(
     from armbench.evaluate.notices import EvaluationNotice
 
     assert "mpc" in [c.name for c in default_controllers()]
+    assert "nmpc" not in [c.name for c in default_controllers()]  # opt-in: slow
     monkeypatch.setitem(sys.modules, "osqp", None)
     with pytest.warns(EvaluationNotice, match=r"'mpc' is left out: .*armbench\[mpc\]"):
         names = [c.name for c in default_controllers()]
