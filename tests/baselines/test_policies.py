@@ -121,7 +121,12 @@ def test_bhadra_lqr_prefilter_cuts_overshoot() -> None:
 
 
 # ----------------------------------------------------------------------------- every design
-CASES = [(env_id, name) for env_id in HEADLINE for name in available(gym.make(env_id))]
+# nmpc solves an NLP per step (about 3 min for these holds): slow; test_nmpc.py covers it
+CASES = [
+    pytest.param(env_id, name, marks=pytest.mark.slow) if name == "nmpc" else (env_id, name)
+    for env_id in HEADLINE
+    for name in available(gym.make(env_id))
+]
 
 
 @pytest.mark.parametrize(("env_id", "name"), CASES)
