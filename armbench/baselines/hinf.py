@@ -412,7 +412,7 @@ def hinfsyn_design(
     nmeas: int,
     ncon: int,
     *,
-    timeout_s: float = 30.0,
+    timeout_s: float = 120.0,
     check: bool = True,
     gamma_factor: float = 1.0,
 ) -> HinfDesign:
@@ -434,7 +434,7 @@ def mixsyn_design(
     W2: Weight = None,
     W3: Weight = None,
     *,
-    timeout_s: float = 30.0,
+    timeout_s: float = 120.0,
     check: bool = True,
     gamma_factor: float = 1.0,
 ) -> HinfDesign:
@@ -539,7 +539,7 @@ def marques_mixsyn(
     weights: tuple[Weight, Weight, Weight] | None = None,
     plant: ct.StateSpace | None = None,
     gamma_factor: float = 1.1,
-    timeout_s: float = 30.0,
+    timeout_s: float = 120.0,
 ) -> HinfDesign:
     """[Marques] mixed-sensitivity design on :func:`marques_design_plant` (10 % suboptimal γ)."""
     W1, W2, W3 = weights if weights is not None else marques_weights()
@@ -560,7 +560,7 @@ def arm_mixsyn(
     W3: Weight = None,
     pole_shift: float | None = None,
     gamma_factor: float = 1.1,
-    timeout_s: float = 30.0,
+    timeout_s: float = 120.0,
 ) -> HinfDesign:
     """MIMO mixed-sensitivity design for a two-link arm linearisation (joint angles out).
 
