@@ -16,6 +16,33 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 SHARED_FIXTURES = {"zoo_run": "zoo"}
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Compile the numba kernels once, in the controlling process, before any worker starts.
+
+    A fresh clone has no numba cache: without this every xdist worker and every subprocess a
+    test starts early would compile the same kernels at once (about a minute of CPU each)."""
+    if hasattr(config, "workerinput"):  # an xdist worker: the controller compiled them
+        return
+    import gymnasium as gym
+    import numpy as np
+
+    import armbench
+    from armbench.envs.vector import ArmVectorEnv
+
+    for env_id in ("armbench/KhanTracking-v1", "armbench/MarquesStable-v0"):
+        env = gym.make(env_id)
+        env.reset(seed=0)
+        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+        env.close()
+        task = gym.spec(env_id).kwargs["task"]
+        venv = ArmVectorEnv(2, task=task)
+        venv.reset(seed=0)
+        venv.step(np.zeros((2, *env.action_space.shape), dtype=np.float32))
+        venv.sim.true_output_and_reference()
+    for plant, q in (("khan", [0.0, 0.0]), ("marques", [0.0])):
+        armbench.make_model(plant).linearize(q)  # the complex-step kernels
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Mark the tests that use a shared expensive fixture with that fixture's xdist group."""
     for item in items:
