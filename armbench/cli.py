@@ -317,6 +317,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         algo=args.algo,
         task=args.task,
         env_kwargs=parse_kwargs(args.env_kwargs),
+        reward=args.reward,
+        randomize=not args.no_randomize,
         timesteps=args.timesteps,
         seed=args.seed,
         n_envs=args.n_envs,
@@ -533,6 +535,18 @@ def build_parser() -> argparse.ArgumentParser:
         required=True,
         help="bhadra-upright, khan-tracking, marques-stable, marques-inverted or "
         "an armbench/... env id",
+    )
+    p_train.add_argument(
+        "--reward",
+        choices=("score", "cost"),
+        default="score",
+        help="headline task: train on its -v1 id (the benchmark score, default) or -v0 (task cost)",
+    )
+    p_train.add_argument(
+        "--no-randomize",
+        action="store_true",
+        help="headline task: train on the nominal plant only (default: domain randomisation "
+        "over the task's documented ranges)",
     )
     p_train.add_argument("--timesteps", type=int, help="total env steps (default: the YAML's)")
     p_train.add_argument("--seed", type=int, default=0)

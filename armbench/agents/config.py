@@ -33,11 +33,14 @@ class AgentTask:
     env_id: str
     train_env_kwargs: dict[str, Any] = field(default_factory=dict)
     action_repeat: int = 1
+    score_env_id: str | None = None
 
 
 #: The headline tasks' training setups, read from their task configs.
 AGENT_TASKS: dict[str, AgentTask] = {
-    name: AgentTask(cfg.env_id, dict(cfg.agent.train_env_kwargs), cfg.agent.action_repeat)
+    name: AgentTask(
+        cfg.env_id, dict(cfg.agent.train_env_kwargs), cfg.agent.action_repeat, cfg.score_env_id
+    )
     for name, cfg in TASKS.items()
     if cfg.agent is not None and cfg.env_id is not None
 }
@@ -253,7 +256,17 @@ class TrainConfig:
         A headline task (``bhadra-upright``, ``khan-tracking``, ``marques-stable``,
         ``marques-inverted``) or an ``armbench/...`` env id.
     env_kwargs : dict
-        Extra env keyword arguments (e.g. ``{"randomization": "default"}``).
+        Extra env keyword arguments (e.g. ``{"randomization": None}``), over the task's
+        training defaults.
+    reward : {"score", "cost"}
+        For a headline task: train on its ``-v1`` id (``"score"``, the benchmark score the
+        leaderboard ranks by: tracking, effort and input rate) or on its ``-v0`` id (``"cost"``,
+        the task cost the v0 agents were trained for). An ``armbench/...`` env id brings its own
+        reward.
+    randomize : bool
+        For a headline task: randomise the plant per episode over the task's documented ranges
+        (``randomization="default"``, domain randomisation; the evaluator's robustness cases
+        lie outside them). Ignored for an env id (pass ``env_kwargs`` instead).
     timesteps : int, optional
         Total env steps (default: the YAML's ``n_timesteps``).
     seed : int
@@ -275,6 +288,8 @@ class TrainConfig:
     algo: str
     task: str
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    reward: Literal["score", "cost"] = "score"
+    randomize: bool = True
     timesteps: int | None = None
     seed: int = 0
     n_envs: int | None = None
@@ -292,6 +307,10 @@ class TrainConfig:
             raise ValueError(
                 unknown_name("task", self.task, AGENT_TASKS) + " (or an armbench/... env id)"
             )
+        if self.reward not in ("score", "cost"):
+            raise ValueError(f"TrainConfig.reward must be 'score' or 'cost', got {self.reward!r}")
+        if not isinstance(self.randomize, bool):
+            raise TypeError(f"TrainConfig.randomize must be a bool, got {self.randomize!r}")
         for name in ("timesteps", "n_envs"):
             v = getattr(self, name)
             if v is not None and (not isinstance(v, int) or v < 1):
@@ -299,7 +318,27 @@ class TrainConfig:
 
     @property
     def agent_task(self) -> AgentTask:
-        """The task's env id, training env kwargs and deployment action repeat."""
+        """The task's env ids, training env kwargs and deployment action repeat."""
         if self.task in AGENT_TASKS:
             return AGENT_TASKS[self.task]
         return AgentTask(self.task)
+
+    @property
+    def env_id(self) -> str:
+        """The id trained on: the headline task's ``-v1`` (``reward="score"``) or ``-v0`` id,
+        or the env id given as ``task``."""
+        task = self.agent_task
+        if self.task in AGENT_TASKS and self.reward == "score":
+            if task.score_env_id is None:
+                raise ValueError(f"task {self.task!r} has no score (-v1) env; use reward='cost'")
+            return task.score_env_id
+        return task.env_id
+
+    @property
+    def train_env_kwargs(self) -> dict[str, Any]:
+        """The env options while training: the task's defaults, the randomisation, then
+        ``env_kwargs``."""
+        if self.task not in AGENT_TASKS:
+            return dict(self.env_kwargs)
+        randomization = {"randomization": "default"} if self.randomize else {}
+        return {**self.agent_task.train_env_kwargs, **randomization, **self.env_kwargs}

@@ -29,11 +29,10 @@ def make_train_env(config: TrainConfig, n_envs: int, seed: int) -> Any:
     from armbench.envs.sb3 import ArmSB3VecEnv
     from armbench.envs.tasks import get_task
 
-    task = config.agent_task
-    kwargs = {**task.train_env_kwargs, **config.env_kwargs}
+    kwargs = config.train_env_kwargs
     import gymnasium as gym
 
-    spec = gym.spec(task.env_id)
+    spec = gym.spec(config.env_id)
     base_task = spec.kwargs.get("task")
     steps = kwargs.pop("max_episode_steps", spec.max_episode_steps)
     # the id's own task options (the -v1 ids' reward="score") under the training kwargs
@@ -61,8 +60,8 @@ def export_model(
         "name": extra.pop("name"),
         "algo": config.algo,
         "task": config.task,
-        "env_id": config.agent_task.env_id,
-        "train_env_kwargs": {**config.agent_task.train_env_kwargs, **config.env_kwargs},
+        "env_id": config.env_id,
+        "train_env_kwargs": config.train_env_kwargs,
         "action_repeat": config.agent_task.action_repeat,
         "obs_names": list(vec.obs_names),
         "u_max": vec.sim.umax.tolist(),
@@ -113,7 +112,7 @@ def train(config: TrainConfig) -> Path:
     from stable_baselines3.common.noise import NormalActionNoise
     from stable_baselines3.common.vec_env import VecNormalize
 
-    env_id = config.agent_task.env_id
+    env_id = config.env_id
     hp = load_hyperparameters(config.algo, env_id, config.hyperparameters)
     if config.overrides:
         merged = {**_yaml_entry(config), **config.overrides}
@@ -210,5 +209,5 @@ def _yaml_entry(config: TrainConfig) -> dict[str, Any]:
     path = (
         Path(config.hyperparameters) if config.hyperparameters else hyperparameter_file(config.algo)
     )
-    entry: dict[str, Any] = yaml.safe_load(path.read_text())[config.agent_task.env_id]
+    entry: dict[str, Any] = yaml.safe_load(path.read_text())[config.env_id]
     return entry

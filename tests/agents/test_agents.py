@@ -254,3 +254,26 @@ def test_rl_zoo3_trains_on_the_shipped_hyperparameters(zoo_run: Path) -> None:
     """README: ``rl_zoo3 train --gym-packages armbench ... --conf-file .../ppo.yml`` works (the
     training itself is the ``zoo_run`` fixture, shared with the import tests)."""
     assert (zoo_run / "armbench-KhanTracking-v0.zip").is_file()
+
+
+def test_training_env_reward_and_randomisation() -> None:
+    """By default a headline task trains on its -v1 (score) id with domain randomisation; the
+    v0 agents' setup is ``reward="cost", randomize=False``."""
+    from armbench.agents.training import make_train_env
+
+    v2 = TrainConfig(algo="sac", task="bhadra-upright")
+    assert v2.env_id == "armbench/BhadraUpright-v1"
+    assert v2.train_env_kwargs["randomization"] == "default"
+    v0 = TrainConfig(algo="sac", task="bhadra-upright", reward="cost", randomize=False)
+    assert v0.env_id == "armbench/BhadraUpright-v0"
+    assert "randomization" not in v0.train_env_kwargs
+    # the env is what the config says: the plant differs between episodes only in v2
+    plants = {}
+    for name, cfg in (("v2", v2), ("v0", v0)):
+        native = make_train_env(cfg, 4, seed=1).venv.venv  # VecMonitor -> SB3 adapter -> native
+        native.reset(seed=1)
+        plants[name] = {tuple(row) for row in native.sim.params}
+        assert native.task.reward == ("score" if name == "v2" else "cost")
+    assert len(plants["v2"]) == 4 and len(plants["v0"]) == 1
+    with pytest.raises(ValueError, match="reward must be 'score' or 'cost'"):
+        TrainConfig(algo="sac", task="bhadra-upright", reward="return")  # type: ignore[arg-type]
