@@ -1,26 +1,67 @@
 """Evaluate trained runs and copy their best agents into the package with a model card.
 
-Usage: ``python scripts/ship_agents.py RUN_DIR [RUN_DIR ...]`` where each RUN_DIR is a training
-run (``armbench train`` output). For each run: the best evaluated agent (``agent-best/``) and the
-classical ``lqr`` are evaluated on 20 seeds of the task's nominal scenario, the learning curve is
-plotted, and ``armbench/agents/pretrained/<algo>-<task>/`` receives the agent files, ``card.md``
-and ``curve.png``. Agents below the 90 % bar are shipped only with a card that says so.
+v0 agents: ``python scripts/ship_agents.py [--final] RUN_DIR [RUN_DIR ...]``. For each run
+(``armbench train`` output): the best evaluated agent (``agent-best/``) and the classical ``lqr``
+are evaluated on 20 seeds of the task's nominal scenario, the learning curve is plotted, and
+``armbench/agents/pretrained/<algo>-<task>/`` receives the agent files, ``card.md`` and
+``curve.png``. Agents below the 90 % bar are shipped only with a card that says so.
+
+v2 agents: ``python scripts/ship_agents.py --v2 [--ship SEED --reason TEXT] [--suite] RUN_DIR
+...``, the training seeds of one algorithm and task. Every seed's best evaluated agent is
+measured against the shipping bars (:mod:`armbench.evaluate.verdicts`); the median seed by mean
+score ships as ``<algo>-<task>-v2`` (or ``--ship SEED``, with the card stating ``--reason``), with
+a card that shows every seed; ``--suite`` adds the standard-suite success of it and of the v0
+agent.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import shutil
-import sys
+import tempfile
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 import armbench  # noqa: F401
 from armbench.agents import load, pretrained_dir
+from armbench.agents.artifact import read_agent, write_agent
 from armbench.baselines import make
-from armbench.evaluate.cards import evaluate_card, model_card
+from armbench.evaluate.cards import (
+    SeedResult,
+    evaluate_card,
+    median_seed,
+    model_card,
+    model_card_v2,
+)
+from armbench.evaluate.verdicts import agent_verdicts
+
+
+def train_command(cfg: dict[str, Any]) -> str:
+    """The ``armbench train`` command that reproduces a run (from its ``config.json``)."""
+    c = cfg["config"]
+    headline = not str(c["task"]).startswith("armbench/")
+    return (
+        f"armbench train --algo {c['algo']} --task {c['task']}"
+        + (" --reward cost" if headline and c.get("reward") == "cost" else "")
+        + (" --no-randomize" if headline and c.get("randomize") is False else "")
+        + f" --seed {c['seed']} --timesteps {cfg['timesteps']} --eval-freq {c['eval_freq']}"
+        + (f" --n-envs {c['n_envs']}" if c.get("n_envs") else "")
+        + (
+            " --env-kwargs " + " ".join(f"{k}={json.dumps(v)}" for k, v in c["env_kwargs"].items())
+            if c.get("env_kwargs")
+            else ""
+        )
+        + (f" --conf-file {c['hyperparameters']}" if c.get("hyperparameters") else "")
+        + (
+            " --hyperparams " + " ".join(f"{k}={json.dumps(v)}" for k, v in c["overrides"].items())
+            if c.get("overrides")
+            else ""
+        )
+    )
 
 
 def plot_curve(run: Path, out: Path, title: str) -> None:
@@ -58,17 +99,7 @@ def ship(run: Path, final: bool = False) -> Path:
     dest.mkdir(parents=True, exist_ok=True)
     for f in ("agent.json", "weights.npz", "manifest.json"):
         shutil.copy2(source / f, dest / f)
-    c = cfg["config"]
-    command = (
-        f"armbench train --algo {c['algo']} --task {c['task']} --seed {c['seed']} "
-        f"--timesteps {cfg['timesteps']} --eval-freq {c['eval_freq']}"
-        + (f" --n-envs {c['n_envs']}" if c.get("n_envs") else "")
-        + (
-            " --env-kwargs " + " ".join(f"{k}={json.dumps(v)}" for k, v in c["env_kwargs"].items())
-            if c.get("env_kwargs")
-            else ""
-        )
-    )
+    command = train_command(cfg)
     (dest / "card.md").write_text(model_card(meta, agent_eval, lqr_eval, command))
     plot_curve(run, dest / "curve.png", f"{name}: evaluation return")
     print(
@@ -78,8 +109,94 @@ def ship(run: Path, final: bool = False) -> Path:
     return dest
 
 
+def _seed_result(run: Path) -> tuple[SeedResult, Path, dict[str, Any]]:
+    cfg = json.loads((run / "config.json").read_text())
+    source = run / "agent-best" if (run / "agent-best").is_dir() else run / "agent"
+    meta = json.loads((source / "agent.json").read_text())
+    verdicts = agent_verdicts(lambda env: load(source, env=env), str(meta["task"]))
+    result = SeedResult(
+        int(cfg["config"]["seed"]),
+        int(meta["timesteps"]),
+        int(cfg["timesteps"]),
+        float(cfg["wall_time_s"]),
+        verdicts,
+    )
+    return result, source, cfg
+
+
+def _suite_success(agents: list[str]) -> list[float]:
+    """Standard-suite success rate (all episodes of the agent's task) of each agent."""
+    from armbench.evaluate import evaluate
+
+    with tempfile.TemporaryDirectory() as out:
+        result = evaluate("standard", controllers=agents, out_dir=out, figures=False)
+    rates = []
+    for agent in agents:
+        name = Path(agent).name
+        ok = [
+            r["value"] for r in result.rows if r["controller"] == name and r["metric"] == "success"
+        ]
+        rates.append(sum(ok) / len(ok))
+    return rates
+
+
+def ship_v2(runs: list[Path], ship: int | None, reason: str | None, suite: bool) -> Path:
+    """Measure every seed of one algorithm and task, ship the median (or ``ship``) seed."""
+    measured = [_seed_result(run) for run in runs]
+    results = [m[0] for m in measured]
+    for r in results:
+        v = r.verdicts
+        print(
+            f"seed {r.seed}: mean score {r.mean_score:.4g}, lowest success "
+            f"{min(c.success for c in v.cases):.0%}, input variation ratio "
+            f"{v.max_input_variation_ratio:.3g}, spectral radius {v.spectral_radius:.4f}"
+        )
+    if ship is None:
+        chosen = median_seed(results)
+        why = "The median of the training seeds by mean score (not the best)."
+    else:
+        chosen = next(r for r in results if r.seed == ship)
+        if not reason:
+            raise SystemExit("--ship SEED needs --reason TEXT: the card argues the choice")
+        why = reason
+    _, source, _ = measured[results.index(chosen)]
+    meta, layers = read_agent(source)
+    name = f"{meta['algo']}-{meta['task']}-v2"
+    dest = pretrained_dir() / name
+    if dest.exists():
+        shutil.rmtree(dest)
+    meta = {**meta, "name": name, "wall_time_s": chosen.wall_time_s}
+    meta["run_timesteps"] = chosen.run_timesteps
+    write_agent(dest, {k: v for k, v in meta.items() if k != "layers"}, layers)
+    rates = None
+    if suite:
+        v2, v0 = _suite_success([str(dest), f"{meta['algo']}-{meta['task']}"])
+        rates = {"v2": v2, "v0": v0}
+    commands = [train_command(m[2]) for m in measured]
+    meta = json.loads((dest / "agent.json").read_text())
+    card = model_card_v2(meta, results, chosen, commands, why, rates)
+    (dest / "card.md").write_text(card)
+    plot_curve(runs[results.index(chosen)], dest / "curve.png", f"{name}: evaluation return")
+    print(f"{name}: seed {chosen.seed} shipped -> {dest}")
+    return dest
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="training run directories")
+    parser.add_argument("--final", action="store_true", help="v0: ship the last agent")
+    parser.add_argument("--v2", action="store_true", help="the seeds of one v2 agent")
+    parser.add_argument("--ship", type=int, help="v2: ship this seed instead of the median")
+    parser.add_argument("--reason", help="v2: why --ship's seed ships (goes on the card)")
+    parser.add_argument("--suite", action="store_true", help="v2: standard-suite success vs v0")
+    args = parser.parse_args(argv)
+    if args.v2:
+        ship_v2(args.runs, args.ship, args.reason, args.suite)
+        return 0
+    for run in args.runs:
+        ship(run, final=args.final)
+    return 0
+
+
 if __name__ == "__main__":
-    use_final = "--final" in sys.argv[1:]  # ship the last agent instead of the best evaluated
-    for arg in sys.argv[1:]:
-        if arg != "--final":
-            ship(Path(arg), final=use_final)
+    raise SystemExit(main())

@@ -14,6 +14,7 @@ upright arm (setpoints within ±5 deg), 0.03 rad for ``khan`` (moves within ±π
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,6 +22,12 @@ import numpy as np
 
 from armbench.envs.registration import env_entries
 from armbench.envs.tasks import TASKS
+from armbench.evaluate.verdicts import (
+    DOCUMENT_MOVES,
+    INPUT_VARIATION_BAR,
+    SUCCESS_BAR,
+    AgentVerdicts,
+)
 
 #: the tasks with shipped agents (``TaskConfig.agent``)
 _HEADLINE_TASKS = tuple(name for name, cfg in TASKS.items() if cfg.agent is not None)
@@ -133,3 +140,128 @@ def model_card(
             "",
         ]
     )
+
+
+@dataclass(frozen=True)
+class SeedResult:
+    """One training seed of a v2 agent: its run's facts and its measured bars.
+
+    Attributes
+    ----------
+    seed : int
+    timesteps : int
+        Env steps of the shipped (best evaluated) agent of that run.
+    run_timesteps : int
+        Env steps of the whole run.
+    wall_time_s : float
+        Training wall time [s] on the 2-core machine.
+    verdicts : AgentVerdicts
+    """
+
+    seed: int
+    timesteps: int
+    run_timesteps: int
+    wall_time_s: float
+    verdicts: AgentVerdicts
+
+    @property
+    def mean_score(self) -> float:
+        """Mean benchmark score over the task and its document moves (lower is better)."""
+        return float(np.mean([c.score for c in self.verdicts.cases]))
+
+
+def median_seed(results: Sequence[SeedResult]) -> SeedResult:
+    """The seed whose mean score is the median (the lower middle one for an even count)."""
+    ranked = sorted(results, key=lambda r: (r.mean_score, r.seed))
+    return ranked[(len(ranked) - 1) // 2]
+
+
+def _yes(ok: bool) -> str:
+    return "yes" if ok else "**no**"
+
+
+def model_card_v2(
+    meta: dict[str, Any],
+    results: Sequence[SeedResult],
+    shipped: SeedResult,
+    commands: Sequence[str],
+    reason: str,
+    suite: dict[str, float] | None = None,
+) -> str:
+    """Markdown card of a v2 agent: every training seed's bars, the shipped seed's cases.
+
+    Parameters
+    ----------
+    meta : dict
+        The shipped agent's ``agent.json``.
+    results : sequence of SeedResult
+        Every training seed.
+    shipped : SeedResult
+        The one shipped (one of ``results``).
+    commands : sequence of str
+        The training command of each seed.
+    reason : str
+        Why this seed ships (the median one, unless argued otherwise).
+    suite : dict, optional
+        Standard-suite success rate of this agent and of its v0 (keys ``"v2"``, ``"v0"``).
+    """
+    hp = meta.get("hyperparameters", {})
+    params = {**hp.get("algo_kwargs", {}), **hp.get("policy_kwargs", {})}
+    v = shipped.verdicts
+    lines = [
+        f"# {meta['name']}",
+        "",
+        f"- task: `{meta['task']}`, trained on `{meta['env_id']}` (reward: minus the benchmark "
+        f"score's per-step terms) with env options `{meta.get('train_env_kwargs', {})}`, "
+        f"deployed with action repeat {meta.get('action_repeat', 1)}",
+        f"- algorithm: {meta['algo'].upper()} (Stable-Baselines3), MLP actor "
+        f"{[layer['shape'] for layer in meta['layers'] if layer['kind'] == 'linear']}",
+        f"- hyperparameters: `{params}`",
+        f"- shipped: seed {shipped.seed}. {reason}",
+        "",
+        "## Training seeds",
+        "",
+        f"Bars (each on {v.seeds} seeds): success >= {SUCCESS_BAR:.0%} on the task and on every "
+        f"case of its document moves ({', '.join(DOCUMENT_MOVES[v.task])}); input variation at "
+        f"most {INPUT_VARIATION_BAR:g}x LQR's on every move; a stable tangent loop (spectral "
+        f"radius < 1 on `{v.task}-linear`).",
+        "",
+        "| seed | steps (best / run) | wall time | lowest success | mean score | "
+        "max input variation / LQR | spectral radius | all bars |",
+        "|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for r in results:
+        lowest = min(c.success for c in r.verdicts.cases)
+        lines.append(
+            f"| {r.seed} | {r.timesteps} / {r.run_timesteps} | {r.wall_time_s / 60:.0f} min | "
+            f"{lowest:.0%} | {r.mean_score:.4g} | {r.verdicts.max_input_variation_ratio:.3g} | "
+            f"{r.verdicts.spectral_radius:.4f} | {_yes(r.verdicts.passes)} |"
+        )
+    lines += [
+        "",
+        f"## The shipped agent (seed {shipped.seed}) against LQR",
+        "",
+        "| case | success | LQR success | score | LQR score | input variation | LQR input "
+        "variation | ratio |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for c in v.cases:
+        ratio = "" if c.case == v.task else f"{c.input_variation_ratio:.3g}"
+        lines.append(
+            f"| {c.case} | {c.success:.0%} | {c.lqr_success:.0%} | {c.score:.4g} | "
+            f"{c.lqr_score:.4g} | {c.input_variation:.4g} | {c.lqr_input_variation:.4g} | "
+            f"{ratio} |"
+        )
+    lines += [
+        "",
+        f"- success bar: {_yes(v.succeeds)}",
+        f"- input-variation bar: {_yes(v.smooth)} "
+        f"(largest ratio {v.max_input_variation_ratio:.3g})",
+        f"- tangent loop stable: {_yes(v.stable)} (spectral radius {v.spectral_radius:.4f})",
+    ]
+    if suite is not None:
+        lines.append(
+            f"- standard-suite success: {suite['v2']:.0%} (the v0 agent: {suite['v0']:.0%})"
+        )
+    lines += ["", "## Reproduce", "", "```bash", *commands, "```", ""]
+    return "\n".join(lines)

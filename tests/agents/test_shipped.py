@@ -13,6 +13,8 @@ from armbench.agents import load, pretrained_dir, shipped_agents
 from armbench.evaluate.cards import evaluate_card
 
 SHIPPED = shipped_agents()
+#: the v0 agents (trained on the -v0 task cost, nominal plant); the v2 ones end in -v2
+V0 = [name for name in SHIPPED if not name.endswith("-v2")]
 
 
 def test_agents_are_shipped_for_the_headline_tasks() -> None:
@@ -62,7 +64,7 @@ class _Zero:
         return np.zeros((np.asarray(obs).shape[0], *self.shape), np.float32), None
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", V0)
 def test_card_reports_what_the_agent_does(name: str) -> None:
     """The success rate in card.md is reproduced by re-running its 20 evaluation seeds."""
     card = (pretrained_dir() / name / "card.md").read_text()
@@ -74,3 +76,38 @@ def test_card_reports_what_the_agent_does(name: str) -> None:
     verdict = "meets" if result.success_rate >= 0.9 else "does NOT meet"
     assert f"The agent {verdict} the shipping bar" in card
     assert (pretrained_dir() / name / "curve.png").stat().st_size > 1000
+
+
+V2 = [name for name in SHIPPED if name.endswith("-v2")]
+
+
+def _shipped_rows(card: str) -> dict[str, list[str]]:
+    section = card.split("## The shipped agent", 1)[1].split("\n- success bar", 1)[0]
+    rows = [line.strip("|").split("|") for line in section.splitlines() if line.startswith("| ")]
+    return {cells[0].strip(): [c.strip() for c in cells[1:]] for cells in rows[1:]}
+
+
+@pytest.mark.parametrize("name", V2)
+def test_v2_card_verdicts_are_what_the_agent_does(name: str) -> None:
+    """The v2 card's per-case success, score and input variation, its ratios to LQR and its
+    tangent-loop spectral radius are reproduced by re-measuring them (issue 11)."""
+    from armbench.evaluate.verdicts import agent_verdicts
+
+    card = (pretrained_dir() / name / "card.md").read_text()
+    task = load(name).meta["task"]
+    v = agent_verdicts(lambda env: load(name, env=env), task)
+    rows = _shipped_rows(card)
+    assert list(rows) == [c.case for c in v.cases]
+    for c in v.cases:
+        success, _, score, _, variation, lqr_variation, ratio = rows[c.case]
+        assert success == f"{c.success:.0%}", c.case
+        assert score == f"{c.score:.4g}" and variation == f"{c.input_variation:.4g}", c.case
+        assert lqr_variation == f"{c.lqr_input_variation:.4g}", c.case
+        if c.case != task:
+            assert ratio == f"{c.input_variation_ratio:.3g}", c.case
+    yes = {True: "yes", False: "**no**"}
+    assert f"- success bar: {yes[v.succeeds]}" in card
+    assert f"- input-variation bar: {yes[v.smooth]}" in card
+    assert (
+        f"- tangent loop stable: {yes[v.stable]} (spectral radius {v.spectral_radius:.4f})" in card
+    )

@@ -1,0 +1,82 @@
+"""The v2 agents' shipping bars (armbench.evaluate.verdicts) and the seed choice of their cards."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+import armbench  # noqa: F401
+from armbench.baselines import make
+from armbench.evaluate.cards import SeedResult, median_seed
+from armbench.evaluate.verdicts import AgentVerdicts, CaseVerdict, agent_verdicts
+
+SEEDS = (1000, 1001, 1002)
+
+
+class _Dithered:
+    """LQR plus a +-``amplitude`` square wave flipping every step (a chattering input)."""
+
+    def __init__(self, env: Any, amplitude: float) -> None:
+        self.lqr, self.amplitude, self.sign = make("lqr", env), amplitude, 1.0
+
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> Any:
+        action, _ = self.lqr.predict(obs, deterministic=True)
+        self.sign = -self.sign
+        return action + self.sign * self.amplitude, None
+
+
+def test_lqr_against_itself_meets_every_bar() -> None:
+    v = agent_verdicts(lambda env: make("lqr", env), "khan-tracking", seeds=SEEDS)
+    assert [c.case for c in v.cases] == ["khan-tracking", "khan-quintic"]
+    for c in v.cases:
+        assert (c.success, c.score, c.input_variation) == (
+            c.lqr_success,
+            c.lqr_score,
+            c.lqr_input_variation,
+        )
+    assert v.max_input_variation_ratio == 1.0 and v.seeds == 3
+    assert v.succeeds and v.smooth and v.stable and v.passes
+    assert 0.0 < v.spectral_radius < 1.0
+
+
+def test_a_chattering_policy_fails_the_input_variation_bar() -> None:
+    # a 2 N m square wave every 10 ms adds 2 * 2 N m / 10 ms = 400 N m/s per joint to LQR's
+    # ~315 N m/s: a ratio near 2.3; 5 N m adds 1000 N m/s (ratio near 4.2)
+    small = agent_verdicts(lambda env: _Dithered(env, 2.0), "khan-tracking", seeds=SEEDS)
+    large = agent_verdicts(lambda env: _Dithered(env, 5.0), "khan-tracking", seeds=SEEDS)
+    assert 1.5 < small.max_input_variation_ratio < 3.0 and small.smooth
+    assert large.max_input_variation_ratio > 3.0 and not large.smooth and not large.passes
+
+
+def test_unknown_task() -> None:
+    with pytest.raises(ValueError, match="no shipping bars for task 'textbook-rr'"):
+        agent_verdicts(lambda env: make("lqr", env), "textbook-rr")
+
+
+def _case(name: str, score: float, ratio: float) -> CaseVerdict:
+    return CaseVerdict(name, 1.0, 1.0, score, 1.0, ratio * 10.0, 10.0)
+
+
+def _seed(seed: int, scores: tuple[float, float]) -> SeedResult:
+    cases = (_case("task", scores[0], 1.0), _case("move", scores[1], 2.0))
+    return SeedResult(seed, 10, 20, 60.0, AgentVerdicts("khan-tracking", cases, 0.5, 20))
+
+
+def test_the_median_seed_ships_not_the_best() -> None:
+    seeds = [_seed(0, (3.0, 3.0)), _seed(1, (1.0, 1.0)), _seed(2, (2.0, 4.0))]
+    # mean scores 3, 1, 3: sorted (1, seed 1), (3, seed 0), (3, seed 2): the middle is seed 0
+    assert median_seed(seeds).seed == 0
+    assert median_seed(seeds[1:]).seed == 1  # two seeds: the lower middle
+    assert median_seed([_seed(5, (math.inf, 1.0)), *seeds[1:]]).seed == 2  # inf ranks last
+
+
+def test_a_nan_ratio_fails_the_bar() -> None:
+    cases = (_case("task", 1.0, 1.0), _case("a", 1.0, 1.0), _case("b", 1.0, math.nan))
+    v = AgentVerdicts("khan-tracking", cases, 0.5, 20)
+    assert math.isnan(v.max_input_variation_ratio) and not v.smooth
+    assert AgentVerdicts("khan-tracking", cases[:2], np.nan, 20).stable is False
