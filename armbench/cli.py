@@ -345,6 +345,8 @@ def _cmd_controllers(args: argparse.Namespace) -> int:
         tasks = ", ".join(e.tasks) if e.tasks else "(none of the registered tasks)"
         print(f"{e.name:<{width}}  {e.kind:<10}  {e.source}")
         print(f"{'':<{width}}  tasks: {tasks}")
+        if e.options:
+            print(f"{'':<{width}}  options: {', '.join(e.options)}")
     return 0
 
 

@@ -13,7 +13,6 @@ Design functions are pure (no env, no solver); :class:`MPCPolicy` runs the desig
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import importlib.util
 from dataclasses import dataclass
@@ -86,18 +85,6 @@ class MPCOptions:
                 raise DesignError(f"MPC {name} must be > 0, got {getattr(self, name)!r}")
         if self.time_limit_s is not None and not float(self.time_limit_s) > 0.0:
             raise DesignError(f"MPC time_limit_s must be None or > 0 s, got {self.time_limit_s!r}")
-
-
-def options_from_kwargs(name: str, defaults: MPCOptions, kwargs: dict[str, Any]) -> MPCOptions:
-    """``defaults`` with the design options in ``kwargs`` replaced (clear error on unknown ones)."""
-    known = {f.name for f in dataclasses.fields(MPCOptions)}
-    unknown = sorted(set(kwargs) - known)
-    if unknown:
-        raise DesignError(
-            f"{name} got unknown design options {unknown}; the options are {sorted(known)} "
-            "(see armbench.baselines.mpc.MPCOptions)"
-        )
-    return dataclasses.replace(defaults, **kwargs)
 
 
 def discrete_servo_model(

@@ -12,7 +12,6 @@ solution shifted by one period. Failures fall back like :class:`~armbench.baseli
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import warnings
 from dataclasses import dataclass
@@ -225,22 +224,9 @@ class NMPCPolicy(MPCPolicy):
         return np.clip(plan, self.problem.u_lower, self.problem.u_upper)
 
 
-def nmpc_options_from_kwargs(defaults: NMPCOptions, kwargs: dict[str, Any]) -> NMPCOptions:
-    """``defaults`` with ``kwargs`` replaced (a clear error on unknown options)."""
-    known = {f.name for f in dataclasses.fields(NMPCOptions)}
-    unknown = sorted(set(kwargs) - known)
-    if unknown:
-        raise DesignError(
-            f"nmpc got unknown design options {unknown}; the options are {sorted(known)} "
-            "(see armbench.baselines.nmpc.NMPCOptions)"
-        )
-    return dataclasses.replace(defaults, **kwargs)
-
-
 __all__: list[str] = [
     "NMPCOptions",
     "NMPCPolicy",
     "import_casadi",
-    "nmpc_options_from_kwargs",
     "nmpc_solver",
 ]

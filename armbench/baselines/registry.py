@@ -30,7 +30,21 @@ from armbench.baselines.loopshaping import (
     loop_shaping_synthesis,
 )
 from armbench.baselines.lqg import design_lqg_ltr, observer_antiwindup_gain
-from armbench.baselines.marques import Variant, marques_controller
+from armbench.baselines.marques import marques_controller
+from armbench.baselines.mpc import MPCOptions
+from armbench.baselines.nmpc import NMPCOptions
+from armbench.baselines.options import (
+    ComputedTorqueOptions,
+    LoopShapingOptions,
+    LQGLTROptions,
+    LQROptions,
+    MarquesHinfOptions,
+    MixsynOptions,
+    PDOptions,
+    PIDOptions,
+    options_from_kwargs,
+    reject_unused,
+)
 from armbench.baselines.policies import (
     ComputedTorquePolicy,
     DiscreteLTIPolicy,
@@ -68,6 +82,8 @@ def _viscous_friction(model: ArmModel) -> np.ndarray:
 
 
 def _build_pid(env: Any, integral: bool, **kw: Any) -> ControllerPolicy:
+    name = "pid" if integral else "pd"
+    opts: PDOptions = options_from_kwargs(name, PIDOptions() if integral else PDOptions(), kw)
     obs_map, model, q_op, plant = _env_parts(env)
     n = model.n_joints
     lin = model.linearize(q_op)
@@ -75,52 +91,65 @@ def _build_pid(env: Any, integral: bool, **kw: Any) -> ControllerPolicy:
     inertia = np.diag(model.mass_matrix(q_op)) / km
     damping = _viscous_friction(model) / km
     has_gravity = model.kind != KIND_SINGLE_AXIS or model.lumped[S_MGL] > 0
-    gravity = bool(kw.pop("gravity_compensation", has_gravity))
+    gravity = has_gravity if opts.gravity_compensation is None else opts.gravity_compensation
+    gravity = bool(gravity)
     # the linear stiffness the PD must add to: the spring (blocks), or nothing when gravity is
     # compensated (arms); without compensation the gravity Jacobian counts as stiffness
     stiffness = -np.diag(lin.A[n:, :n]) * inertia if not gravity else np.zeros(n)
-    if plant.startswith("cs223a-block") and not gravity:
-        default_k = 36.0  # [CS223A]: closed-loop stiffness 36 -> kp = 11, kv = 4
+    if plant.startswith("cs223a-block") and not gravity and opts.omega_n is None:
+        default_k = np.full(n, 36.0)  # [CS223A]: closed-loop stiffness 36 -> kp = 11, kv = 4
     else:
-        default_k = inertia * kw.pop("omega_n", DEFAULT_BANDWIDTH[plant]) ** 2
-    k_cl = kw.pop("closed_loop_stiffness", default_k)
-    ti = (
-        kw.pop("integral_time_s", 3.0 / math.sqrt(float(np.min(k_cl / inertia))))
-        if integral
-        else None
-    )
+        omega_n = DEFAULT_BANDWIDTH[plant] if opts.omega_n is None else opts.omega_n
+        default_k = inertia * omega_n**2
+    given_k = opts.closed_loop_stiffness
+    k_cl = default_k if given_k is None else np.asarray(given_k, dtype=float)
+    ti = None
+    if isinstance(opts, PIDOptions):
+        ti = opts.integral_time_s
+        if ti is None:
+            ti = 3.0 / math.sqrt(float(np.min(k_cl / inertia)))
     gains = design_pd(
         inertia,
         damping,
         stiffness,
         k_cl,
-        zeta=kw.pop("zeta", 1.0),
+        zeta=opts.zeta,
         integral_time_s=ti,
         allow_overdamped=True,
     )
-    policy = PIDPolicy(obs_map, model, gains, gravity_compensation=gravity, **kw)
-    policy.name = "pid" if integral else "pd"
+    policy = PIDPolicy(
+        obs_map,
+        model,
+        gains,
+        gravity_compensation=gravity,
+        velocity_filter_s=opts.velocity_filter_s,
+    )
+    policy.name = name
     return policy
 
 
 def _build_computed_torque(env: Any, **kw: Any) -> ControllerPolicy:
+    opts = options_from_kwargs("computed-torque", ComputedTorqueOptions(), kw)
     obs_map, model, _, plant = _env_parts(env)
     n = model.n_joints
-    if "kp" in kw or "kv" in kw:
-        kp = np.broadcast_to(np.asarray(kw.pop("kp"), float), (n,)).copy()
-        kv = np.broadcast_to(np.asarray(kw.pop("kv"), float), (n,)).copy()
+    if (opts.kp is None) != (opts.kv is None):
+        raise DesignError("computed-torque needs both kp and kv (or neither: omega_n, zeta)")
+    if opts.kp is not None and opts.kv is not None:
+        reject_unused("computed-torque", opts, ("omega_n",), "with explicit kp and kv")
+        kp = np.broadcast_to(np.asarray(opts.kp, float), (n,)).copy()
+        kv = np.broadcast_to(np.asarray(opts.kv, float), (n,)).copy()
     else:
         # [CS223A]: RR wn = (10, 20) rad/s -> Kp = diag(100, 400), Kv = diag(20, 40); the
         # block: stiffness 36 on alpha = 4 -> wn = 3 -> kp' = 9, kv' = 6
         default = (10.0, 20.0) if plant == "textbook-rr" else DEFAULT_BANDWIDTH[plant]
-        wn = np.broadcast_to(np.asarray(kw.pop("omega_n", default), float), (n,))
-        kp, kv = critically_damped_gains(wn, kw.pop("zeta", 1.0))
-    if kw:
-        raise DesignError(f"computed-torque got unknown design options {sorted(kw)}")
+        omega_n = default if opts.omega_n is None else opts.omega_n
+        wn = np.broadcast_to(np.asarray(omega_n, float), (n,))
+        kp, kv = critically_damped_gains(wn, opts.zeta)
     return ComputedTorquePolicy(obs_map, model, kp, kv)
 
 
 def _build_lqr(env: Any, **kw: Any) -> ControllerPolicy:
+    opts = options_from_kwargs("lqr", LQROptions(), kw)
     obs_map, model, q_op, plant = _env_parts(env)
     n = model.n_joints
     lin = model.linearize(q_op)
@@ -128,13 +157,13 @@ def _build_lqr(env: Any, **kw: Any) -> ControllerPolicy:
     design = design_servo_lqr(
         lin.A[n:, :n],
         lin.B[n:, :],
-        kw.pop("Q", q),
-        kw.pop("R", r),
+        q if opts.Q is None else opts.Q,
+        r if opts.R is None else opts.R,
         state_scale=scale,
         a22=lin.A[n:, n:],
     )
     u_ff = model.equilibrium_input(q_op)
-    return ServoLQRPolicy(obs_map, design, u_ff, prefilter_rad_s=kw.pop("prefilter_rad_s", None))
+    return ServoLQRPolicy(obs_map, design, u_ff, prefilter_rad_s=opts.prefilter_rad_s)
 
 
 def _lqr_weights(
@@ -176,7 +205,7 @@ def _linear_mpc(env: Any, name: str, horizon: int, q: Any, r: Any) -> tuple[Any,
 
 
 def _build_mpc(env: Any, **kw: Any) -> ControllerPolicy:
-    from armbench.baselines.mpc import MPCOptions, MPCPolicy, options_from_kwargs
+    from armbench.baselines.mpc import MPCPolicy
 
     plant = env.unwrapped.task.plant
     opts = options_from_kwargs("mpc", MPCOptions(horizon=MPC_HORIZON.get(plant, 20)), kw)
@@ -190,25 +219,31 @@ NMPC_HORIZON = {"bhadra": 10, "khan": 10, "textbook-rr": 10, "marques": 20}
 
 
 def _build_nmpc(env: Any, **kw: Any) -> ControllerPolicy:
-    from armbench.baselines.nmpc import NMPCOptions, NMPCPolicy, nmpc_options_from_kwargs
+    from armbench.baselines.nmpc import NMPCPolicy
 
     plant = env.unwrapped.task.plant
-    opts = nmpc_options_from_kwargs(NMPCOptions(horizon=NMPC_HORIZON.get(plant, 10)), kw)
+    opts = options_from_kwargs("nmpc", NMPCOptions(horizon=NMPC_HORIZON.get(plant, 10)), kw)
     obs_map, model, problem, u_ff, scale = _linear_mpc(env, "nmpc", opts.horizon, None, None)
     substeps = int(env.unwrapped.task.substeps)
     return NMPCPolicy(obs_map, problem, u_ff, scale, model, substeps, opts)
 
 
-def _build_marques_hinf(env: Any, variant: Variant = "discrete-1ms", **kw: Any) -> ControllerPolicy:
+def _build_marques_hinf(env: Any, **kw: Any) -> ControllerPolicy:
+    opts = options_from_kwargs("marques-hinf", MarquesHinfOptions(), kw)
     obs_map, model, q_op, plant = _env_parts(env)
     if plant != "marques":
         raise DesignError(
             f"marques-hinf is the published controller of the marques arm, not of {plant!r}"
         )
-    ctrl = marques_controller(variant, dt=obs_map.dt, **kw)
+    ctrl = marques_controller(
+        opts.variant,
+        dt=obs_map.dt,
+        numerator_scale=opts.numerator_scale,
+        denominator_scale=opts.denominator_scale,
+    )
     a, b, c, d = ctrl.realisation()
     policy = DiscreteLTIPolicy(obs_map, a, b, c, d, u_ff=model.equilibrium_input(q_op))
-    policy.name = f"marques-hinf ({variant})"
+    policy.name = f"marques-hinf ({opts.variant})"
     return policy
 
 
@@ -253,18 +288,15 @@ LQG_LTR_MU = {
 }
 
 
-def _build_lqg_ltr(
-    env: Any, mu: float | None = None, rho: float = 1e-8, **kw: Any
-) -> ControllerPolicy:
+def _build_lqg_ltr(env: Any, **kw: Any) -> ControllerPolicy:
+    opts = options_from_kwargs("lqg-ltr", LQGLTROptions(), kw)
     obs_map, model, q_op, plant = _env_parts(env)
-    mu = LQG_LTR_MU[plant] if mu is None else mu
+    mu = LQG_LTR_MU[plant] if opts.mu is None else opts.mu
     scale = _design_scale(plant)
     lin = model.linearize(q_op)
     # design units: [Bhadra] rescales states and outputs to degrees (A unchanged, B and C scaled)
     design_plant = control.ss(lin.A, lin.B * scale, lin.C, lin.D)
-    design = design_lqg_ltr(design_plant, mu=mu, rho=rho, shift=kw.pop("shift", None))
-    if kw:
-        raise DesignError(f"lqg-ltr got unknown design options {sorted(kw)}")
+    design = design_lqg_ltr(design_plant, mu=mu, rho=opts.rho, shift=opts.shift)
     policy = lti_policy_from_continuous(
         obs_map, design.controller, scale, model.equilibrium_input(q_op), "lqg-ltr"
     )
@@ -296,29 +328,32 @@ def pi_weights(plant: control.StateSpace, crossover_rad_s: float) -> control.Sta
     return control.append(*[w] * plant.ninputs) if plant.ninputs > 1 else w
 
 
-def _build_loopshaping(
-    env: Any, weights: str = "default", gamma_factor: float = 1.1, **kw: Any
-) -> ControllerPolicy:
+def _build_loopshaping(env: Any, **kw: Any) -> ControllerPolicy:
+    name = "hinf-loopshaping"
+    opts = options_from_kwargs(name, LoopShapingOptions(), kw)
     obs_map, model, q_op, plant = _env_parts(env)
     lin = model.linearize(q_op)
-    if weights == "auto-pd":  # [Khan]'s automatic PD selection
+    auto_pd = ("zeta", "min_bandwidth")
+    if opts.weights == "auto-pd":  # [Khan]'s automatic PD selection
+        reject_unused(name, opts, ("crossover_rad_s",), "to weights='auto-pd'")
         w1, w2, _ = auto_pd_weights(
-            lin, zeta=kw.pop("zeta", 0.01), min_bandwidth=kw.pop("min_bandwidth", 5.0)
+            lin,
+            zeta=0.01 if opts.zeta is None else opts.zeta,
+            min_bandwidth=5.0 if opts.min_bandwidth is None else opts.min_bandwidth,
         )
-    elif weights == "default" and plant == "khan":
+    elif opts.weights == "default" and plant == "khan":
+        reject_unused(name, opts, ("crossover_rad_s", *auto_pd), "to [Khan]'s weights")
         w1, w2 = khan_weights()
-    elif weights == "default":
-        w1 = pi_weights(lin, kw.pop("crossover_rad_s", LOOPSHAPING_CROSSOVER[plant]))
+    elif opts.weights == "default":
+        reject_unused(name, opts, auto_pd, "to weights='default' (only to 'auto-pd')")
+        crossover = opts.crossover_rad_s
+        w1 = pi_weights(lin, LOOPSHAPING_CROSSOVER[plant] if crossover is None else crossover)
         w2 = None
     else:
-        raise DesignError(
-            f"hinf-loopshaping weights must be 'default' or 'auto-pd', got {weights!r}"
-        )
-    if kw:
-        raise DesignError(f"hinf-loopshaping got unknown design options {sorted(kw)}")
+        raise DesignError(f"{name} weights must be 'default' or 'auto-pd', got {opts.weights!r}")
     with warnings.catch_warnings():  # the design records weights_ok; the policy carries it
         warnings.simplefilter("ignore", WeightsWarning)
-        design = loop_shaping_synthesis(lin, w1, w2, gamma_factor=gamma_factor)
+        design = loop_shaping_synthesis(lin, w1, w2, gamma_factor=opts.gamma_factor)
     policy = lti_policy_from_continuous(
         obs_map, design.controller, 1.0, model.equilibrium_input(q_op), "hinf-loopshaping"
     )
@@ -337,14 +372,31 @@ MIXSYN_BANDWIDTH = {
 
 
 def _build_mixsyn(env: Any, **kw: Any) -> ControllerPolicy:
+    name = "hinf-mixsyn"
+    opts = options_from_kwargs(name, MixsynOptions(), kw)
     obs_map, model, q_op, plant = _env_parts(env)
+    arm_only = ("bandwidth_rad_s", "effort", "peak", "steady_state", "W3", "pole_shift")
     if plant == "marques":  # [Marques]'s specifications, designed on the hanging model
-        design = marques_mixsyn(**kw)
+        reject_unused(name, opts, arm_only, "to marques ([Marques]'s weights; use weights=)")
+        design = marques_mixsyn(
+            weights=opts.weights, gamma_factor=opts.gamma_factor, timeout_s=opts.timeout_s
+        )
     else:
+        reject_unused(name, opts, ("weights",), f"to {plant!r} (only to marques)")
         lin = model.linearize(q_op)
-        bandwidth = kw.pop("bandwidth_rad_s", MIXSYN_BANDWIDTH[plant])
-        kw.setdefault("effort", 1e-3 if plant == "bhadra" else 0.01)
-        design = arm_mixsyn(lin, bandwidth, **kw)
+        bandwidth = opts.bandwidth_rad_s
+        effort = opts.effort
+        design = arm_mixsyn(
+            lin,
+            MIXSYN_BANDWIDTH[plant] if bandwidth is None else bandwidth,
+            peak=2.0 if opts.peak is None else opts.peak,
+            steady_state=1e-3 if opts.steady_state is None else opts.steady_state,
+            effort=(1e-3 if plant == "bhadra" else 0.01) if effort is None else effort,
+            W3=opts.W3,
+            pole_shift=opts.pole_shift,
+            gamma_factor=opts.gamma_factor,
+            timeout_s=opts.timeout_s,
+        )
     policy = lti_policy_from_continuous(
         obs_map, design.K, 1.0, model.equilibrium_input(q_op), "hinf-mixsyn"
     )
@@ -363,6 +415,21 @@ BUILDERS: dict[str, Callable[..., ControllerPolicy]] = {
     "hinf-mixsyn": _build_mixsyn,
     "mpc": _build_mpc,
     "nmpc": _build_nmpc,
+}
+
+#: The typed design options of each shipped baseline: ``make(name, env, **options)`` fills one
+#: by keyword; ``help(OPTIONS[name])`` documents them.
+OPTIONS: dict[str, type] = {
+    "pd": PDOptions,
+    "pid": PIDOptions,
+    "computed-torque": ComputedTorqueOptions,
+    "lqr": LQROptions,
+    "marques-hinf": MarquesHinfOptions,
+    "lqg-ltr": LQGLTROptions,
+    "hinf-loopshaping": LoopShapingOptions,
+    "hinf-mixsyn": MixsynOptions,
+    "mpc": MPCOptions,
+    "nmpc": NMPCOptions,
 }
 
 #: Shipped baselines the main job runs only when named in ``--controllers`` (``nmpc`` solves

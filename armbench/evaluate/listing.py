@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 from armbench.agents import load, shipped_agents
 from armbench.baselines.catalog import catalog
+from armbench.baselines.registry import OPTIONS
 from armbench.evaluate.controllers import ALIASES, task_name
 from armbench.evaluate.episodes import design_env
 
@@ -19,10 +21,17 @@ class ListedController:
     kind: str  # classical, alias, registered, plugin, agent
     source: str
     tasks: tuple[str, ...]
+    options: tuple[str, ...] = ()  # design options of a shipped baseline
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
-        return {"name": self.name, "kind": self.kind, "source": self.source, "tasks": self.tasks}
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "source": self.source,
+            "tasks": self.tasks,
+            "options": self.options,
+        }
 
 
 def registered_tasks() -> dict[str, Any]:
@@ -39,7 +48,9 @@ def controller_listing() -> list[ListedController]:
     out = []
     for name, reg in catalog().items():
         tasks = tuple(t for t, env in envs.items() if reg.applies(env))
-        out.append(ListedController(name, reg.kind, reg.source, tasks))
+        fields = dataclasses.fields(OPTIONS[name]) if name in OPTIONS else ()
+        options = tuple(f.name for f in fields)
+        out.append(ListedController(name, reg.kind, reg.source, tasks, options))
     for name, (base, kwargs) in ALIASES.items():
         tasks = tuple(t for t, env in envs.items() if catalog()[base].applies(env))
         out.append(ListedController(name, "alias", f"{base} with {kwargs}", tasks))
