@@ -274,6 +274,20 @@ def _cmd_psm(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from armbench.evaluate.reproduce import reproduce, to_markdown, write
+
+    names = args.documents or None
+    rows = write(args.out, names) if args.out else reproduce(names)
+    if args.json:
+        print(json.dumps([r.to_dict() for r in rows], indent=2, allow_nan=False))
+    else:
+        print(to_markdown(rows))
+        if args.out:
+            print(f"wrote {args.out}/reproduce.md, reproduce.json and figures/")
+    return 0
+
+
 def _proper(tf: tuple[list[float], list[float]], what: str) -> tuple[list[float], list[float]]:
     """Refuse an improper transfer function (numerator degree above the denominator's)."""
     num, den = tf
@@ -560,6 +574,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_train.add_argument("--no-progress", action="store_true", help="no progress bar")
     p_train.set_defaults(func=_cmd_train)
+    p_repro = sub.add_parser(
+        "reproduce",
+        help="the source documents' published numbers next to armbench's",
+        description="One row per published number: the printed value and where, the value "
+        "armbench computes, the relative error and a verdict (match within the printed "
+        "precision, or differs with the documented reason).",
+    )
+    p_repro.add_argument(
+        "documents",
+        nargs="*",
+        metavar="DOCUMENT",
+        help="bhadra, khan, marques, cs223a, keel (default: all)",
+    )
+    p_repro.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p_repro.add_argument(
+        "--out", metavar="DIR", help="write reproduce.md, reproduce.json and the figures here"
+    )
+    p_repro.set_defaults(func=_cmd_reproduce)
     p_analyze = sub.add_parser("analyze", help="analysis tools on user-supplied loops")
     analyze = p_analyze.add_subparsers(dest="tool", required=True)
     p_psm = analyze.add_parser(

@@ -1,0 +1,623 @@
+"""``armbench reproduce``: each source document's published numbers next to armbench's.
+
+:func:`reproduce` measures every entry of :mod:`armbench.evaluate.published` (plant
+linearisations, design gains and coefficients, step responses, margins, simulated outcomes)
+and returns one :class:`ReproRow` per published number: ``match`` when the measurement is
+within the printed precision (or on the stated side of a bound), ``differs`` with the
+documented reason otherwise. :func:`to_markdown` renders the tables; :func:`write` stores
+them (markdown and JSON) with the documents' figures re-created next to a description of the
+originals.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import control
+import gymnasium as gym
+import numpy as np
+import numpy.typing as npt
+
+from armbench._names import unknown_name
+from armbench.analysis.loops import (
+    make_loop,
+    robust_stability_input_multiplicative,
+    singular_values,
+    step_metrics,
+)
+from armbench.analysis.psm import (
+    characteristic_basis,
+    fragility_check,
+    parametric_stability_margin,
+    psm_sweep,
+)
+from armbench.baselines import make
+from armbench.baselines.loopshaping import khan_weights, loop_shaping_synthesis
+from armbench.baselines.lqg import design_lqg_ltr
+from armbench.baselines.marques import (
+    PERTURBED_SCALES,
+    continuous_controller,
+    marques_controller,
+)
+from armbench.envs import Disturbance, SensorNoise, Step, make_model
+from armbench.envs.params import MARQUES_POT_GAIN_V_PER_RAD
+from armbench.evaluate.published import (
+    DOCUMENTS,
+    KEEL_EXAMPLE_1,
+    PUBLISHED,
+    Published,
+    of_document,
+)
+from armbench.evaluate.scenarios import get_scenario
+
+Status = Literal["match", "differs"]
+DEG = math.pi / 180.0
+#: the keys of one ``--json`` row (``reason`` is added to ``differs`` rows)
+ROW_KEYS = ("document", "quantity", "published", "measured", "rel_error", "status", "source")
+
+
+@dataclass(frozen=True)
+class ReproRow:
+    """One published number against armbench's measurement.
+
+    Attributes
+    ----------
+    document : str
+        Short name of the document (``bhadra``, ``khan``, ``marques``, ``cs223a``, ``keel``).
+    quantity : str
+        What the number is, with its unit.
+    published : float
+        The printed value (a bound's limit; 1/0 for a stated yes/no outcome).
+    measured : float
+        What armbench computes.
+    rel_error : float or None
+        ``|measured - published| / |published|`` (None if either is not finite or the
+        published value is 0).
+    status : {"match", "differs"}
+        ``match``: within the printed precision (or on the bound's side).
+    source : str
+        Where the document prints the number.
+    precision : str
+        The printed precision in words.
+    reason : str or None
+        For ``differs``: the documented reason.
+    key : str
+        The entry's key in :data:`armbench.evaluate.published.PUBLISHED`.
+    """
+
+    document: str
+    quantity: str
+    published: float
+    measured: float
+    rel_error: float | None
+    status: Status
+    source: str
+    precision: str
+    reason: str | None
+    key: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``--json`` row: :data:`ROW_KEYS`, plus ``reason`` for a ``differs`` row."""
+        out: dict[str, Any] = {
+            "document": self.document,
+            "quantity": self.quantity,
+            "published": self.published,
+            "measured": self.measured if math.isfinite(self.measured) else None,
+            "rel_error": self.rel_error,
+            "status": self.status,
+            "source": self.source,
+        }
+        if self.status == "differs":
+            out["reason"] = self.reason
+        return out
+
+
+def row(entry: Published, measured: float) -> ReproRow:
+    """Compare one measurement with its published entry."""
+    measured = float(measured)
+    p = entry.value
+    rel = abs(measured - p) / abs(p) if p != 0 and math.isfinite(measured) else None
+    ok = entry.agrees(measured)
+    reason = None
+    if not ok:
+        reason = entry.reason or "no documented reason (a regression?)"
+    return ReproRow(
+        entry.document,
+        entry.quantity,
+        p,
+        measured,
+        rel,
+        "match" if ok else "differs",
+        entry.source,
+        entry.precision,
+        reason,
+        entry.key,
+    )
+
+
+# ------------------------------------------------------------------------------ figures
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A re-created figure: its file and what the original shows."""
+
+    path: Path
+    original: str
+
+
+def _save(fig: Any, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path
+
+
+# ------------------------------------------------------------------------------ simulation
+def _rollout(
+    env: gym.Env, policy: Any, steps: int, **options: object
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], bool]:
+    """States and applied inputs of one closed-loop episode (seed 0)."""
+    obs, _ = env.reset(seed=0, options=options or None)
+    state, xs, us, term = None, [], [], False
+    for _ in range(steps):
+        action, state = policy.predict(obs, state)
+        obs, _, term, _, info = env.step(action)
+        xs.append(info["state"])
+        us.append(info["u_applied"])
+        if term:
+            break
+    return np.asarray(xs), np.asarray(us), bool(term)
+
+
+# ------------------------------------------------------------------------------ [Bhadra]
+def _bhadra(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
+    m: dict[str, float] = {}
+    lin = make_model("bhadra").linearize([90 * DEG, 0.0])
+    a, b = np.asarray(lin.A), np.asarray(lin.B)
+    for i, j in ((2, 0), (2, 1), (3, 0), (3, 1)):
+        m[f"bhadra/A[{i},{j}]"] = a[i, j]
+        m[f"bhadra/B[{i},{j}]"] = b[i, j]
+        m[f"bhadra/B_deg[{i},{j}]"] = b[i, j] / DEG
+    poles = np.sort(np.abs(np.linalg.eigvals(a).real))
+    m["bhadra/pole_slow"], m["bhadra/pole_fast"] = poles[0], poles[-1]
+    b_deg = b / DEG
+    dc = np.asarray(lin.C) @ np.linalg.solve(-a, b_deg)  # C is unchanged by the degree scaling
+    for i in range(2):
+        for j in range(2):
+            m[f"bhadra/dc_gain[{i},{j}]"] = dc[i, j]
+    sv = np.linalg.svd(dc, compute_uv=False)
+    m["bhadra/dc_sv_max"], m["bhadra/dc_sv_min"] = sv[0], sv[1]
+    m["bhadra/gravity_q1"], m["bhadra/gravity_q2"] = make_model("bhadra").equilibrium_input(
+        [0.0, 0.0]
+    )
+
+    # LQR with integral action on the nonlinear arm, no noise, 1 deg steps
+    env = gym.make("armbench/BhadraUpright-v0", noise=SensorNoise(), max_episode_steps=1000)
+    pol = make("lqr", env)
+    op = np.array([90 * DEG, 0.0])
+    dt = float(env.unwrapped.dt)  # type: ignore[attr-defined]
+    responses = []
+    for joint in (0, 1):
+        final = op.copy()
+        final[joint] += DEG
+        xs, _, _ = _rollout(
+            env, pol, 1000, initial_state=[*op, 0.0, 0.0],
+            reference=Step(final=tuple(final), initial=tuple(op)),
+        )  # fmt: skip
+        y = (xs[:, :2] - op) / DEG
+        t = np.arange(1, len(y) + 1) * dt
+        info = control.step_info(y[:, joint], T=t, SettlingTimeThreshold=0.02)
+        m[f"bhadra/lqr_overshoot_q{joint + 1}"] = info["Overshoot"]
+        m[f"bhadra/lqr_settling_q{joint + 1}"] = info["SettlingTime"]
+        responses.append((t, y))
+
+    # LQG/LTR target loop, mu = 0.1, on the degree-scaled plant
+    plant_deg = control.ss(lin.A, b_deg, lin.C, lin.D)
+    design = design_lqg_ltr(plant_deg, mu=0.1)
+    tl = design.target_loop
+    target = make_loop(control.ss(tl.A, tl.B, tl.C, 0), np.eye(2))
+    s1, s2 = step_metrics(target, 0, 10.0), step_metrics(target, 1, 10.0)
+    m["bhadra/ltr_overshoot_q1"] = s1.overshoot_pct
+    m["bhadra/ltr_settling_q1"] = s1.settling_time_s
+    m["bhadra/ltr_settling_q2"] = s2.settling_time_s
+
+    figures: list[Figure] = []
+    if out is not None:
+        plt = _plt()
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+        for ax, (t, y), name in zip(axes, responses, ("theta1", "theta2"), strict=True):
+            ax.plot(t, y[:, 0], label="theta1")
+            ax.plot(t, y[:, 1], label="theta2")
+            ax.axhline(1.0, color="k", lw=0.5, ls="--")
+            ax.set(title=f"LQR, 1 deg step on {name}", xlabel="t (s)", ylabel="deg")
+            ax.legend()
+        figures.append(Figure(
+            _save(fig, out / "bhadra-lqr-steps.png"),
+            "[Bhadra]'s LQR step responses: a 1 deg step on theta1 with about 30 % overshoot "
+            "and 3 s settling, on theta2 about 20 % and 2.5 s, little coupling.",
+        ))  # fmt: skip
+        w = np.logspace(-2, 3, 400)
+        loop = make_loop(plant_deg, design.controller)
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for sys, label in ((tl, "target loop (Kalman filter)"), (loop.loop_output, "recovered")):
+            svs = singular_values(sys, w)
+            ax.loglog(w, svs[:, 0], label=f"{label}, max")
+            ax.loglog(w, svs[:, -1], ls="--", label=f"{label}, min")
+        ax.set(title="LQG/LTR, mu = 0.1: singular values", xlabel="rad/s", ylabel="gain")
+        ax.legend(fontsize=7)
+        figures.append(Figure(
+            _save(fig, out / "bhadra-ltr-singular-values.png"),
+            "[Bhadra]'s LQG/LTR singular-value plots: the target loop's singular values, "
+            "matched at low and high frequency, and the recovered loop approaching them.",
+        ))  # fmt: skip
+    return m, figures
+
+
+# ------------------------------------------------------------------------------ [Khan]
+def _khan_recovery(plant: control.StateSpace, controller: control.StateSpace) -> tuple[Any, ...]:
+    """Linear response to 100 N m at both joints: (t, |e|, time to 1 % of the peak [s])."""
+    t = np.linspace(0.0, 120.0, 12001)
+    y = control.forced_response(
+        control.feedback(plant, controller), t, np.full((2, t.size), 100.0)
+    ).outputs
+    e = np.abs(np.asarray(y)).max(axis=0)
+    return t, e, float(t[np.nonzero(e > 0.01 * e.max())[0][-1]])
+
+
+def _khan(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
+    m: dict[str, float] = {}
+    model = make_model("khan")
+    lin = model.linearize([0.0, 0.0])
+    a, b = np.asarray(lin.A), np.asarray(lin.B)
+    for i, j in ((2, 2), (2, 3), (3, 2), (3, 3)):
+        m[f"khan/A[{i},{j}]"] = a[i, j]
+    for i, j in ((2, 0), (2, 1), (3, 0), (3, 1)):
+        m[f"khan/B[{i},{j}]"] = b[i, j]
+    w1, w2 = khan_weights()
+    for ch in range(2):
+        tf = control.tf(control.ss(w1.A, w1.B[:, ch], w1.C[ch, :], w1.D[ch, ch]))
+        num = np.trim_zeros(np.ravel(tf.num[0][0]), "f")
+        den = np.ravel(tf.den[0][0])
+        scale = den[-2]  # den = tau s^2 + s (+ 0): make the s coefficient 1
+        m[f"khan/W1[{ch},{ch}].a1"], m[f"khan/W1[{ch},{ch}].a0"] = num / scale
+        m[f"khan/W1[{ch},{ch}].tau"] = den[0] / scale
+    m["khan/W2"] = float(np.asarray(w2.D)[0, 0])
+    design = loop_shaping_synthesis(lin, w1, w2)
+    m["khan/epsilon_ok"] = design.epsilon_max
+    m["khan/gravity_q1"], m["khan/gravity_q2"] = model.equilibrium_input([0.0, 0.0])
+    (b1, b0), (_, a0) = get_scenario("khan-tracking-linear").input_uncertainty  # type: ignore[misc]
+    m["khan/w_delta_b1"], m["khan/w_delta_b0"], m["khan/w_delta_a0"] = b1, b0, a0
+    weight = control.tf([b1, b0], [1.0, a0]) * np.eye(2)
+    rs = robust_stability_input_multiplicative(make_loop(lin, design.controller), weight)
+    m["khan/robust_mu"] = rs.mu_upper_bound
+    t, e, recovery = _khan_recovery(control.ss(lin), design.controller)
+    m["khan/recovery_constant"] = recovery
+
+    figures: list[Figure] = []
+    if out is not None:
+        plt = _plt()
+        fig, ax = plt.subplots(figsize=(6, 3.6))
+        ax.plot(t, e)
+        ax.axvline(recovery, color="k", lw=0.5, ls="--", label=f"1 % of peak: {recovery:.0f} s")
+        ax.set(title="[Khan] design, 100 N m at both joints (linear model)", xlabel="t (s)",
+               ylabel="max |error| (rad)")  # fmt: skip
+        ax.legend()
+        figures.append(Figure(
+            _save(fig, out / "khan-constant-disturbance.png"),
+            "[Khan]'s constant-disturbance response: a persistent 100 N m at both joints, the "
+            "tracking error back to zero after about 30 s.",
+        ))  # fmt: skip
+    return m, figures
+
+
+# ------------------------------------------------------------------------------ [Marques]
+A_POT = MARQUES_POT_GAIN_V_PER_RAD
+
+
+def _marques_step(
+    task: str, step_v: float, seconds: float = 3.0, dt: float | None = None, **design: Any
+) -> tuple[bool, npt.NDArray[np.float64]]:
+    """Step of ``step_v`` V from the operating point: (held, y [V] relative to it)."""
+    kwargs: dict[str, Any] = {} if dt is None else {"dt": dt}
+    env = gym.make(task, max_episode_steps=100_000, **kwargs)
+    pol = make("marques-hinf", env, **design)
+    op = float(env.unwrapped.sim.q_op[0])  # type: ignore[attr-defined]
+    steps = round(seconds / env.unwrapped.dt)  # type: ignore[attr-defined]
+    xs, _, lost = _rollout(
+        env, pol, steps, initial_state=[op],
+        reference=Step(final=A_POT * op + step_v, initial=A_POT * op),
+    )  # fmt: skip
+    y = A_POT * (xs[:, 0] - op)
+    held = not lost and abs(y[-1] - step_v) < 0.05 * max(step_v, 1.0)
+    return held, y
+
+
+def _normalised(tf: control.TransferFunction) -> tuple[npt.NDArray[np.float64], ...]:
+    num, den = np.ravel(tf.num[0][0]).astype(float), np.ravel(tf.den[0][0]).astype(float)
+    return num / den[0], den / den[0]
+
+
+def _marques_plant() -> dict[str, float]:
+    """The identified plant's coefficients and poles, and the potentiometer gain."""
+    m: dict[str, float] = {}
+    model = make_model("marques")
+    for theta, suffix in ((0.0, ""), (math.pi, "_inverted")):
+        tf = control.ss2tf(model.linearize([theta]))
+        num, den = np.ravel(tf.num[0][0]).astype(float), np.ravel(tf.den[0][0]).astype(float)
+        den = np.trim_zeros(den, "f")
+        scale = abs(den[-1])  # the document's form: constant term +-1
+        m[f"marques/plant_s2{suffix}"] = den[0] / scale
+        m[f"marques/plant_s1{suffix}"] = den[1] / scale
+        if suffix:
+            m["marques/plant_s0_inverted"] = den[2] / scale
+            p = np.sort(np.roots(den).real)
+            m["marques/pole_inverted_stable"], m["marques/pole_inverted_unstable"] = p
+        else:
+            m["marques/plant_gain"] = num[-1] / scale
+            p = np.roots(den)
+            m["marques/pole_hanging_re"] = float(p[0].real)
+            m["marques/pole_hanging_im"] = float(abs(p[0].imag))
+    m["marques/pot_gain"] = A_POT
+    return m
+
+
+def _marques_coefficients() -> dict[str, float]:
+    """The continuous, 1 ms (Tustin of the continuous one) and 20 ms controllers' coefficients."""
+    m: dict[str, float] = {}
+    tables = {
+        "continuous": _normalised(continuous_controller()),
+        # the printed 1 ms controller is reproduced as the Tustin transform of the continuous one
+        "1ms": _normalised(control.c2d(continuous_controller(), 0.001, method="tustin")),
+        "20ms": _normalised(marques_controller("discrete-20ms", dt=0.02).transfer_function),
+    }
+    for variant, (num, den) in tables.items():
+        for letter, coeffs in (("q", num), ("p", den)):
+            for k, c in enumerate(coeffs):
+                m[f"marques/{variant}_{letter}{len(coeffs) - 1 - k}"] = c
+    return m
+
+
+def _marques(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
+    m = _marques_plant() | _marques_coefficients()
+    curves: dict[str, list[tuple[float, npt.NDArray[np.float64]]]] = {}
+    for region, task, steps in (
+        ("stable", "armbench/MarquesStable-v0", (1.0, 2.0, 3.0, 4.0)),
+        ("inverted", "armbench/MarquesInverted-v0", (1.0, 1.5, 1.7)),
+    ):
+        for v in steps:
+            held, y = _marques_step(task, v)
+            m[f"marques/holds_{region}_{v:g}V"] = float(held)
+            curves.setdefault(region, []).append((v, y))
+    limit = 1.7
+    for v in np.arange(1.8, 3.05, 0.1):  # the largest inverted step held, 0.1 V grid
+        if not _marques_step("armbench/MarquesInverted-v0", float(v))[0]:
+            break
+        limit = float(round(v, 1))
+    m["marques/inverted_limit_v"] = limit
+    held_20ms, y_20ms = _marques_step(
+        "armbench/MarquesStable-v0", 0.0, seconds=2.0, dt=0.02, variant="discrete-20ms"
+    )
+    m["marques/20ms_holds_stable"] = float(held_20ms)
+    perturbed = [
+        _marques_step(task, 1.0, 3.0, None, variant="continuous", **PERTURBED_SCALES)[0]
+        for task in ("armbench/MarquesStable-v0", "armbench/MarquesInverted-v0")
+    ]
+    m["marques/perturbed_holds"] = float(all(perturbed))
+    stable = []
+    for sign in (1.0, -1.0):
+        plant = control.tf([0.4127], [0.0138, 0.0402, sign])
+        ctrl = continuous_controller()
+        rho = parametric_stability_margin(plant, ctrl).rho
+        frag = fragility_check(plant, ctrl, [2, 2, 0, 0, 0, 0, 0], [3, 0, 0, 0, 0, 0, 0],
+                               relative=True)  # fmt: skip
+        stable.append(frag.stable and frag.perturbation_norm > rho)
+    m["marques/perturbed_stable_beyond_rho"] = float(all(stable))
+
+    figures: list[Figure] = []
+    if out is not None:
+        plt = _plt()
+        fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+        for ax, region in zip(axes[:2], ("stable", "inverted"), strict=False):
+            for v, y in curves[region]:
+                ax.plot(np.arange(1, y.size + 1) * 1e-3, y, label=f"{v:g} V")
+            ax.set(title=f"1 ms controller, {region} region", xlabel="t (s)", ylabel="V")
+            ax.legend(fontsize=7)
+        axes[2].plot(np.arange(1, y_20ms.size + 1) * 0.02, y_20ms)
+        axes[2].set(title="20 ms controller as printed (hold)", xlabel="t (s)", ylabel="V")
+        figures.append(Figure(
+            _save(fig, out / "marques-steps.png"),
+            "[Marques]' simulated steps: 1-4 V in the stable region and 1, 1.5, 1.7 V about the "
+            "inverted pose held within +-10 V (larger inverted steps lost); the 20 ms "
+            "controller stabilised the real arm in the stable region only.",
+        ))  # fmt: skip
+    return m, figures
+
+
+# ------------------------------------------------------------------------------ [CS223A]
+def _cs223a(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
+    m: dict[str, float] = {}
+    pd = make("pd", gym.make("armbench/CS223ABlock-v0"))
+    m["cs223a/pd_kp"], m["cs223a/pd_kv"] = pd.gains.kp[0], pd.gains.kd[0]
+    block_env = gym.make("armbench/CS223ABlockCoulomb-v0", noise=SensorNoise())
+    block = make("computed-torque", block_env)
+    m["cs223a/block_kp"], m["cs223a/block_kv"] = block.kp[0], block.kv[0]
+    rr_env = gym.make("armbench/TextbookRR-v0", noise=SensorNoise(), max_episode_steps=2000)
+    rr = make("computed-torque", rr_env)
+    (m["cs223a/rr_kp1"], m["cs223a/rr_kp2"]) = rr.kp
+    (m["cs223a/rr_kv1"], m["cs223a/rr_kv2"]) = rr.kv
+    mass = make_model("textbook-rr").mass_matrix
+    m["cs223a/rr_m11_q2_0"] = mass([0.0, 0.0])[0, 0]
+    m180 = mass([0.0, math.pi])
+    m["cs223a/rr_m11_q2_180"], m["cs223a/rr_m22_q2_180"] = m180[0, 0], m180[1, 1]
+    xs_rr, _, _ = _rollout(
+        rr_env, rr, 600, initial_state=[0.0, math.pi], disturbance=Disturbance(constant=(2.0, 4.0))
+    )
+    m["cs223a/rr_sse1"], m["cs223a/rr_sse2"] = xs_rr[-1, :2] - [0.0, math.pi]
+    xs_b, _, _ = _rollout(
+        block_env, block, 3000, initial_state=[0.0], disturbance=Disturbance(constant=4.0)
+    )
+    m["cs223a/block_sse"] = xs_b[-1, 0]
+
+    figures: list[Figure] = []
+    if out is not None:
+        plt = _plt()
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+        dt_rr = float(rr_env.unwrapped.dt)  # type: ignore[attr-defined]
+        t = np.arange(1, len(xs_rr) + 1) * dt_rr
+        axes[0].plot(t, xs_rr[:, 0], label="e1")
+        axes[0].plot(t, xs_rr[:, 1] - math.pi, label="e2")
+        for v in (2 / 300, 4 / 400):
+            axes[0].axhline(v, color="k", lw=0.5, ls="--")
+        axes[0].set(title="RR, computed torque, tau = (2, 4) N m", xlabel="t (s)", ylabel="rad")
+        axes[0].legend()
+        dt_b = float(block_env.unwrapped.dt)  # type: ignore[attr-defined]
+        axes[1].plot(np.arange(1, len(xs_b) + 1) * dt_b, xs_b[:, 0])
+        axes[1].axhline(4 / 36, color="k", lw=0.5, ls="--")
+        axes[1].set(title="block with Coulomb friction, force 4", xlabel="t (s)", ylabel="m")
+        figures.append(Figure(
+            _save(fig, out / "cs223a-disturbance.png"),
+            "[CS223A]'s worked answers: the steady-state errors M(q) Kp e = tau_dist of the RR "
+            "arm at q2 = 180 deg and 4 / (4 * 9) = 0.111 of the block (no figure printed).",
+        ))  # fmt: skip
+    return m, figures
+
+
+# ------------------------------------------------------------------------------ Keel-Bhattacharyya
+def _keel(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
+    loop = KEEL_EXAMPLE_1
+    plant = control.tf(loop.plant_num, loop.plant_den)
+    ctrl = control.tf(loop.controller_num, loop.controller_den)
+    res = parametric_stability_margin(plant, ctrl)
+    m = {"keel/rho": res.rho, "keel/omega": res.omega}
+    figures: list[Figure] = []
+    if out is not None:
+        plt = _plt()
+        basis = characteristic_basis(
+            loop.plant_num, loop.plant_den, len(loop.controller_num), len(loop.controller_den)
+        )
+        w = np.logspace(-2, 4, 4000)
+        norms = psm_sweep(basis, res.coefficients, w)
+        fig, ax = plt.subplots(figsize=(6, 3.6))
+        ax.loglog(w, norms)
+        ax.plot([res.omega], [res.rho], "o", label=f"rho = {res.rho:.9f} at {res.omega:.4f} rad/s")
+        ax.set(title="Keel-Bhattacharyya example 1: PSM sweep", xlabel="omega (rad/s)",
+               ylabel="min ||dc|| putting a root at j omega")  # fmt: skip
+        ax.legend(fontsize=8)
+        figures.append(Figure(
+            _save(fig, out / "keel-psm-sweep.png"),
+            "Keel & Bhattacharyya's (and [Marques]') frequency sweep of the smallest "
+            "destabilising coefficient perturbation, minimum rho = 0.158139031 at about "
+            "14.2717 rad/s.",
+        ))  # fmt: skip
+    return m, figures
+
+
+_MEASURE: dict[str, Callable[[Path | None], tuple[dict[str, float], list[Figure]]]] = {
+    "bhadra": _bhadra,
+    "khan": _khan,
+    "marques": _marques,
+    "cs223a": _cs223a,
+    "keel": _keel,
+}
+
+
+def document_names(names: Iterable[str] | None = None) -> list[str]:
+    """Validated document names (all five if ``names`` is None or empty)."""
+    chosen = list(names or DOCUMENTS)
+    for name in chosen:
+        if name not in DOCUMENTS:
+            raise ValueError(unknown_name("document", name, DOCUMENTS))
+    return list(dict.fromkeys(chosen))
+
+
+def _rows(document: str, out: Path | None) -> tuple[list[ReproRow], list[Figure]]:
+    with warnings.catch_warnings():
+        # the documents' experiments run on the -v0 (design) ids on purpose
+        warnings.filterwarnings("ignore", message=".*is out of date", category=DeprecationWarning)
+        measured, figures = _MEASURE[document](out)
+    entries = of_document(document)
+    missing = [e.key for e in entries if e.key not in measured]
+    extra = sorted(set(measured) - {e.key for e in entries})
+    if missing or extra:
+        raise RuntimeError(f"{document}: unmeasured {missing}, not published {extra}")
+    return [row(e, measured[e.key]) for e in entries], figures
+
+
+def reproduce(documents: Sequence[str] | None = None) -> list[ReproRow]:
+    """One :class:`ReproRow` per published number of each document (all by default).
+
+    Parameters
+    ----------
+    documents : sequence of str, optional
+        Short names (``bhadra``, ``khan``, ``marques``, ``cs223a``, ``keel``); an unknown name
+        raises ``ValueError`` listing the valid ones.
+    """
+    return [r for d in document_names(documents) for r in _rows(d, None)[0]]
+
+
+def to_markdown(rows: Sequence[ReproRow]) -> str:
+    """One markdown table per document (in the rows' order), ``differs`` reasons below each."""
+    parts: list[str] = []
+    for doc in dict.fromkeys(r.document for r in rows):
+        mine = [r for r in rows if r.document == doc]
+        n_match = sum(r.status == "match" for r in mine)
+        parts += [f"## {DOCUMENTS[doc]}", "", f"{n_match} of {len(mine)} published numbers match.",
+                  "", "| quantity | published | measured | rel. error | verdict | printed where |",
+                  "|---|---|---|---|---|---|"]  # fmt: skip
+        notes: list[str] = []
+        for r in mine:
+            rel = "" if r.rel_error is None else f"{r.rel_error:.2g}"
+            verdict: str = r.status
+            if r.status == "differs":
+                notes.append(f"{len(notes) + 1}. {r.quantity}: {r.reason}")
+                verdict = f"differs ({len(notes)})"
+            parts.append(
+                f"| {r.quantity} | {r.published:.10g} ({r.precision}) | {r.measured:.10g} | "
+                f"{rel} | {verdict} | {r.source} |"
+            )
+        if notes:
+            parts += ["", "Differences:", "", *notes]
+        parts.append("")
+    return "\n".join(parts)
+
+
+def write(out_dir: str | Path, documents: Sequence[str] | None = None) -> list[ReproRow]:
+    """Measure, then write ``reproduce.md``, ``reproduce.json`` and the figures to ``out_dir``.
+
+    The markdown has each document's table followed by its re-created figures, each next to a
+    description of the original.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows: list[ReproRow] = []
+    text = ["# Published numbers and armbench's reproduction", ""]
+    for doc in document_names(documents):
+        mine, figures = _rows(doc, out / "figures")
+        rows += mine
+        text.append(to_markdown(mine))
+        for fig in figures:
+            rel = fig.path.relative_to(out).as_posix()
+            text += [f"![{fig.path.stem}]({rel})", "", f"*Original:* {fig.original}", ""]
+    (out / "reproduce.md").write_text("\n".join(text))
+    (out / "reproduce.json").write_text(
+        json.dumps([r.to_dict() for r in rows], indent=2, allow_nan=False) + "\n"
+    )
+    return rows
+
+
+__all__ = ["PUBLISHED", "ROW_KEYS", "ReproRow", "reproduce", "to_markdown", "write"]
