@@ -442,3 +442,14 @@ def of_document(document: str) -> list[Published]:
     if document not in DOCUMENTS:
         raise ValueError(unknown_name("document", document, DOCUMENTS))
     return [p for p in PUBLISHED.values() if p.document == document]
+
+
+def marques_table(variant: Literal["continuous", "1ms", "20ms"]) -> tuple[list[float], list[float]]:
+    """A printed [Marques] controller ``(numerator, denominator)``, highest power first."""
+    if variant not in _PRINTED:
+        raise ValueError(unknown_name("marques controller table", variant, _PRINTED))
+    num, den, _ = _PRINTED[variant]
+    return (
+        [value(f"marques/{variant}_q{len(num) - 1 - k}") for k in range(len(num))],
+        [value(f"marques/{variant}_p{len(den) - 1 - k}") for k in range(len(den))],
+    )

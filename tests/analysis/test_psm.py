@@ -1,7 +1,7 @@
 """Tests of the ℓ2 parametric stability margin and the fragility check.
 
-Known answers and loops from /work/shared/reference/controllers.md, section "Parametric stability
-margin and controller fragility" [Marques, after Keel & Bhattacharyya 1997].
+Known answers and loops from [Marques] and Keel & Bhattacharyya (1997), read from the published
+table (:mod:`armbench.evaluate.published`, which ``armbench reproduce`` reads too).
 """
 
 from __future__ import annotations
@@ -26,24 +26,16 @@ from armbench.analysis.psm import (
     psm_sweep,
 )
 from armbench.errors import DesignError
+from armbench.evaluate.published import KEEL_EXAMPLE_1, MARQUES_PSM_LOOP, value
 
-# controllers.md, Keel & Bhattacharyya's example 1 (powers 6 … 0).
-KB_PLANT = ([1.0, -1.0], [1.0, -1.0, -2.0])
-KB_Q = [379, 39383, 192306, 382993, 383284, 192175, 38582]
-KB_P = [3, -328, -38048, -179760, -314330, -239911, -67626]
-KB_RHO, KB_OMEGA = 0.158139031, 14.2717  # controllers.md: ρ = 0.158139031 at ω ≈ 14.2717 rad/s
+# Keel & Bhattacharyya's example 1 (powers 6 … 0): ρ = 0.158139031 at ω ≈ 14.2717 rad/s.
+KB_PLANT = (list(KEEL_EXAMPLE_1.plant_num), list(KEEL_EXAMPLE_1.plant_den))
+KB_Q, KB_P = list(KEEL_EXAMPLE_1.controller_num), list(KEEL_EXAMPLE_1.controller_den)
+KB_RHO, KB_OMEGA = value("keel/rho"), value("keel/omega")
 
-# controllers.md, second test loop from [Marques] (powers 5 … 0), H-infinity controller.
-M_PLANT = ([1.0], [1.0, -1.0])
-M_Q = [
-    0.000000159999999997,
-    425.139016798282,
-    12759360.3435794,
-    2177265816.24752,
-    15397169621.0792,
-    13390582022.4634,
-]
-M_P = [1.0, 10220.025650291, 2223036.53931794, 130015139.095807, 179886508.373335, 126912699.221052]
+# The second test loop from [Marques] (powers 5 … 0), H-infinity controller.
+M_PLANT = (list(MARQUES_PSM_LOOP.plant_num), list(MARQUES_PSM_LOOP.plant_den))
+M_Q, M_P = list(MARQUES_PSM_LOOP.controller_num), list(MARQUES_PSM_LOOP.controller_den)
 
 LOOPS = {"keel-bhattacharyya": (KB_PLANT, KB_Q, KB_P), "marques": (M_PLANT, M_Q, M_P)}
 

@@ -35,6 +35,7 @@ from armbench.baselines.loopshaping import (
 )
 from armbench.envs import make_model
 from armbench.errors import DesignError, SynthesisError
+from armbench.evaluate.published import value
 
 s = control.tf("s")
 # Random plants often have ε_max < 0.25; the flag is tested in test_failed_weights_are_flagged.
@@ -225,16 +226,26 @@ def test_khan_weights_realisation() -> None:
     assert control.minreal(W1, verbose=False).nstates == 4
     w = np.array([0.3, 2.0, 40.0])
     jw = 1j * w
-    expected = [(145.9 * jw + 545.7) / (jw * (0.226 * jw + 1)),
-                (546.3 * jw + 1089) / (jw * (0.4597 * jw + 1))]  # fmt: skip
+    expected = [
+        (value("khan/W1[0,0].a1") * jw + value("khan/W1[0,0].a0"))
+        / (jw * (value("khan/W1[0,0].tau") * jw + 1)),
+        (value("khan/W1[1,1].a1") * jw + value("khan/W1[1,1].a0"))
+        / (jw * (value("khan/W1[1,1].tau") * jw + 1)),
+    ]
     resp = _freq(W1, w)
     np.testing.assert_allclose(resp[:, 0, 0], expected[0], rtol=1e-12)
     np.testing.assert_allclose(resp[:, 1, 1], expected[1], rtol=1e-12)
     np.testing.assert_allclose(resp[:, 0, 1], 0, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(W2.D), 0.01 * np.eye(2))
+    np.testing.assert_allclose(np.asarray(W2.D), value("khan/W2") * np.eye(2))
 
 
-@pytest.mark.parametrize(("num", "den"), [((145.9, 545.7), 0.226), ((546.3, 1089.0), 0.4597)])
+@pytest.mark.parametrize(
+    ("num", "den"),
+    [
+        ((value("khan/W1[0,0].a1"), value("khan/W1[0,0].a0")), value("khan/W1[0,0].tau")),
+        ((value("khan/W1[1,1].a1"), value("khan/W1[1,1].a0")), value("khan/W1[1,1].tau")),
+    ],
+)
 def test_khan_w1_is_pd_times_integrator(num, den) -> None:
     # Khan's W1 entries (a1 s + a0)/(s (t s + 1)) are (Kp + Kd s/(1 + ζ Kd s))/s with Kp = a0,
     # ζ Kd = t, Kd (1 + ζ Kp) = a1: ζ ≈ 0.01 in both channels (module docstring).
@@ -254,7 +265,7 @@ def test_khan_design() -> None:
     assert design.shaped_plant.nstates == 8  # 4 plant + 4 weight states: minimal
     # Recorded: γ_min = 2.6659, ε_max = 0.3751 (the paper does not publish ε) -> weights pass.
     assert design.gamma_min == pytest.approx(2.6659, abs=1e-3)
-    assert design.epsilon_max > 0.25 and design.weights_ok
+    assert design.epsilon_max > value("khan/epsilon_ok") and design.weights_ok
     assert design.epsilon_max == pytest.approx(_eps_hankel_oracle(design.shaped_plant), rel=1e-6)
     assert _max_real_pole(control.feedback(G, design.controller, sign=-1)) < 0
     assert 1 / design.gamma <= _b_margin(design.shaped_plant, design.k_inf) <= design.epsilon_max

@@ -1,4 +1,4 @@
-"""LQG/LTR ([Bhadra] procedure, controllers.md) on the linear and nonlinear upright arm."""
+"""LQG/LTR ([Bhadra]'s procedure) on the linear and nonlinear upright arm."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from armbench.analysis.loops import make_loop, singular_values, step_metrics
 from armbench.baselines import DesignError, make
 from armbench.baselines.lqg import design_lqg_ltr
 from armbench.envs import SensorNoise, Step, make_model
+from armbench.evaluate.published import published, value
 
 DEG = np.pi / 180.0
 
@@ -27,9 +28,8 @@ def test_target_loop_poles_and_bandwidth(plant_deg: control.StateSpace, mu: floa
     d = design_lqg_ltr(plant_deg, mu=mu)
     # the fictitious noise makes C (sI - A)^-1 L = I / s exactly, so the filter puts the
     # integrator channels' poles at -1/sqrt(mu) and mirrors the plant's unstable poles
-    expected = np.sort(
-        np.concatenate([[-1 / np.sqrt(mu)] * 2, [-2.0370, -2.0370, -1.2808, -1.2808]])
-    )
+    fast, slow = value("bhadra/pole_fast"), value("bhadra/pole_slow")
+    expected = np.sort(np.concatenate([[-1 / np.sqrt(mu)] * 2, [-fast, -fast, -slow, -slow]]))
     np.testing.assert_allclose(np.sort(d.target_poles.real), expected, atol=2e-3)
     np.testing.assert_allclose(d.target_poles.imag, 0.0, atol=1e-4)
     # low-frequency loop gain of the target: sigma(G_KF(jw)) ~ 1 / (sqrt(mu) w)
@@ -63,11 +63,14 @@ def test_linear_design_matches_the_documented_discrepancy(plant_deg: control.Sta
     target = make_loop(control.ss(d.target_loop.A, d.target_loop.B, d.target_loop.C, 0), np.eye(2))
     assert step_metrics(target, 0, 10.0).overshoot_pct == pytest.approx(37.0, abs=2.0)
     assert step_metrics(target, 1, 10.0).overshoot_pct == pytest.approx(30.3, abs=2.0)
+    # [Bhadra]'s "less than 10 %" is not met, and the table says why
+    pub = published("bhadra/ltr_overshoot_q1")
+    assert not pub.agrees(step_metrics(target, 0, 10.0).overshoot_pct) and pub.reason
     fast = design_lqg_ltr(plant_deg, mu=0.001)
     fast_target = make_loop(
         control.ss(fast.target_loop.A, fast.target_loop.B, fast.target_loop.C, 0), np.eye(2)
     )
-    assert step_metrics(fast_target, 0, 10.0).overshoot_pct < 10.0
+    assert pub.agrees(step_metrics(fast_target, 0, 10.0).overshoot_pct)
 
 
 def test_lqg_ltr_on_the_nonlinear_arm_with_output_feedback_only() -> None:

@@ -1,4 +1,4 @@
-"""The published [Marques] H-infinity controllers (controllers.md) on the nonlinear one-link arm."""
+"""The published [Marques] H-infinity controllers on the nonlinear one-link arm."""
 
 from __future__ import annotations
 
@@ -13,52 +13,17 @@ import armbench  # noqa: F401
 from armbench.baselines import ControllerDivergedError, make
 from armbench.baselines.marques import continuous_controller, marques_controller
 from armbench.envs import Step
+from armbench.evaluate.published import marques_table, value
 
-A = 6.96 / (2 * np.pi)  # potentiometer V/rad (models.md §3)
+A = 6.96 / (2 * np.pi)  # potentiometer V/rad ([Marques]: 0-360 deg to 0-6.96 V)
 PERTURBED = {"numerator_scale": [3, 3, 1, 1, 1, 1, 1], "denominator_scale": [4, 1, 1, 1, 1, 1, 1]}
 
 
-# [Marques] design 2 as published (controllers.md, "Published design-2 controller" and
-# "Discrete versions"), highest power first, written here literally: the oracle of the tests
-# below, independent of armbench.baselines.marques
-PUBLISHED_CONTINUOUS_NUM = [
-    -0.0000448675,
-    453.7661307045,
-    30543021.9355337,
-    642725722.2467380,
-    4491215385.0456200,
-    13168465210.1525,
-    20552318849.3999,
-]
-PUBLISHED_CONTINUOUS_DEN = [
-    1.0000000000,
-    2022.5859937073,
-    641140.0816065320,
-    61667185.4113773,
-    440026902.6730430,
-    263657243.1399680,
-    80308161.8533135,
-]
-PUBLISHED_1MS_NUM = [
-    3.644823913,
-    -7.423533978,
-    -3.094237079,
-    14.01486777,
-    -3.914123767,
-    -6.590674972,
-    3.362878124,
-]
-PUBLISHED_1MS_DEN = [
-    1,
-    -4.756399191,
-    9.118937422,
-    -8.883057048,
-    4.499740736,
-    -1.04406394,
-    0.064842021,
-]
-PUBLISHED_20MS_NUM = [24.75, -39.83, 33.00, 79.49, -7.924, -39.66, 16.18]
-PUBLISHED_20MS_DEN = [1.00, -1.362, -0.9064, 1.445, 0.1996, -0.2947, -0.08192]
+# [Marques] design 2 as printed, highest power first, from the published table (which
+# `armbench reproduce` reads too)
+PUBLISHED_CONTINUOUS_NUM, PUBLISHED_CONTINUOUS_DEN = marques_table("continuous")
+PUBLISHED_1MS_NUM, PUBLISHED_1MS_DEN = marques_table("1ms")
+PUBLISHED_20MS_NUM, PUBLISHED_20MS_DEN = marques_table("20ms")
 
 
 def _normalised(tf: control.TransferFunction) -> tuple[np.ndarray, np.ndarray]:
@@ -160,8 +125,8 @@ def test_1ms_controller_holds_both_regions_within_10_volts(task: str, step_v: fl
     # the applied input is what the +-10 V amplifier makes of the controller's output
     np.testing.assert_allclose(u, np.clip(c, -10.0, 10.0), rtol=0, atol=1e-5)
     # the controller's first output is D e: q6 / p6 of the printed 1 ms controller
-    # (controllers.md, 3.644823913 V/V) times the step (the first error, noise-free enough)
-    assert c[0] == pytest.approx(3.644823913 * step_v, rel=1e-3)
+    # (3.644823913 V/V) times the step (the first error, noise-free enough)
+    assert c[0] == pytest.approx(value("marques/1ms_q6") * step_v, rel=1e-3)
     assert np.max(np.abs(c)) > 10.0  # then it asks for more than the amplifier gives...
     saturated = np.flatnonzero(np.abs(c) > 10.0)
     assert saturated[-1] < 200  # ... only in the first 0.2 s of the step (0.2 s at 1 ms)

@@ -10,6 +10,7 @@ import pytest
 import armbench  # noqa: F401
 from armbench.baselines import ControllerPolicy, DesignError, Policy, available, make
 from armbench.envs import Disturbance, Hold, SensorNoise, Step
+from armbench.evaluate.published import value
 
 DEG = np.pi / 180.0
 HEADLINE = [
@@ -42,23 +43,25 @@ def rollout(
 
 # ----------------------------------------------------------------------------- [CS223A]
 def test_cs223a_pd_gains_on_the_block() -> None:
-    # controllers.md: closed-loop stiffness 36, critical damping -> kp = 11, kv = 4
+    # [CS223A]: closed-loop stiffness 36, critical damping -> kp = 11, kv = 4
     pol = make("pd", gym.make("armbench/CS223ABlock-v0"))
-    np.testing.assert_allclose(pol.gains.kp, [11.0])  # type: ignore[attr-defined]
-    np.testing.assert_allclose(pol.gains.kd, [4.0])  # type: ignore[attr-defined]
+    np.testing.assert_allclose(pol.gains.kp, [value("cs223a/pd_kp")])  # type: ignore[attr-defined]
+    np.testing.assert_allclose(pol.gains.kd, [value("cs223a/pd_kv")])  # type: ignore[attr-defined]
 
 
 def test_cs223a_partitioned_gains() -> None:
     rr = make("computed-torque", gym.make("armbench/TextbookRR-v0"))
-    np.testing.assert_allclose(rr.kp, [100.0, 400.0])  # type: ignore[attr-defined]
-    np.testing.assert_allclose(rr.kv, [20.0, 40.0])  # type: ignore[attr-defined]
+    kp = [value("cs223a/rr_kp1"), value("cs223a/rr_kp2")]
+    kv = [value("cs223a/rr_kv1"), value("cs223a/rr_kv2")]
+    np.testing.assert_allclose(rr.kp, kp)  # type: ignore[attr-defined]
+    np.testing.assert_allclose(rr.kv, kv)  # type: ignore[attr-defined]
     block = make("computed-torque", gym.make("armbench/CS223ABlockCoulomb-v0"))
-    np.testing.assert_allclose(block.kp, [9.0])  # type: ignore[attr-defined]
-    np.testing.assert_allclose(block.kv, [6.0])  # type: ignore[attr-defined]
+    np.testing.assert_allclose(block.kp, [value("cs223a/block_kp")])  # type: ignore[attr-defined]
+    np.testing.assert_allclose(block.kv, [value("cs223a/block_kv")])  # type: ignore[attr-defined]
 
 
 def test_rr_steady_state_error_under_constant_disturbance() -> None:
-    # controllers.md: the steady state satisfies M(q) Kp e = tau_dist; at q2 = 180 deg
+    # [CS223A]: the steady state satisfies M(q) Kp e = tau_dist; at q2 = 180 deg
     # M = diag(3, 1), so e = (2 / 300, 4 / 400) for tau_dist = (2, 4) N m
     env = gym.make("armbench/TextbookRR-v0", noise=SensorNoise(), max_episode_steps=2000)
     pol = make("computed-torque", env)
@@ -66,23 +69,31 @@ def test_rr_steady_state_error_under_constant_disturbance() -> None:
         env, pol, 600, initial_state=[0.0, np.pi], disturbance=Disturbance(constant=(2.0, 4.0))
     )
     assert not term
-    np.testing.assert_allclose(xs[-1, :2] - [0.0, np.pi], [2 / 300, 4 / 400], rtol=1e-3)
+    sse = [value("cs223a/rr_sse1"), value("cs223a/rr_sse2")]
+    np.testing.assert_allclose(xs[-1, :2] - [0.0, np.pi], sse, rtol=1e-3)
 
 
 def test_block_coulomb_steady_state_error() -> None:
-    # controllers.md: a constant disturbance force 4 leaves e = 4 / (4 * 9) = 0.111
+    # [CS223A]: a constant disturbance force 4 leaves e = 4 / (4 * 9) = 0.111
     env = gym.make("armbench/CS223ABlockCoulomb-v0", noise=SensorNoise())
     pol = make("computed-torque", env)
     xs, _, _ = rollout(env, pol, 3000, initial_state=[0.0], disturbance=Disturbance(constant=4.0))
     assert xs[-1, 0] == pytest.approx(4.0 / 36.0, rel=1e-3)
+    assert xs[-1, 0] == pytest.approx(value("cs223a/block_sse"), abs=5e-4)  # printed 0.111
 
 
 # ----------------------------------------------------------------------------- [Bhadra]
-@pytest.mark.parametrize(("joint", "overshoot", "settling"), [(0, 30.0, 3.0), (1, 20.0, 2.5)])
+@pytest.mark.parametrize(
+    ("joint", "overshoot", "settling"),
+    [
+        (0, value("bhadra/lqr_overshoot_q1"), value("bhadra/lqr_settling_q1")),
+        (1, value("bhadra/lqr_overshoot_q2"), value("bhadra/lqr_settling_q2")),
+    ],
+)
 def test_bhadra_lqr_reproduces_the_documents_step_responses(
     joint: int, overshoot: float, settling: float
 ) -> None:
-    # controllers.md: a 1 deg step on theta1 gives about 30 % overshoot and about 3 s settling,
+    # [Bhadra]: a 1 deg step on theta1 gives about 30 % overshoot and about 3 s settling,
     # on theta2 about 20 % and 2.5 s (nonlinear arm, no noise)
     env = gym.make("armbench/BhadraUpright-v0", noise=SensorNoise(), max_episode_steps=1000)
     pol = make("lqr", env)

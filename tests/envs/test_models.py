@@ -1,4 +1,7 @@
-"""Plant models against the published linearisations (models.md) and finite differences."""
+"""Plant models against the published linearisations and finite differences.
+
+The published numbers come from :mod:`armbench.evaluate.published` (the table ``armbench
+reproduce`` reads too)."""
 
 from __future__ import annotations
 
@@ -8,6 +11,7 @@ import pytest
 
 from armbench.envs import make_model
 from armbench.envs.params import MARQUES_POT_GAIN_V_PER_RAD
+from armbench.evaluate.published import value
 
 DEG = np.pi / 180.0
 
@@ -20,10 +24,27 @@ def truncate(x: np.ndarray, decimals: int) -> np.ndarray:
 
 # ------------------------------------------------------------------------- [Bhadra]
 BHADRA_A = np.array(
-    [[0, 0, 1, 0], [0, 0, 0, 1], [4.0421, 0.6419, 0, 0], [0.4017, 1.7479, 0, 0]]
-)  # models.md §1, [Bhadra] about q = (90 deg, 0), rad units
-BHADRA_B = np.array([[0, 0], [0, 0], [0.0043, -0.0017], [-0.0017, 0.0088]])
-BHADRA_B_DEG = np.array([[0.2482, -0.0983], [-0.0983, 0.5066]])  # deg/s^2 per N m
+    [
+        [0, 0, 1, 0],
+        [0, 0, 0, 1],
+        [value("bhadra/A[2,0]"), value("bhadra/A[2,1]"), 0, 0],
+        [value("bhadra/A[3,0]"), value("bhadra/A[3,1]"), 0, 0],
+    ]
+)  # [Bhadra] about q = (90 deg, 0), rad units
+BHADRA_B = np.array(
+    [
+        [0, 0],
+        [0, 0],
+        [value("bhadra/B[2,0]"), value("bhadra/B[2,1]")],
+        [value("bhadra/B[3,0]"), value("bhadra/B[3,1]")],
+    ]
+)
+BHADRA_B_DEG = np.array(
+    [
+        [value("bhadra/B_deg[2,0]"), value("bhadra/B_deg[2,1]")],
+        [value("bhadra/B_deg[3,0]"), value("bhadra/B_deg[3,1]")],
+    ]
+)  # deg/s^2 per N m
 
 
 @pytest.fixture(scope="module")
@@ -49,15 +70,21 @@ def test_bhadra_linearisation_degree_scaling(bhadra_sys: control.StateSpace) -> 
 
 def test_bhadra_poles_dc_gain_and_structure(bhadra_sys: control.StateSpace) -> None:
     poles = np.sort(np.real(bhadra_sys.poles()))
-    np.testing.assert_allclose(poles, [-2.0370, -1.2808, 1.2808, 2.0370], atol=5e-5)
+    fast, slow = value("bhadra/pole_fast"), value("bhadra/pole_slow")
+    np.testing.assert_allclose(poles, [-fast, -slow, slow, fast], atol=5e-5)
     sx, sy = 180 / np.pi * np.eye(4), 180 / np.pi * np.eye(2)
     a = bhadra_sys.A
     b_deg = sx @ bhadra_sys.B
     c_deg = sy @ bhadra_sys.C @ np.linalg.inv(sx)
     dc = c_deg @ np.linalg.solve(-a, b_deg)
-    np.testing.assert_allclose(np.round(dc, 4), [[-0.0730, 0.0730], [0.0730, -0.3066]], atol=1e-12)
+    dc_pub = [
+        [value("bhadra/dc_gain[0,0]"), value("bhadra/dc_gain[0,1]")],
+        [value("bhadra/dc_gain[1,0]"), value("bhadra/dc_gain[1,1]")],
+    ]
+    np.testing.assert_allclose(np.round(dc, 4), dc_pub, atol=1e-12)
     sv = np.linalg.svd(dc, compute_uv=False)
-    np.testing.assert_allclose(np.round(sv, 4), [0.3276, 0.0521], atol=1e-12)
+    sv_pub = [value("bhadra/dc_sv_max"), value("bhadra/dc_sv_min")]
+    np.testing.assert_allclose(np.round(sv, 4), sv_pub, atol=1e-12)
     assert np.linalg.matrix_rank(control.ctrb(a, bhadra_sys.B)) == 4
     assert np.linalg.matrix_rank(control.obsv(a, bhadra_sys.C)) == 4
     # no finite transmission zeros: the Rosenbrock system matrix has normal rank everywhere
@@ -68,28 +95,55 @@ def test_bhadra_poles_dc_gain_and_structure(bhadra_sys: control.StateSpace) -> N
 def test_khan_linearisation() -> None:
     sys = make_model("khan").linearize([0.0, 0.0])
     a_pub = np.array(
-        [[0, 0, 1, 0], [0, 0, 0, 1], [0, 0, -19.73, 36.18], [0, 0, 24.12, -99.78]]
-    )  # models.md §1, [Khan]
-    b_pub = np.array([[0, 0], [0, 0], [0.98, -1.20], [-1.20, 3.32]])
+        [
+            [0, 0, 1, 0],
+            [0, 0, 0, 1],
+            [0, 0, value("khan/A[2,2]"), value("khan/A[2,3]")],
+            [0, 0, value("khan/A[3,2]"), value("khan/A[3,3]")],
+        ]
+    )  # [Khan] about q = (0, 0)
+    b_pub = np.array(
+        [
+            [0, 0],
+            [0, 0],
+            [value("khan/B[2,0]"), value("khan/B[2,1]")],
+            [value("khan/B[3,0]"), value("khan/B[3,1]")],
+        ]
+    )
     np.testing.assert_allclose(truncate(sys.A, 2), a_pub, atol=1e-12)
     np.testing.assert_allclose(truncate(sys.B, 2), b_pub, atol=1e-12)
 
 
 # ------------------------------------------------------------------------- [Marques]
+_M_HANG = complex(value("marques/pole_hanging_re"), value("marques/pole_hanging_im"))
+
+
 @pytest.mark.parametrize(
     ("theta", "den", "poles"),
     [
-        (0.0, [0.0138, 0.0402, 1.0], [-1.4565 + 8.3870j, -1.4565 - 8.3870j]),
-        (np.pi, [0.0138, 0.0402, -1.0], [7.1798, -10.0928]),
+        (
+            0.0,
+            [value("marques/plant_s2"), value("marques/plant_s1"), 1.0],
+            [_M_HANG, _M_HANG.conjugate()],
+        ),
+        (
+            np.pi,
+            [
+                value("marques/plant_s2_inverted"),
+                value("marques/plant_s1_inverted"),
+                value("marques/plant_s0_inverted"),
+            ],
+            [value("marques/pole_inverted_unstable"), value("marques/pole_inverted_stable")],
+        ),
     ],
 )
 def test_marques_linear_models(theta: float, den: list[float], poles: list[complex]) -> None:
-    # models.md §3: G(s) = 0.4127 / (0.0138 s^2 + 0.0402 s +- 1), V -> V
+    # [Marques]: G(s) = 0.4127 / (0.0138 s^2 + 0.0402 s +- 1), V -> V
     tf = control.ss2tf(make_model("marques").linearize([theta]))
     num = np.asarray(tf.num[0][0], dtype=float)
     d = np.asarray(tf.den[0][0], dtype=float)
     scale = den[0] / d[0]
-    np.testing.assert_allclose(num[-1] * scale, 0.4127, rtol=1e-12)
+    np.testing.assert_allclose(num[-1] * scale, value("marques/plant_gain"), rtol=1e-12)
     np.testing.assert_allclose(d * scale, den, rtol=1e-12, atol=1e-15)
     got = np.sort_complex(np.roots(d))
     np.testing.assert_allclose(got, np.sort_complex(np.array(poles)), atol=5e-5)
@@ -98,14 +152,17 @@ def test_marques_linear_models(theta: float, den: list[float], poles: list[compl
 def test_marques_output_is_potentiometer_volts() -> None:
     sys = make_model("marques").linearize([0.0])
     assert sys.C[0, 0] == pytest.approx(6.96 / (2 * np.pi))
-    assert pytest.approx(1.1077, abs=1e-4) == MARQUES_POT_GAIN_V_PER_RAD
+    assert pytest.approx(value("marques/pot_gain"), abs=1e-4) == MARQUES_POT_GAIN_V_PER_RAD
 
 
 # ------------------------------------------------------------------------- [CS223A] RR
 def test_textbook_rr_mass_matrix() -> None:
     m = make_model("textbook-rr")
-    np.testing.assert_allclose(m.mass_matrix([0.3, 0.0]), [[5.0, 2.0], [2.0, 1.0]])
-    np.testing.assert_allclose(m.mass_matrix([0.3, np.pi]), [[3.0, 0.0], [0.0, 1.0]], atol=1e-15)
+    np.testing.assert_allclose(
+        m.mass_matrix([0.3, 0.0]), [[value("cs223a/rr_m11_q2_0"), 2.0], [2.0, 1.0]]
+    )
+    m180 = [[value("cs223a/rr_m11_q2_180"), 0.0], [0.0, value("cs223a/rr_m22_q2_180")]]
+    np.testing.assert_allclose(m.mass_matrix([0.3, np.pi]), m180, atol=1e-15)
     np.testing.assert_allclose(m.gravity([0.2, 1.0]), [0.0, 0.0])
 
 
@@ -157,11 +214,13 @@ def test_static_gravity_torques_and_default_limits() -> None:
 
     g = make_model("bhadra").equilibrium_input([0.0, 0.0])
     np.testing.assert_allclose(g, [105 * 9.81, 245.25], rtol=1e-12)
+    assert g[1] == pytest.approx(value("bhadra/gravity_q2"), abs=0.5)
     limits = np.asarray(TASKS["bhadra-upright"].action_limit)
-    assert np.all(limits > [1275.0, 245.0])
-    # [Khan]: about 13.7 and 2.0 N m (models.md §1)
+    assert np.all(limits > [value("bhadra/gravity_q1"), value("bhadra/gravity_q2")])
+    # [Khan]: about 13.7 and 2.0 N m
     gk = make_model("khan").equilibrium_input([0.0, 0.0])
     np.testing.assert_allclose(gk, [13.73, 1.96], atol=5e-3)
+    np.testing.assert_allclose(gk, [value("khan/gravity_q1"), value("khan/gravity_q2")], atol=0.05)
     assert np.all(np.asarray(TASKS["khan-tracking"].action_limit) > 100.0 + gk)
 
 

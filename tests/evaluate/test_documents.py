@@ -1,7 +1,8 @@
 """The document scenarios reproduce the documents' results for their own controllers.
 
 Each test runs a registered scenario through the evaluator's unit path (the numbers the
-leaderboard shows) and compares with the figure the source document reports.
+leaderboard shows) and compares with the figure the source document reports, read from
+:mod:`armbench.evaluate.published` (the table ``armbench reproduce`` reads too).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import pytest
 
 from armbench.evaluate.controllers import resolve
 from armbench.evaluate.episodes import design_env, simulate
+from armbench.evaluate.published import published, value
 from armbench.evaluate.runner import Unit, run_unit
 from armbench.evaluate.scenarios import get_scenario, select
 
@@ -27,38 +29,39 @@ def metrics(controller: str, label: str, seeds: tuple[int, ...] = (0, 1)) -> dic
 
 
 def test_cs223a_rr_steady_state_error_under_constant_disturbance() -> None:
-    # scenarios.md / controllers.md: M(q) Kp e = tau_dist; at q2 = 180 deg M = diag(3, 1),
+    # [CS223A]: M(q) Kp e = tau_dist; at q2 = 180 deg M = diag(3, 1),
     # Kp = diag(100, 400): e = r - y = -(2 / 300, 4 / 400) rad (sensor noise: rtol 5 %)
     m = metrics("computed-torque", "rr-hold-disturbance")
-    np.testing.assert_allclose(m[("steady_state_error", 1)], -2 / 300, rtol=0.05)
-    np.testing.assert_allclose(m[("steady_state_error", 2)], -4 / 400, rtol=0.05)
+    np.testing.assert_allclose(m[("steady_state_error", 1)], -value("cs223a/rr_sse1"), rtol=0.05)
+    np.testing.assert_allclose(m[("steady_state_error", 2)], -value("cs223a/rr_sse2"), rtol=0.05)
     assert m[("success", None)].all()
 
 
 def test_cs223a_block_steady_state_error_is_0_111() -> None:
-    # scenarios.md: force 4 under model-based control with Coulomb friction: e about 0.111
+    # [CS223A]: force 4 under model-based control with Coulomb friction: e about 0.111
     m = metrics("computed-torque", "block-coulomb-disturbance")
-    np.testing.assert_allclose(m[("steady_state_error", 1)], -4 / 36, rtol=0.01)
+    np.testing.assert_allclose(m[("steady_state_error", 1)], -value("cs223a/block_sse"), rtol=0.01)
 
 
 @pytest.mark.parametrize(
     ("label", "joint", "overshoot", "settling"),
-    [("bhadra-step-q1", 1, 30.0, 3.0), ("bhadra-step-q2", 2, 20.0, 2.5)],
+    [
+        ("bhadra-step-q1", 1, "bhadra/lqr_overshoot_q1", "bhadra/lqr_settling_q1"),
+        ("bhadra-step-q2", 2, "bhadra/lqr_overshoot_q2", "bhadra/lqr_settling_q2"),
+    ],
 )
-def test_bhadra_lqr_step_responses(
-    label: str, joint: int, overshoot: float, settling: float
-) -> None:
-    # scenarios.md / controllers.md: about 30 % overshoot and 3 s settling on theta1, about
-    # 20 % and 2.5 s on theta2 ("about": read to +-25 % for the overshoot and +-30 % for the
-    # 2 %-band settling time, which the 0.01 deg sensor noise moves by about 0.4 s per seed)
+def test_bhadra_lqr_step_responses(label: str, joint: int, overshoot: str, settling: str) -> None:
+    # [Bhadra]: about 30 % overshoot and 3 s settling on theta1, about 20 % and 2.5 s on theta2
+    # ("about": the table reads +-25 % for the overshoot and +-30 % for the 2 %-band settling
+    # time, which the 0.01 deg sensor noise moves by about 0.4 s per seed)
     m = metrics("lqr", label)
     assert m[("success", None)].all()
-    assert np.mean(m[("overshoot_pct", joint)]) == pytest.approx(overshoot, rel=0.25)
-    assert np.mean(m[("settling_time_s", joint)]) == pytest.approx(settling, rel=0.30)
+    assert published(overshoot).agrees(np.mean(m[("overshoot_pct", joint)]))
+    assert published(settling).agrees(np.mean(m[("settling_time_s", joint)]))
 
 
 def test_marques_controller_holds_the_documents_steps() -> None:
-    # scenarios.md: steps of 1-4 V hanging and 1, 1.5, 1.7 V inverted are held within 10 V.
+    # [Marques]: steps of 1-4 V hanging and 1, 1.5, 1.7 V inverted are held within 10 V.
     # The applied input is clipped to +-10 V by construction, so "max |u| <= 10" cannot fail;
     # what can: the controller's own output exceeds 10 V at each step (about 39 V per volt of
     # step, see tests/baselines/test_marques.py), so the applied peak is exactly the limit, the
@@ -78,7 +81,7 @@ def test_marques_controller_holds_the_documents_steps() -> None:
 
 
 def test_marques_perturbed_controller_behaves_like_the_nominal_one() -> None:
-    # scenarios.md: q6, q5 +200 % and p6 +300 %, on the random waveform: like the nominal one
+    # [Marques]: q6, q5 +200 % and p6 +300 %, on the random waveform: like the nominal one
     sc = get_scenario("marques-random-steps")
     case = sc.cases[0]
     env = design_env(sc.design_config(case))
@@ -93,7 +96,7 @@ def test_marques_perturbed_controller_behaves_like_the_nominal_one() -> None:
 
 
 def test_khan_design_recovers_from_the_constant_disturbance_in_tens_of_seconds() -> None:
-    # scenarios.md: [Khan]'s loop-shaping controller brings the error back to zero about 30 s
+    # [Khan]'s loop-shaping controller brings the error back to zero about 30 s
     # after a persistent 100 N m at both joints. (The paper's sinusoidal case is not asserted:
     # at 100 rad/s, far above any of these loops' bandwidth, the steady error is the open-loop
     # response |G(j100)| 100 N m, 0.004 / 0.014 rad, whatever the controller.) On the
@@ -116,5 +119,6 @@ def test_khan_design_recovers_from_the_constant_disturbance_in_tens_of_seconds()
 
     khan_s, khan_peak = recovery_s("hinf-loopshaping")
     assert 5.0 < khan_s < 45.0
+    assert published("khan/recovery_constant").agrees(khan_s)  # "about 30 s", read as +-50 %
     assert khan_peak > 1.0  # rad: far outside the task's band
     assert recovery_s("lqg-ltr")[0] < 0.2 * khan_s

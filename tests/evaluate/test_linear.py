@@ -544,14 +544,18 @@ def test_khan_linear_scenario_reports_robust_stability_against_khans_weight() ->
     # [Khan]: W_delta = (3 s + 2.843) / (s + 28.43) input-multiplicative; the loop-shaping design
     # with [Khan]'s weights is robustly stable against it (mu < 1); SISO oracle: |W T| by hand
     from armbench.evaluate.controllers import resolve
+    from armbench.evaluate.published import published, value
     from armbench.evaluate.runner import Unit, run_unit
     from armbench.evaluate.scenarios import get_scenario
 
     sc = get_scenario("khan-tracking-linear")
-    assert sc.input_uncertainty == ((3.0, 2.843), (1.0, 28.43))
+    assert sc.input_uncertainty == (
+        (value("khan/w_delta_b1"), value("khan/w_delta_b0")),
+        (1.0, value("khan/w_delta_a0")),
+    )
     res = run_unit(Unit(resolve("hinf-loopshaping"), sc, sc.cases[0], (0,)))
     mu = {r["metric"]: r["value"] for r in res.rows}["input_uncertainty_mu"]
-    assert 0.0 < mu < 1.0
+    assert mu > 0.0 and published("khan/robust_mu").agrees(mu)  # [Khan]: mu < 1
 
 
 def test_input_uncertainty_mu_equals_the_siso_peak_of_w_times_t() -> None:

@@ -17,6 +17,20 @@ from armbench.evaluate.reproduce import ROW_KEYS, row
 TESTS = Path(__file__).resolve().parents[1]
 #: how the document tests read the table: published("key") / value("key") / PUBLISHED["key"]
 USE = re.compile(r"""(?:\bpublished|\bvalue|PUBLISHED\[)\(?\s*["']([a-z0-9]+/[^"']+)["']""")
+#: ... and a whole printed [Marques] controller: marques_table("1ms")
+TABLE = re.compile(r"""\bmarques_table\(\s*["'](\w+)["']""")
+
+
+def _used_keys() -> set[str]:
+    used: set[str] = set()
+    for path in TESTS.rglob("test_*.py"):
+        if path.name == Path(__file__).name:
+            continue
+        text = path.read_text()
+        used |= set(USE.findall(text))
+        for variant in TABLE.findall(text):
+            used |= {k for k in PUBLISHED if k.startswith(f"marques/{variant}_")}
+    return used
 
 
 def _cli(*argv: str) -> tuple[int, str, str]:
@@ -74,11 +88,8 @@ def test_differs_rows_carry_their_documented_reason(rows: list[dict]) -> None:
 def test_rows_agree_with_what_the_document_tests_assert(rows: list[dict]) -> None:
     """The document tests read the same table: every key they use is a row with that value,
     and a number they assert is reproduced is a ``match`` here."""
-    used: set[str] = set()
-    for path in TESTS.rglob("test_*.py"):
-        if path.name != Path(__file__).name:
-            used |= set(USE.findall(path.read_text()))
-    assert len(used) > 40, sorted(used)
+    used = _used_keys()
+    assert len(used) > 100, sorted(set(PUBLISHED) - used)
     by_key = {_entry(r).key: r for r in rows}
     for key in sorted(used):
         assert key in by_key, key
