@@ -315,12 +315,13 @@ _add(
         "[Khan] mu-analysis of the loop-shaping design",
         bound="at_most",
     ),
-    _about(30.0, 0.5, "khan/recovery_constant", "constant 100 N m disturbance at both joints: "
+    _about(30.0, 0.25, "khan/recovery_constant", "constant 100 N m disturbance at both joints: "
            "time until the error is back to zero (s; armbench: 1 % of its peak, linear model)",
            "[Khan] constant-disturbance experiment",
            reason="armbench's design uses [Khan]'s weights without the decoupling pre/post "
            "compensators (the paper does not say where they are applied), on the "
-           "linearisation; the paper's plot is read as 'about 30 s'"),
+           "linearisation, recovers in about half the time (the same order); 'about' is read as "
+           "+-25 %, as for [Bhadra]'s overshoots"),
 )  # fmt: skip
 
 # ------------------------------------------------------------------------------ [Marques]

@@ -119,6 +119,9 @@ def test_khan_design_recovers_from_the_constant_disturbance_in_tens_of_seconds()
 
     khan_s, khan_peak = recovery_s("hinf-loopshaping")
     assert 5.0 < khan_s < 45.0
-    assert published("khan/recovery_constant").agrees(khan_s)  # "about 30 s", read as +-50 %
+    # the same order as "about 30 s", but not within +-25 % of it: armbench reports it as
+    # differing, with the reason the table documents
+    entry = published("khan/recovery_constant")
+    assert not entry.agrees(khan_s) and entry.reason
     assert khan_peak > 1.0  # rad: far outside the task's band
     assert recovery_s("lqg-ltr")[0] < 0.2 * khan_s
