@@ -333,6 +333,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         env_kwargs=parse_kwargs(args.env_kwargs),
         reward=args.reward,
         randomize=not args.no_randomize,
+        action_repeat=args.action_repeat,
         timesteps=args.timesteps,
         seed=args.seed,
         n_envs=args.n_envs,
@@ -563,6 +564,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="headline task: train on the nominal plant only (default: domain randomisation "
         "over the task's documented ranges)",
+    )
+    p_train.add_argument(
+        "--action-repeat",
+        type=int,
+        help="headline task: decide every K control periods (default: the task's)",
     )
     p_train.add_argument("--timesteps", type=int, help="total env steps (default: the YAML's)")
     p_train.add_argument("--seed", type=int, default=0)

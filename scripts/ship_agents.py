@@ -48,6 +48,7 @@ def train_command(cfg: dict[str, Any]) -> str:
         f"armbench train --algo {c['algo']} --task {c['task']}"
         + (" --reward cost" if headline and c.get("reward") == "cost" else "")
         + (" --no-randomize" if headline and c.get("randomize") is False else "")
+        + (f" --action-repeat {c['action_repeat']}" if c.get("action_repeat") else "")
         + f" --seed {c['seed']} --timesteps {cfg['timesteps']} --eval-freq {c['eval_freq']}"
         + (f" --n-envs {c['n_envs']}" if c.get("n_envs") else "")
         + (

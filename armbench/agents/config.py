@@ -263,6 +263,12 @@ class TrainConfig:
         leaderboard ranks by: tracking, effort and input rate) or on its ``-v0`` id (``"cost"``,
         the task cost the v0 agents were trained for). An ``armbench/...`` env id brings its own
         reward.
+    action_repeat : int, optional
+        For a headline task: the agent decides every ``action_repeat``-th control period of
+        the task and holds its action in between (default: the task's,
+        ``TaskConfig.agent.action_repeat``). Training then runs the task at ``action_repeat``
+        times its period with as many times its RK4 substeps (the same physics) and
+        ``1/action_repeat`` of its episode steps.
     randomize : bool
         For a headline task: randomise the plant per episode over the task's documented ranges
         (``randomization="default"``, domain randomisation; the evaluator's robustness cases
@@ -290,6 +296,7 @@ class TrainConfig:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     reward: Literal["score", "cost"] = "score"
     randomize: bool = True
+    action_repeat: int | None = None
     timesteps: int | None = None
     seed: int = 0
     n_envs: int | None = None
@@ -311,7 +318,7 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.reward must be 'score' or 'cost', got {self.reward!r}")
         if not isinstance(self.randomize, bool):
             raise TypeError(f"TrainConfig.randomize must be a bool, got {self.randomize!r}")
-        for name in ("timesteps", "n_envs"):
+        for name in ("timesteps", "n_envs", "action_repeat"):
             v = getattr(self, name)
             if v is not None and (not isinstance(v, int) or v < 1):
                 raise ValueError(f"TrainConfig.{name} must be a positive integer, got {v!r}")
@@ -341,4 +348,20 @@ class TrainConfig:
         if self.task not in AGENT_TASKS:
             return dict(self.env_kwargs)
         randomization = {"randomization": "default"} if self.randomize else {}
-        return {**self.agent_task.train_env_kwargs, **randomization, **self.env_kwargs}
+        defaults = dict(self.agent_task.train_env_kwargs)
+        k = self.action_repeat
+        if k is not None and k != self.agent_task.action_repeat:
+            task = TASKS[self.task]
+            defaults.update(
+                dt=task.dt * k,
+                substeps=task.substeps * k,
+                max_episode_steps=-(-task.max_episode_steps // k),
+            )
+        return {**defaults, **randomization, **self.env_kwargs}
+
+    @property
+    def deploy_action_repeat(self) -> int:
+        """Control periods of the task's own env per agent decision."""
+        if self.task in AGENT_TASKS and self.action_repeat is not None:
+            return self.action_repeat
+        return self.agent_task.action_repeat

@@ -62,7 +62,7 @@ def export_model(
         "task": config.task,
         "env_id": config.env_id,
         "train_env_kwargs": config.train_env_kwargs,
-        "action_repeat": config.agent_task.action_repeat,
+        "action_repeat": config.deploy_action_repeat,
         "obs_names": list(vec.obs_names),
         "u_max": vec.sim.umax.tolist(),
         "squash": squash,

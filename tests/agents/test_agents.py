@@ -277,3 +277,20 @@ def test_training_env_reward_and_randomisation() -> None:
     assert len(plants["v2"]) == 4 and len(plants["v0"]) == 1
     with pytest.raises(ValueError, match="reward must be 'score' or 'cost'"):
         TrainConfig(algo="sac", task="bhadra-upright", reward="return")  # type: ignore[arg-type]
+
+
+def test_action_repeat_trains_at_a_multiple_of_the_task_period() -> None:
+    """``action_repeat=5`` on khan (10 ms, 2 RK4 substeps, 500 steps): 50 ms decisions with 10
+    substeps of 5 ms (the same physics as holding the action for 5 periods), 100 steps."""
+    cfg = TrainConfig(algo="ppo", task="khan-tracking", action_repeat=5)
+    kw = cfg.train_env_kwargs
+    assert (kw["dt"], kw["substeps"], kw["max_episode_steps"]) == (0.05, 10, 100)
+    assert cfg.deploy_action_repeat == 5
+    # the task's own repeat: its training options unchanged (marques: 10 ms on the 1 ms task)
+    marques = TrainConfig(algo="ppo", task="marques-stable", action_repeat=10)
+    assert (
+        marques.train_env_kwargs == TrainConfig(algo="ppo", task="marques-stable").train_env_kwargs
+    )
+    assert TrainConfig(algo="ppo", task="khan-tracking").deploy_action_repeat == 1
+    with pytest.raises(ValueError, match="action_repeat must be a positive integer"):
+        TrainConfig(algo="ppo", task="khan-tracking", action_repeat=0)
