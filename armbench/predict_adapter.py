@@ -27,6 +27,29 @@ def as_batch(observation: npt.ArrayLike) -> tuple[npt.NDArray[Any], bool]:
     return (obs[None, :] if single else obs), single
 
 
+def episode_starts(
+    state: Any, n_envs: int, episode_start: npt.ArrayLike | None, owner: str
+) -> npt.NDArray[np.bool_]:
+    """Which rows of a ``predict`` call start an episode: every row when ``state`` is None
+    (SB3's convention), else the rows where ``episode_start`` is true (none if it is None).
+
+    Raises
+    ------
+    ValueError
+        ``episode_start`` of another shape than ``(n_envs,)``.
+    """
+    if state is None:
+        return np.ones(n_envs, dtype=bool)
+    if episode_start is None:
+        return np.zeros(n_envs, dtype=bool)
+    starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+    if starts.shape != (n_envs,):
+        raise ValueError(
+            f"{owner}: episode_start must have shape ({n_envs},), got {np.shape(episode_start)}"
+        )
+    return starts
+
+
 def recurrent_state(
     state: Any,
     n_envs: int,
@@ -51,14 +74,9 @@ def recurrent_state(
             f"{owner}: state must have shape ({n_envs}, {n_states}), got {x.shape}; pass back "
             "the state returned by the previous predict() call"
         )
-    if episode_start is not None:
-        starts = np.asarray(episode_start, dtype=bool).reshape(-1)
-        if starts.shape != (n_envs,):
-            raise ValueError(
-                f"{owner}: episode_start must have shape ({n_envs},), got {np.shape(episode_start)}"
-            )
-        if starts.any():
-            x[starts] = initial(int(starts.sum()))
+    starts = episode_starts(state, n_envs, episode_start, owner)
+    if starts.any():
+        x[starts] = initial(int(starts.sum()))
     return x
 
 

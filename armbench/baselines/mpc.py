@@ -26,6 +26,7 @@ from gymnasium.error import DependencyNotInstalled
 
 from armbench.baselines.protocol import ControllerPolicy, FloatArray, Measurements, ObservationMap
 from armbench.errors import DesignError
+from armbench.predict_adapter import as_batch, episode_starts
 
 
 @dataclass(frozen=True)
@@ -473,16 +474,11 @@ class MPCPolicy(ControllerPolicy):
         """As :meth:`ControllerPolicy.predict`; rows whose episode starts (every row when
         ``state`` is None) also get their failure count and solver warm start reset, so that
         an episode does not depend on the ones the same row ran before."""
-        rows = 1 if np.ndim(observation) == 1 else int(np.shape(observation)[0])
-        if state is None or self._failures.shape != (rows,):
-            starts = np.ones(rows, dtype=bool)
+        rows = as_batch(observation)[0].shape[0]
+        fresh = state is None or self._failures.shape != (rows,)  # new episodes or batch size
+        starts = episode_starts(None if fresh else state, rows, episode_start, self.name)
+        if fresh:
             self._failures = np.zeros(rows, dtype=np.int64)
-        elif episode_start is None:
-            starts = np.zeros(rows, dtype=bool)
-        else:
-            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
-            if starts.shape != (rows,):  # the base class names the problem
-                return super().predict(observation, state, episode_start, deterministic)
         for i in np.flatnonzero(starts):
             self._failures[i] = 0
             self.reset_row(int(i))
