@@ -7,6 +7,7 @@ Sources: [CS223A] PD and partitioned control, [Bhadra] LQR with integral action 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -26,15 +27,33 @@ def _matrix(a: npt.ArrayLike, name: str) -> FloatArray:
     return m
 
 
-def check_lqr_problem(a: FloatArray, b: FloatArray, q: FloatArray, r: FloatArray) -> None:
-    """Validate shapes, symmetry, definiteness and stabilisability of an LQR problem."""
-    n, m = a.shape[0], b.shape[1]
-    if a.shape != (n, n):
+def check_lqr_problem(
+    a: FloatArray,
+    b: FloatArray,
+    q: FloatArray,
+    r: FloatArray,
+    time: Literal["continuous", "discrete"] = "continuous",
+) -> None:
+    """Validate shapes, finiteness, symmetry, definiteness and stabilisability of an LQR
+    problem: every mode that is not asymptotically stable (``Re lambda >= 0`` in continuous
+    time, ``|lambda| >= 1`` in discrete time) must be controllable (the PBH test).
+
+    Raises
+    ------
+    DesignError
+        Naming the first violated condition.
+    """
+    n = a.shape[0]
+    if a.ndim != 2 or a.shape != (n, n):
         raise DesignError(f"A must be square, got {a.shape}")
-    if b.shape[0] != n:
+    if b.ndim != 2 or b.shape[0] != n:
         raise DesignError(f"B must have {n} rows (like A), got {b.shape}")
+    m = b.shape[1]
     if q.shape != (n, n) or r.shape != (m, m):
         raise DesignError(f"Q must be {n}x{n} and R {m}x{m}, got {q.shape} and {r.shape}")
+    for name, w in (("A", a), ("B", b), ("Q", q), ("R", r)):
+        if not np.all(np.isfinite(w)):
+            raise DesignError(f"{name} must be finite")
     for name, w in (("Q", q), ("R", r)):
         if not np.allclose(w, w.T, rtol=1e-10, atol=1e-12):
             raise DesignError(f"{name} must be symmetric")
@@ -42,13 +61,30 @@ def check_lqr_problem(a: FloatArray, b: FloatArray, q: FloatArray, r: FloatArray
         raise DesignError("Q must be positive semidefinite")
     if np.min(np.linalg.eigvalsh(r)) <= 0.0:
         raise DesignError("R must be positive definite")
+    check_stabilisable(a, b, time)
+
+
+def check_stabilisable(
+    a: FloatArray, b: FloatArray, time: Literal["continuous", "discrete"] = "continuous"
+) -> None:
+    """The PBH test on every mode that is not asymptotically stable.
+
+    Raises
+    ------
+    DesignError
+        An uncontrollable mode with ``Re lambda >= 0`` (continuous) or ``|lambda| >= 1``
+        (discrete).
+    """
+    n = a.shape[0]
     for lam in np.linalg.eigvals(a):
-        if lam.real >= 0.0:
+        unstable = lam.real >= 0.0 if time == "continuous" else abs(lam) >= 1.0 - 1e-12
+        if unstable:
             pbh = np.hstack([a - lam * np.eye(n), b])
             if np.linalg.matrix_rank(pbh, tol=1e-9 * max(1.0, np.abs(pbh).max())) < n:
+                where = "Re lambda >= 0" if time == "continuous" else "|lambda| >= 1"
                 raise DesignError(
-                    f"(A, B) is not stabilisable: the mode at {lam:.4g} is uncontrollable; "
-                    "LQR cannot move it"
+                    f"(A, B) is not stabilisable: the mode at {lam:.4g} ({where}) is "
+                    "uncontrollable; no controller can move it"
                 )
 
 

@@ -24,6 +24,7 @@ import scipy.linalg
 import scipy.sparse
 from gymnasium.error import DependencyNotInstalled
 
+from armbench.baselines.design import check_lqr_problem
 from armbench.baselines.protocol import ControllerPolicy, FloatArray, Measurements, ObservationMap
 from armbench.errors import DesignError
 from armbench.predict_adapter import as_batch, episode_starts
@@ -149,34 +150,6 @@ def discrete_servo_model(
     return a, b
 
 
-def check_discrete_lqr_problem(a: FloatArray, b: FloatArray, q: FloatArray, r: FloatArray) -> None:
-    """Shapes, symmetry and definiteness of the weights, and stabilisability of a discrete
-    pair (every mode with ``|lambda| >= 1`` controllable: the PBH test)."""
-    n = a.shape[0]
-    if a.shape != (n, n) or b.ndim != 2 or b.shape[0] != n:
-        raise DesignError(f"A must be square and B have {n} rows, got {a.shape} and {b.shape}")
-    m = b.shape[1]
-    if q.shape != (n, n) or r.shape != (m, m):
-        raise DesignError(f"Q must be {n}x{n} and R {m}x{m}, got {q.shape} and {r.shape}")
-    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        raise DesignError("A and B must be finite")
-    for name, w in (("Q", q), ("R", r)):
-        if not (np.all(np.isfinite(w)) and np.allclose(w, w.T, rtol=1e-10, atol=1e-12)):
-            raise DesignError(f"{name} must be finite and symmetric")
-    if np.min(np.linalg.eigvalsh(q)) < -1e-12 * max(1.0, np.abs(q).max()):
-        raise DesignError("Q must be positive semidefinite")
-    if np.min(np.linalg.eigvalsh(r)) <= 0.0:
-        raise DesignError("R must be positive definite")
-    for lam in np.linalg.eigvals(a):
-        if abs(lam) >= 1.0 - 1e-12:
-            pbh = np.hstack([a - lam * np.eye(n), b])
-            if np.linalg.matrix_rank(pbh, tol=1e-9 * max(1.0, np.abs(pbh).max())) < n:
-                raise DesignError(
-                    f"(A, B) is not stabilisable: the mode at {lam:.4g} (|lambda| >= 1) is "
-                    "uncontrollable; no controller can move it"
-                )
-
-
 def terminal_cost(
     a: npt.ArrayLike, b: npt.ArrayLike, q: npt.ArrayLike, r: npt.ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
@@ -191,7 +164,7 @@ def terminal_cost(
         Bad shapes or weights, or a Riccati equation without a stabilising solution.
     """
     am, bm, qm, rm = (np.atleast_2d(np.asarray(v, dtype=np.float64)) for v in (a, b, q, r))
-    check_discrete_lqr_problem(am, bm, qm, rm)
+    check_lqr_problem(am, bm, qm, rm, time="discrete")
     try:
         p = scipy.linalg.solve_discrete_are(am, bm, qm, rm)
     except (np.linalg.LinAlgError, ValueError) as e:
@@ -317,7 +290,7 @@ def design_mpc(
     (10, 10)
     """
     am, bm, qm, rm = (np.atleast_2d(np.asarray(v, dtype=np.float64)) for v in (a, b, q, r))
-    check_discrete_lqr_problem(am, bm, qm, rm)
+    check_lqr_problem(am, bm, qm, rm, time="discrete")
     nx, m = bm.shape
     if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
         raise DesignError(f"the horizon must be an integer >= 1, got {horizon!r}")

@@ -84,3 +84,16 @@ def test_observer_antiwindup_gain_stabilises_the_controller_observer() -> None:
     c = np.array([[1.0, 0.0]])
     ell = observer_antiwindup_gain(a, c)
     assert np.max(np.abs(np.linalg.eigvals(a - ell @ c))) < 1.0
+
+
+def test_stabilisability_depends_on_the_time_base() -> None:
+    from armbench.baselines.design import check_lqr_problem
+
+    # the uncontrollable mode at -2: stable in continuous time, |z| = 2 > 1 in discrete time
+    a, b = np.diag([-2.0, 0.5]), np.array([[0.0], [1.0]])
+    q, r = np.eye(2), np.eye(1)
+    check_lqr_problem(a, b, q, r, time="continuous")
+    with pytest.raises(DesignError, match=r"mode at -2 \(\|lambda\| >= 1\) is uncontrollable"):
+        check_lqr_problem(a, b, q, r, time="discrete")
+    with pytest.raises(DesignError, match="A must be finite"):
+        check_lqr_problem(np.array([[np.nan]]), np.ones((1, 1)), np.eye(1), np.eye(1))
