@@ -122,6 +122,13 @@ _S11 = np.uint64(11)
 
 
 @jit_inline
+def mass_two_link(c2, p):
+    """Entries ``(M11, M12, M22)`` of the two-link inertia matrix at ``cos(q2) = c2``
+    [kg m^2] (the one place of ``M(q)``: :func:`accel` and :meth:`ArmModel.mass_matrix`)."""
+    return p[P_ALPHA11] + p[P_BETA11] * c2, p[P_ALPHA12] + p[P_BETA12] * c2, p[P_ALPHA22]
+
+
+@jit_inline
 def accel(kind, q1, q2, qd1, qd2, f1, f2, p):
     """Joint accelerations of one plant for actuator-side input ``f = u + d``.
 
@@ -135,9 +142,7 @@ def accel(kind, q1, q2, qd1, qd2, f1, f2, p):
         s2 = np.sin(q2)
         c1 = np.cos(q1)
         c12 = c1 * c2 - np.sin(q1) * s2
-        m11 = p[P_ALPHA11] + p[P_BETA11] * c2
-        m12 = p[P_ALPHA12] + p[P_BETA12] * c2
-        m22 = p[P_ALPHA22]
+        m11, m12, m22 = mass_two_link(c2, p)
         cq1 = -p[P_BETA11] * s2 * qd1 * qd2 - p[P_BETA12] * s2 * qd2 * qd2
         cq2 = 0.5 * p[P_BETA11] * s2 * qd1 * qd1
         g1 = p[P_GAMMA1] * c1 + p[P_GAMMA12] * c12

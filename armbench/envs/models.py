@@ -18,18 +18,9 @@ from armbench.envs.params import (
     KIND_SINGLE_AXIS,
     KIND_TWO_LINK,
     N_LUMPED,
-    P_ALPHA11,
-    P_ALPHA12,
-    P_ALPHA22,
-    P_BETA11,
-    P_BETA12,
-    P_GAMMA1,
-    P_GAMMA12,
     PARAMETER_SETS,
     S_J,
-    S_K,
     S_KM,
-    S_MGL,
     Params,
     SingleAxisParams,
     get_params,
@@ -107,29 +98,12 @@ class ArmModel:
         p = self.lumped
         if self.kind == KIND_SINGLE_AXIS:
             return np.broadcast_to(np.full((1, 1), p[S_J]), (*qa.shape[:-1], 1, 1)).copy()
-        c2 = np.cos(qa[..., 1])
+        m11, m12, m22 = K.mass_two_link.py_func(np.cos(qa[..., 1]), p)
         m = np.empty((*qa.shape[:-1], 2, 2))
-        m[..., 0, 0] = p[P_ALPHA11] + p[P_BETA11] * c2
-        m[..., 0, 1] = m[..., 1, 0] = p[P_ALPHA12] + p[P_BETA12] * c2
-        m[..., 1, 1] = p[P_ALPHA22]
+        m[..., 0, 0] = m11
+        m[..., 0, 1] = m[..., 1, 0] = m12
+        m[..., 1, 1] = m22
         return m
-
-    def coriolis_matrix(self, q: npt.ArrayLike, qd: npt.ArrayLike) -> FloatArray:
-        """Coriolis/centrifugal matrix ``C(q, qd)`` from the Christoffel symbols of ``M``."""
-        qa = np.asarray(self._as_batch(q, "q"), dtype=np.float64)
-        qda = np.asarray(self._as_batch(qd, "qd"), dtype=np.float64)
-        shape = np.broadcast_shapes(qa.shape, qda.shape)
-        if self.kind == KIND_SINGLE_AXIS:
-            return np.zeros((*shape[:-1], 1, 1))
-        p = self.lumped
-        qa = np.broadcast_to(qa, shape)
-        qda = np.broadcast_to(qda, shape)
-        s2 = np.sin(qa[..., 1])
-        c = np.zeros((*shape[:-1], 2, 2))
-        c[..., 0, 0] = -0.5 * p[P_BETA11] * s2 * qda[..., 1]
-        c[..., 0, 1] = -0.5 * p[P_BETA11] * s2 * qda[..., 0] - p[P_BETA12] * s2 * qda[..., 1]
-        c[..., 1, 0] = 0.5 * p[P_BETA11] * s2 * qda[..., 0]
-        return c
 
     def forward_dynamics(
         self,
@@ -262,21 +236,6 @@ class ArmModel:
         for _ in range(substeps):
             q1, q2, qd1, qd2 = rk4(self.kind, q1, q2, qd1, qd2, u[0], f2, self.lumped, h)
         return ([q1, q2], [qd1, qd2]) if n == 2 else ([q1], [qd1])
-
-    def energy(self, q: npt.ArrayLike, qd: npt.ArrayLike) -> FloatArray:
-        """Kinetic plus potential energy [J] (potential zero at ``q = 0``), shape (...,)."""
-        qa = np.asarray(self._as_batch(q, "q"), dtype=np.float64)
-        qda = np.asarray(self._as_batch(qd, "qd"), dtype=np.float64)
-        m = self.mass_matrix(qa)
-        kinetic = 0.5 * np.einsum("...i,...ij,...j->...", qda, m, qda)
-        p = self.lumped
-        if self.kind == KIND_SINGLE_AXIS:
-            potential = 0.5 * p[S_K] * qa[..., 0] ** 2 + p[S_MGL] * (1.0 - np.cos(qa[..., 0]))
-        else:
-            potential = p[P_GAMMA1] * np.sin(qa[..., 0]) + p[P_GAMMA12] * np.sin(
-                qa[..., 0] + qa[..., 1]
-            )
-        return np.asarray(kinetic + potential, dtype=np.float64)
 
 
 def _python_rk4() -> Any:

@@ -252,7 +252,6 @@ def test_forward_dynamics_matches_lagrange_equation() -> None:
     fv = np.diag([p.fv1, p.fv2])
     qdd = np.linalg.solve(mm, tau - c @ qd - fv @ qd - np.array([g1, g2]))
     np.testing.assert_allclose(m.forward_dynamics(q, qd, tau), qdd, rtol=1e-12)
-    np.testing.assert_allclose(m.coriolis_matrix(q, qd) @ qd, c @ qd, rtol=1e-12)
     assert c2 == np.cos(q[1])
 
 

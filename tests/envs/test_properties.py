@@ -5,7 +5,8 @@ Every property is checked against an oracle that does not come from the code und
 * ``M(q)`` against the closed-form matrix of models.md §1 built from the physical parameters;
 * ``Mdot`` by central finite differences of :meth:`ArmModel.mass_matrix`;
 * energy conservation of the RK4 kernel, and its ~h^4 convergence when the step is halved;
-* the static input against the gradient of the potential in :meth:`ArmModel.energy`.
+* the static input against the gradient of the potential in the energy oracle
+  (``physics_oracles.energy``, written apart from the kernels).
 
 The hypothesis example database is off (``database=None``), so failing examples are not stored;
 a failure prints the falsifying example and the seed to reproduce it.
@@ -18,6 +19,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import physics_oracles as oracles
 import pytest
 from hypothesis import HealthCheck, given, settings, target
 from hypothesis import strategies as st
@@ -138,7 +140,7 @@ def test_single_axis_inertia_positive(name: str, q: float, scale: float) -> None
     assert m.shape == (1, 1)
     assert m[0, 0] > 0.0
     assert m[0, 0] == nominal.J * scale
-    np.testing.assert_array_equal(model.coriolis_matrix([q], [1.0]), [[0.0]])
+    np.testing.assert_array_equal(oracles.coriolis_matrix(model, [q], [1.0]), [[0.0]])
 
 
 @fast(20)
@@ -181,7 +183,7 @@ def fd_tolerance(model: ArmModel, q: np.ndarray, qd: np.ndarray) -> float:
 @given(model=two_link_models(), q=angles, qd=speeds)
 def test_mdot_minus_2c_is_skew_symmetric(model: ArmModel, q: np.ndarray, qd: np.ndarray) -> None:
     mdot = mdot_central_differences(model, q, qd)
-    c = model.coriolis_matrix(q, qd)
+    c = oracles.coriolis_matrix(model, q, qd)
     n = mdot - 2.0 * c
     tol = fd_tolerance(model, q, qd)
     np.testing.assert_allclose(n + n.T, 0.0, rtol=0, atol=tol)
@@ -203,7 +205,7 @@ def test_kernel_velocity_terms_equal_coriolis_matrix(
     m = model.mass_matrix(q)
     qdd_v = model.forward_dynamics(q, qd, zero)
     qdd_0 = model.forward_dynamics(q, zero, zero)
-    cqd = model.coriolis_matrix(q, qd) @ qd
+    cqd = oracles.coriolis_matrix(model, q, qd) @ qd
     scale = np.abs(m).max() * (np.abs(qdd_v).max() + np.abs(qdd_0).max()) + np.abs(cqd).max()
     np.testing.assert_allclose(m @ (qdd_v - qdd_0), -cqd, rtol=0, atol=1e-11 * scale + 1e-300)
 
@@ -241,7 +243,7 @@ def energy_scale(model: ArmModel, x0: np.ndarray) -> np.ndarray:
     n = model.n_joints
     q, qd = x0[:, :n], x0[:, n:]
     kinetic = 0.5 * np.einsum("...i,...ij,...j->...", qd, model.mass_matrix(q), qd)
-    e0 = np.abs(model.energy(q, qd))
+    e0 = np.abs(oracles.energy(model, q, qd))
     return np.maximum(np.maximum(e0, kinetic), potential_amplitude(model))
 
 
@@ -260,8 +262,8 @@ def energy_drift(
     for _ in range(round(horizon / dt)):
         K.integrate_batch(model.kind, x, f, params, dt / substeps, substeps)
     assert np.all(np.isfinite(x))
-    e0 = model.energy(x0[:, :n], x0[:, n:])
-    e1 = model.energy(x[:, :n], x[:, n:])
+    e0 = oracles.energy(model, x0[:, :n], x0[:, n:])
+    e1 = oracles.energy(model, x[:, :n], x[:, n:])
     scale = energy_scale(model, x0)
     out = np.zeros(x.shape[0])
     moving = scale > 0.0  # textbook-rr at rest has E = 0 and does not move
@@ -459,7 +461,9 @@ def test_equilibrium_input_holds_the_plant_at_rest(model: ArmModel, data: st.Dat
     for k in range(n):
         dq = np.zeros(n)
         dq[k] = h
-        grad[k] = (model.energy(q + dq, zero) - model.energy(q - dq, zero)) / (2 * h)
+        grad[k] = (oracles.energy(model, q + dq, zero) - oracles.energy(model, q - dq, zero)) / (
+            2 * h
+        )
     v_max = potential_amplitude(model)
     if n == 1:  # plus the spring energy 0.5 k q^2
         v_max += 0.5 * abs(model.lumped[3]) * (float(np.abs(q).max()) + h) ** 2
