@@ -19,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
 
+from armbench.envs.layout import ObservationLayout
 from armbench.errors import ControllerDivergedError, DesignError
 from armbench.predict_adapter import as_batch, recurrent_state, unbatch
 
@@ -100,22 +101,15 @@ class ObservationMap:
             u_max=np.asarray(sim.umax, dtype=np.float64),
             normalized_actions=bool(getattr(base, "normalize_actions", False)),
             dt=float(base.task.dt),
-            has_velocity=any(nm.startswith(("qd", "yd")) for nm in names),
+            has_velocity=ObservationLayout.from_names(names, n).columns("qd", "yd") is not None,
         )
-
-    def _cols(self, prefix: str) -> list[int] | None:
-        idx = [
-            self.names.index(f"{prefix}{j + 1}")
-            for j in range(self.n_joints)
-            if f"{prefix}{j + 1}" in self.names
-        ]
-        return idx if len(idx) == self.n_joints else None
 
     @functools.cached_property
     def _columns(self) -> dict[str, list[int] | None]:
         """Column indices of each named block (computed once: decode runs every step)."""
-        cols = {p: self._cols(p) for p in ("r", "e", "rd", "rdd")}
-        cols["v"] = self._cols("qd") or self._cols("yd")
+        layout = ObservationLayout.from_names(self.names, self.n_joints)
+        cols = {p: layout.columns(p) for p in ("r", "e", "rd", "rdd")}
+        cols["v"] = layout.columns("qd", "yd")
         return cols
 
     def decode(self, obs: npt.NDArray[Any]) -> Measurements:

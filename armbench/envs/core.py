@@ -14,8 +14,9 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench.envs import kernels as K
+from armbench.envs.layout import ObservationLayout
 from armbench.envs.models import ArmModel, make_model
-from armbench.envs.params import plant_quantities, replace_params, scale_params
+from armbench.envs.params import replace_params, scale_params
 from armbench.envs.signals import Disturbance, Randomization, Reference, per_joint
 from armbench.envs.stepper import (
     init_rows,
@@ -107,27 +108,9 @@ def checked_actions(
 
 
 def observation_names(task: TaskConfig, n: int) -> tuple[str, ...]:
-    """Names of the observation entries, in order (see the env docstrings for the layout)."""
-    # a measured voltage is named y, a directly measured position q
-    y = "y" if plant_quantities(task.plant).output_unit == "V" else "q"
-    joints = [str(j + 1) for j in range(n)]
-    names: list[str] = []
-    for j in joints:
-        if task.angle_encoding == "sincos":
-            names += [f"sin_{y}{j}", f"cos_{y}{j}"]
-        else:
-            names.append(f"{y}{j}")
-    if not task.output_feedback:
-        names += [f"{y}d{j}" for j in joints]
-    names += [f"r{j}" for j in joints]
-    if task.reference_derivatives >= 1:
-        names += [f"rd{j}" for j in joints]
-    if task.reference_derivatives >= 2:
-        names += [f"rdd{j}" for j in joints]
-    names += [f"e{j}" for j in joints]
-    if task.integral_error:
-        names += [f"ie{j}" for j in joints]
-    return tuple(names)
+    """Names of the observation entries, in order (see
+    :class:`~armbench.envs.layout.ObservationLayout`)."""
+    return ObservationLayout.of_task(task, n).names
 
 
 class ArmSimulator:

@@ -10,7 +10,6 @@ state and the env's integral state, with its Jacobian.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -18,68 +17,49 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench.envs.core import ArmSimulator
+from armbench.envs.layout import ObservationLayout
 from armbench.envs.signals import Disturbance, Hold, SensorNoise
 from armbench.evaluate.jacobian import PolicyMap, env_base
 
 FloatArray = npt.NDArray[np.float64]
-_OBS_PATTERN = re.compile(r"^(sin_|cos_)?(q|y|qd|yd|r|rd|rdd|e|ie)(\d)$")
 
 
 class EquilibriumError(RuntimeError):
     """No closed-loop equilibrium was found near the operating point."""
 
 
-def _wrap(a: float) -> float:
-    return a - 2 * math.pi * math.floor((a + math.pi) / (2 * math.pi))
-
-
 # ----------------------------------------------------------------------------- observation map
 @dataclass(frozen=True)
 class ObservationEntries:
-    names: tuple[str, ...]
-    entries: tuple[tuple[str, str, int], ...]  # (sin_/cos_/"", kind, joint index)
-    n: int
+    """The env's observation as a function of the plant state (its
+    :class:`~armbench.envs.layout.ObservationLayout`, output gain and angle encoding)."""
+
+    layout: ObservationLayout
     gain: float
     mode: str
-    integral_joints: tuple[int, ...]
 
     @classmethod
     def from_env(cls, base: Any) -> ObservationEntries:
-        names = tuple(base.obs_names)
-        entries = []
-        for nm in names:
-            m = _OBS_PATTERN.match(nm)
-            if m is None:
-                raise ValueError(f"unknown observation entry {nm!r} in {names}")
-            entries.append((m.group(1) or "", m.group(2), int(m.group(3)) - 1))
-        joints = tuple(j for _, kind, j in entries if kind == "ie")
-        gain = float(base.sim.model.output_gain)
-        return cls(names, tuple(entries), base.sim.n, gain, base.task.angle_encoding, joints)
+        layout = ObservationLayout.from_names(tuple(base.obs_names), base.sim.n)
+        return cls(layout, float(base.sim.model.output_gain), base.task.angle_encoding)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.layout.names
+
+    @property
+    def n(self) -> int:
+        return self.layout.n_joints
+
+    @property
+    def integral_joints(self) -> tuple[int, ...]:
+        return self.layout.integral_joints
 
     def evaluate(
         self, q: FloatArray, qd: FloatArray, r: FloatArray, z: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
         """Observation (as the env writes it, noise-free) and ``d o / d (q, qd, z)``."""
-        d, n = len(self.names), self.n
-        o, jac = np.zeros(d), np.zeros((d, 2 * n + len(self.integral_joints)))
-        for i, (trig, kind, j) in enumerate(self.entries):
-            y = self.gain * q[j]
-            if kind in ("q", "y") and trig:
-                o[i] = math.sin(y) if trig == "sin_" else math.cos(y)
-                jac[i, j] = self.gain * (math.cos(y) if trig == "sin_" else -math.sin(y))
-            elif kind in ("q", "y"):
-                o[i], jac[i, j] = (_wrap(y) if self.mode == "wrapped" else y), self.gain
-            elif kind in ("qd", "yd"):
-                o[i], jac[i, n + j] = self.gain * qd[j], self.gain
-            elif kind == "r":
-                o[i] = r[j]
-            elif kind == "e":
-                e = r[j] - y
-                o[i], jac[i, j] = (e if self.mode == "raw" else _wrap(e)), -self.gain
-            elif kind == "ie":
-                k = self.integral_joints.index(j)
-                o[i], jac[i, 2 * n + k] = z[k], 1.0
-        return o, jac
+        return self.layout.encode(q, qd, r, z, self.gain, self.mode)
 
 
 # ----------------------------------------------------------------------------- equilibrium

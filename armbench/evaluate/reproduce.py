@@ -47,6 +47,7 @@ from armbench.baselines.marques import (
 )
 from armbench.envs import Disturbance, SensorNoise, Step, make_model
 from armbench.envs.params import MARQUES_POT_GAIN_V_PER_RAD
+from armbench.envs.tasks import TASKS
 from armbench.evaluate.published import (
     DOCUMENTS,
     KEEL_EXAMPLE_1,
@@ -60,6 +61,14 @@ Status = Literal["match", "differs"]
 DEG = math.pi / 180.0
 #: the keys of one ``--json`` row (``reason`` is added to ``differs`` rows)
 ROW_KEYS = ("document", "quantity", "published", "measured", "rel_error", "status", "source")
+
+
+def _id(task: str) -> str:
+    """The registered (``-v0``, task-cost) id of ``task`` (the documents' experiments)."""
+    env_id = TASKS[task].env_id
+    if env_id is None:
+        raise ValueError(f"task {task!r} has no registered id")
+    return env_id
 
 
 @dataclass(frozen=True)
@@ -207,7 +216,7 @@ def _bhadra(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
     )
 
     # LQR with integral action on the nonlinear arm, no noise, 1 deg steps
-    env = gym.make("armbench/BhadraUpright-v0", noise=SensorNoise(), max_episode_steps=1000)
+    env = gym.make(_id("bhadra-upright"), noise=SensorNoise(), max_episode_steps=1000)
     pol = make("lqr", env)
     op = np.array([90 * DEG, 0.0])
     dt = float(env.unwrapped.dt)  # type: ignore[attr-defined]
@@ -396,8 +405,8 @@ def _marques(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
     m = _marques_plant() | _marques_coefficients()
     curves: dict[str, list[tuple[float, npt.NDArray[np.float64]]]] = {}
     for region, task, steps in (
-        ("stable", "armbench/MarquesStable-v0", (1.0, 2.0, 3.0, 4.0)),
-        ("inverted", "armbench/MarquesInverted-v0", (1.0, 1.5, 1.7)),
+        ("stable", _id("marques-stable"), (1.0, 2.0, 3.0, 4.0)),
+        ("inverted", _id("marques-inverted"), (1.0, 1.5, 1.7)),
     ):
         for v in steps:
             held, y = _marques_step(task, v)
@@ -405,17 +414,17 @@ def _marques(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
             curves.setdefault(region, []).append((v, y))
     limit = 1.7
     for v in np.arange(1.8, 3.05, 0.1):  # the largest inverted step held, 0.1 V grid
-        if not _marques_step("armbench/MarquesInverted-v0", float(v))[0]:
+        if not _marques_step(_id("marques-inverted"), float(v))[0]:
             break
         limit = float(round(v, 1))
     m["marques/inverted_limit_v"] = limit
     held_20ms, y_20ms = _marques_step(
-        "armbench/MarquesStable-v0", 0.0, seconds=2.0, dt=0.02, variant="discrete-20ms"
+        _id("marques-stable"), 0.0, seconds=2.0, dt=0.02, variant="discrete-20ms"
     )
     m["marques/20ms_holds_stable"] = float(held_20ms)
     perturbed = [
         _marques_step(task, 1.0, 3.0, None, variant="continuous", **PERTURBED_SCALES)[0]
-        for task in ("armbench/MarquesStable-v0", "armbench/MarquesInverted-v0")
+        for task in (_id("marques-stable"), _id("marques-inverted"))
     ]
     m["marques/perturbed_holds"] = float(all(perturbed))
     stable = []
@@ -451,12 +460,12 @@ def _marques(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
 # ------------------------------------------------------------------------------ [CS223A]
 def _cs223a(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
     m: dict[str, float] = {}
-    pd = make("pd", gym.make("armbench/CS223ABlock-v0"))
+    pd = make("pd", gym.make(_id("cs223a-block")))
     m["cs223a/pd_kp"], m["cs223a/pd_kv"] = pd.gains.kp[0], pd.gains.kd[0]
-    block_env = gym.make("armbench/CS223ABlockCoulomb-v0", noise=SensorNoise())
+    block_env = gym.make(_id("cs223a-block-coulomb"), noise=SensorNoise())
     block = make("computed-torque", block_env)
     m["cs223a/block_kp"], m["cs223a/block_kv"] = block.kp[0], block.kv[0]
-    rr_env = gym.make("armbench/TextbookRR-v0", noise=SensorNoise(), max_episode_steps=2000)
+    rr_env = gym.make(_id("textbook-rr"), noise=SensorNoise(), max_episode_steps=2000)
     rr = make("computed-torque", rr_env)
     (m["cs223a/rr_kp1"], m["cs223a/rr_kp2"]) = rr.kp
     (m["cs223a/rr_kv1"], m["cs223a/rr_kv2"]) = rr.kv
