@@ -269,7 +269,7 @@ def _disk(loop: Loop, channel: int | None, side: Side) -> tuple[float, float, fl
         s_ch = 1.0 / (1.0 + li)
         peak = np.max(np.abs(s_ch - 0.5))  # |0.5 (S - T)| = |S - 1/2|
     else:  # independent complex perturbations per channel: a diagonal-structured mu bound
-        peak = max(_osborne_bound(sk - 0.5 * eye) for sk in s)
+        peak = float(np.max(osborne_bounds(s - 0.5 * eye)))
     alpha = 1.0 / peak if peak > 0 else math.inf
     if alpha >= 2.0:
         return alpha, math.inf, 90.0
@@ -357,23 +357,35 @@ def robust_stability_input_multiplicative(
     if structure == "full" or m.shape[1] == 1:
         mu = np.linalg.norm(m, ord=2, axis=(1, 2))
     else:
-        mu = np.array([_osborne_bound(mk) for mk in m])
+        mu = osborne_bounds(m)
     i = int(np.argmax(mu))
     return RobustStability(structure, float(mu[i]), float(w[i]), bool(mu[i] < 1.0))
 
 
 def _osborne_bound(m: ComplexArray, iterations: int = 50) -> float:
     """``σ̄(D M D⁻¹)`` after Osborne's diagonal balancing of ``|M|`` (an upper bound on μ)."""
+    return float(osborne_bounds(np.asarray(m)[None], iterations)[0])
+
+
+def osborne_bounds(m: npt.NDArray[np.complexfloating], iterations: int = 50) -> FloatArray:
+    """The Osborne bound of each matrix of a stack ``m`` of shape ``(k, n, n)``, shape ``(k,)``.
+
+    ``min(σ̄(D M D⁻¹), σ̄(M))`` with the diagonal ``D`` of Osborne's balancing of ``|M|``: an
+    upper bound on the μ of a diagonal complex perturbation (exact for rank-one matrices).
+    The balancing runs on the whole stack at once (the same steps as one matrix at a time).
+    """
     a = np.abs(m) + 1e-300
-    d = np.ones(m.shape[0])
+    k, n = m.shape[0], m.shape[1]
+    d = np.ones((k, n))
     for _ in range(iterations):
-        for i in range(m.shape[0]):
-            row = np.sum(a[i] * d[i] / d) - a[i, i]
-            col = np.sum(a[:, i] * d / d[i]) - a[i, i]
-            if row > 0 and col > 0:
-                d[i] *= math.sqrt(col / row)
-    scaled = (d[:, None] * m) / d[None, :]
-    return float(min(np.linalg.norm(scaled, 2), np.linalg.norm(m, 2)))
+        for i in range(n):
+            row = np.sum(a[:, i, :] * d[:, i, None] / d, axis=1) - a[:, i, i]
+            col = np.sum(a[:, :, i] * d / d[:, i, None], axis=1) - a[:, i, i]
+            ok = (row > 0) & (col > 0)
+            d[:, i] *= np.where(ok, np.sqrt(np.where(ok, col, 1.0) / np.where(ok, row, 1.0)), 1.0)
+    scaled = (d[:, :, None] * m) / d[:, None, :]
+    bounds = np.minimum(np.linalg.norm(scaled, 2, axis=(1, 2)), np.linalg.norm(m, 2, axis=(1, 2)))
+    return np.asarray(bounds, dtype=np.float64)
 
 
 # ----------------------------------------------------------------------------- time domain

@@ -348,8 +348,9 @@ def parametric_stability_margin(
         Continuous-time SISO ``Gn/Gd`` and ``Kn/Kd`` in unity negative feedback.
     omega : array_like, optional
         Sweep frequencies in rad/s (> 0). Default: ``n_omega`` log-spaced points from
-        10^(⌊log10 min|r|⌋ − 3) to 10^(⌈log10 max|r|⌉ + 3), plus |r| and |Im r|, r the nominal
-        closed-loop poles (the minima can be narrow valleys near lightly damped poles).
+        ``10^(⌊log10 min|r|⌋ − 3)`` to ``10^(⌈log10 max|r|⌉ + 3)``, plus ``|r|`` and
+        ``|Im r|``, r the nominal closed-loop poles (the minima can be narrow valleys near
+        lightly damped poles).
     n_omega : int
         Points of the default grid (3 to :data:`MAX_N_OMEGA`).
     omega_max : float, optional

@@ -3,6 +3,7 @@
 ``control.mixsyn``/``hinfsyn`` call slycot's ``sb10ad``, which raises on jω-axis poles/zeros of
 the generalized plant and *hangs* on ``D12 = 0`` (python-control #152, #973; with slycot 0.7.1 it
 also hangs on an unstabilisable or undetectable plant).  The design functions therefore
+
 1. check the assumptions on the augmented plant ``P`` first — D12 full column rank, D21 full row
    rank, (A, B2) stabilisable and (C2, A) detectable (PBH on eigenvalues with Re ≥ 0), the two
    jω-axis rank conditions — and, for mixsyn, stable weights and no jω-axis plant poles/zeros;
@@ -485,11 +486,11 @@ def _tustin_to_continuous(Gd: ct.StateSpace) -> ct.StateSpace:
 def marques_design_plant(
     *, d_frequency: float = 100.0, tustin_preprocess: bool = False, sample_time: float = 0.05
 ) -> ct.StateSpace:
-    """Hanging one-link model with D = +|G(j·d_frequency)| (the document's nonzero D term).
+    """Hanging one-link model with ``D = +|G(j·d_frequency)|`` (the document's nonzero D term).
 
-    Note |G(j100)| = 0.0030 for the model; the document's "≈ 0.0008" is |G(j193)|.  A positive
-    D puts the new zeros at −1.46 ± 100j (a negative one would put a real zero in the RHP).
-    With ``tustin_preprocess`` the plant is instead ZOH-discretised at ``sample_time`` and
+    Note ``|G(j100)|`` = 0.0030 for the model; the document's "≈ 0.0008" is ``|G(j193)|``.
+    A positive D puts the new zeros at −1.46 ± 100j (a negative one would put a real zero in
+    the RHP). With ``tustin_preprocess`` the plant is instead ZOH-discretised at ``sample_time`` and
     mapped back by Tustin; that model is biproper by itself (D ≈ −0.00047) and keeps it.  It
     has zeros at −1638 (the published controller's pole at −1658) and at +2/T = +40 rad/s.
     """
@@ -518,11 +519,11 @@ def marques_weights(
 ) -> tuple[ct.StateSpace, ct.StateSpace, ct.StateSpace]:
     """Reconstructed [Marques] weights (W1, W2, W3); the document's own formula is ambiguous.
 
-    - ``W1 = 1/gen_filter(s_dc, s_hf, s_wc, ζ, ζ)``: the |S| bound is −40 dB at DC, rises
+    - ``W1 = 1/gen_filter(s_dc, s_hf, s_wc, ζ, ζ)``: the ``|S|`` bound is −40 dB at DC, rises
       40 dB/dec from about ωc/√α ≈ 3.5 rad/s and tops out at +6 dB (peak-sensitivity bound).
-    - ``W3 = 1/gen_filter(t_dc, t_hf, t_wc, ζ, ζ)``: the |T| bound is +2 dB up to ≈ 60 rad/s
+    - ``W3 = 1/gen_filter(t_dc, t_hf, t_wc, ζ, ζ)``: the ``|T|`` bound is +2 dB up to ≈ 60 rad/s
       and then falls 40 dB/dec to −40 dB (roll-off of T above ~100 rad/s).
-    - ``W2 = (s/ωe + 1) / (effort · (s/(100 ωe) + 1))``: |K S| ≲ ``effort`` V/V up to
+    - ``W2 = (s/ωe + 1) / (effort · (s/(100 ωe) + 1))``: ``|K S|`` ≲ ``effort`` V/V up to
       ``effort_corner`` rad/s, 40 dB less at high frequency (keeps K from growing where the
       design plant's artificial D term would matter, and bounds the ±10 V input).
     """
@@ -565,7 +566,7 @@ def arm_mixsyn(
     """MIMO mixed-sensitivity design for a two-link arm linearisation (joint angles out).
 
     W1 = diag((s/M + ωb)/(s + ωb·A)) with M = ``peak``, A = ``steady_state``; W2 = ``effort``·I
-    (in 1/(input unit): the effort bound is |K S| ≲ γ/effort).  If G has jω-axis poles (the
+    (in 1/(input unit): the effort bound is ``|K S| ≲ γ/effort``).  If G has jω-axis poles (the
     joint-angle integrators), the design uses A − εI with ε = ``pole_shift`` (default 20 % of
     the bandwidth); the controller is then checked on the true G.  Like any S/KS design it
     cancels the (shifted) plant poles, so the true loop keeps a nearly cancelled mode near −ε

@@ -8,7 +8,7 @@ What the simulation shows (tests in ``tests/baselines/test_marques.py``):
 
 * The 1 ms discrete controller is the Tustin transform of the continuous one at T = 1 ms
   (coefficients agree to the printed digits) and stabilises the nonlinear arm in both regions.
-* The 20 ms controller as printed has a pole at |z| = 1.024, outside the unit circle: the
+* The 20 ms controller as printed has a pole at ``|z|`` = 1.024, outside the unit circle: the
   controller itself is unstable. The document reports that it stabilised the real arm in the
   stable region only; in simulation it loses the arm in both regions (its unstable mode grows
   until the ±10 V limit is reached).

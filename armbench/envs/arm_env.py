@@ -213,14 +213,12 @@ class TwoLinkArmEnv(ArmEnv):
     ``Box(-inf, inf, (d,), float32)`` with named entries ``env.obs_names`` (default
     ``angle_encoding="wrapped"``, ``reference_derivatives=2``, ``integral_error=True``):
 
-    | entries | meaning | unit |
-    |---|---|---|
-    | ``q1, q2`` | measured angles (noisy), wrapped to [-π, π) | rad |
-    | ``qd1, qd2`` | measured velocities (absent with ``output_feedback=True``) | rad/s |
-    | ``r1, r2`` | reference | rad |
-    | ``rd1, rd2``, ``rdd1, rdd2`` | reference velocity and acceleration | rad/s, rad/s² |
-    | ``e1, e2`` | measured tracking error ``r - q``, wrapped | rad |
-    | ``ie1, ie2`` | integral of ``e`` since reset, clipped to ``±integral_clip`` | rad s |
+    - ``q1, q2``: measured angles (noisy), wrapped to [-π, π) [rad]
+    - ``qd1, qd2``: measured velocities (absent with ``output_feedback=True``) [rad/s]
+    - ``r1, r2``: reference [rad]
+    - ``rd1, rd2``, ``rdd1, rdd2``: reference velocity and acceleration [rad/s, rad/s²]
+    - ``e1, e2``: measured tracking error ``r - q``, wrapped [rad]
+    - ``ie1, ie2``: integral of ``e`` since reset, clipped to ``±integral_clip`` [rad s]
 
     With ``angle_encoding="sincos"`` each angle is replaced by ``sin_q1, cos_q1, ...``; with
     ``"raw"`` angles are not wrapped. The true state ``(q, qd)`` is ``info["state"]``.

@@ -12,7 +12,7 @@ task               dt [ms]   substeps  reason
 bhadra-upright     10        1         open-loop poles +-2.04, +-1.28 rad/s; LQR/LQG loops of a
                                        few rad/s; RK4 step error ~ (h lambda)^5 < 1e-9
 khan-tracking      10        2         viscous-friction pole near -110 rad/s: 5 ms substeps keep
-                                       h |lambda| = 0.55, well inside RK4's stability region
+                                       h ``|lambda|`` = 0.55, well inside RK4's stability region
 textbook-rr        5         1         computed torque with 20 rad/s closed-loop bandwidth
 marques-*          1         1         the [Marques] controller was implemented at 1 ms (it has a
                                        pole near -1650 rad/s)

@@ -270,7 +270,7 @@ def pareto_figure(path: Path, task: str, rows: Sequence[Row]) -> Path | None:
 
 
 def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
-    """Disk margin and peak |S| of every controller on one linear-analysis scenario."""
+    """Disk margin and peak ``|S|`` of every controller on one linear-analysis scenario."""
     from armbench.evaluate.results import linear_values
 
     groups = index(rows)
