@@ -205,10 +205,11 @@ def test_design_marques_mixsyn(capsys: pytest.CaptureFixture[str]) -> None:
     assert all(re < 0 for re, _ in data["closed_loop_poles"])
 
 
-def test_readme_suite_sizes_match_the_registry() -> None:
+def test_documented_suite_sizes_match_the_registry() -> None:
     from armbench.evaluate.scenarios import SCENARIOS, suite
 
-    text = " ".join((ROOT / "README.md").read_text().split())
+    # the evaluation guide of the docs site (moved there from the README)
+    text = " ".join((ROOT / "docs" / "guide" / "evaluation.md").read_text().split())
     quick, quick_seeds = suite("quick")
     standard, standard_seeds = suite("standard")
     robustness, _ = suite("robustness")

@@ -8,8 +8,8 @@ equations for ``s* = jω`` (ω > 0), one for ``s* = 0``, and the degree drop (th
 ``s^N``, ``N = max(deg Gn + deg Kn, deg Gd + deg Kd)``, vanishes; ρ = 0 if it vanishes nominally).
 The minimum-norm solution of each is ``Aᵀ (A Aᵀ)⁻¹ b`` (pseudo-inverse if rank deficient, none if
 inconsistent); ρ is the smallest norm over the boundary, and every ``‖Δc‖₂ < ρ`` keeps the loop
-stable [controllers.md, "Parametric stability margin and controller fragility"; Keel &
-Bhattacharyya 1997].
+stable [Keel & Bhattacharyya 1997, as applied by [Marques]; ``docs/reference/designs.md``,
+"The parametric stability margin"].
 """
 
 from __future__ import annotations

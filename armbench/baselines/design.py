@@ -1,7 +1,7 @@
 """Pure, typed design functions (no env, no policy): gains from models and specifications.
 
 Sources: [CS223A] PD and partitioned control, [Bhadra] LQR with integral action (see
-``controllers.md``).
+``docs/reference/designs.md``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""H-infinity loop shaping, McFarlane–Glover [Khan] (``controllers.md``, same-named section).
+"""H-infinity loop shaping, McFarlane–Glover [Khan] (``docs/reference/designs.md``).
 
 Shaped plant ``Gs = W2 G W1``, the two normalised-coprime-factor AREs, the optimal stability
 margin ``ε_max = 1 / sqrt(1 + λmax(X Z))`` and the central controller. Pure functions.
@@ -10,11 +10,12 @@ MATLAB ``ncfsyn``) is a *positive*-feedback controller: ``u_s = K∞ y_s`` stabi
 ``K = −W1 K∞ W2`` (the spec's ``K = W1 K∞ W2`` with the sign flipped).
 
 Automatic PD weights (:func:`auto_pd_weights`). The paper decouples the plant first with ``U``,
-``V`` built from ``f(s)``, but does not say where they are applied (``controllers.md``); a guessed
-placement would change the plant the weights are designed for, so each channel is the diagonal
-entry ``G_ii`` of the plant itself and ``W1`` is diagonal. The PD ``k = Kp + Kd s / (1 + ζ Kd s)``
-has high-frequency gain ``Kp + 1/ζ``; [Khan]'s published ``W1`` is exactly this PD times ``1/s``
-with ``(Kp, Kd, ζ) = (545.7, 22.57, 0.0100)`` and ``(1089, 45.69, 0.0101)``.
+``V`` built from ``f(s)``, but does not say where they are applied ([Khan];
+``docs/reference/designs.md``); a guessed placement would change the plant the weights are designed
+for, so each channel is the diagonal entry ``G_ii`` of the plant itself and ``W1`` is diagonal. The
+PD ``k = Kp + Kd s / (1 + ζ Kd s)`` has high-frequency gain ``Kp + 1/ζ``; [Khan]'s published ``W1``
+is exactly this PD times ``1/s`` with ``(Kp, Kd, ζ) = (545.7, 22.57, 0.0100)`` and ``(1089, 45.69,
+0.0101)``.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from armbench.errors import DesignError, SynthesisError
 FloatArray = npt.NDArray[np.float64]
 System: TypeAlias = control.StateSpace | control.TransferFunction
 
-#: ``ε_max`` below this means the weights failed ([Khan], ``controllers.md``).
+#: ``ε_max`` below this means the weights failed ([Khan]; ``docs/reference/designs.md``).
 EPSILON_FAIL = 0.25
 _ARE_RTOL = 1e-7  # accepted ARE residual, relative to the size of its terms
 _PBH_RTOL = 1e-8  # relative PBH rank tolerance for hidden modes
@@ -135,7 +136,7 @@ def _check_are(
 
 
 def ncf_riccati(Gs: control.StateSpace) -> tuple[FloatArray, FloatArray]:
-    """Stabilising solutions ``(X, Z)`` of the two generalised AREs of ``controllers.md``.
+    """Stabilising solutions ``(X, Z)`` of [Khan]'s two generalised Riccati equations.
 
     With ``R = I + D Dᵀ``, ``S = I + Dᵀ D``::
 
@@ -244,7 +245,7 @@ def loop_shaping_synthesis(
     *,
     gamma_factor: float = 1.1,
 ) -> LoopShapingDesign:
-    """McFarlane–Glover loop-shaping design of ``controllers.md`` (see the module docstring).
+    """McFarlane–Glover loop-shaping design of [Khan] (see the module docstring).
 
     ``G`` is ``p × m``; ``W1`` has ``m`` outputs, ``W2`` (default ``I_p``) ``p`` inputs; static
     weights may be given as matrices. ``γ = gamma_factor · γ_min`` with ``gamma_factor > 1``.
@@ -287,7 +288,7 @@ def pd_integrator_weight(kp: float, kd: float, zeta: float) -> control.TransferF
 
 
 def khan_weights() -> tuple[control.StateSpace, control.StateSpace]:
-    """[Khan]'s weights (``controllers.md``), ``W2 = 0.01 I2`` and the integrating, diagonal
+    """[Khan]'s weights (docs/reference/designs.md), ``W2 = 0.01 I2`` and the integrating, diagonal
     ``W1 = diag((145.9 s + 545.7) / (s (0.226 s + 1)), (546.3 s + 1089) / (s (0.4597 s + 1)))``
     (4 states, minimal: no pole-zero cancellation)."""
     w11 = control.tf([145.9, 545.7], [0.226, 1.0, 0.0])

@@ -1,4 +1,4 @@
-"""LQG/LTR with input integrators ([Bhadra], ``controllers.md``).
+"""LQG/LTR with input integrators ([Bhadra]; ``docs/reference/designs.md``).
 
 Design plant (integrators at the plant input): ``A = [[0, 0], [Bp, Ap]]``, ``B = [[I], [0]]``,
 ``C = [0, Cp]``. Target loop from a Kalman filter with the fictitious noise input

@@ -1,8 +1,9 @@
 """The published [Marques] H-infinity controller (design 2), continuous and discrete.
 
-Coefficients from ``controllers.md`` (table "Published design-2 controller" and "Discrete
-versions"), highest power first. The controller maps the tracking error in potentiometer volts
-to the motor voltage (unity negative feedback, ``u = C e``, ``e = r - y``).
+Coefficients from [Marques] (its design-2 controller and the discrete versions; the tables are
+reproduced in ``docs/reference/designs.md``), highest power first. The controller maps the
+tracking error in potentiometer volts to the motor voltage (unity negative feedback,
+``u = C e``, ``e = r - y``).
 
 What the simulation shows (tests in ``tests/baselines/test_marques.py``):
 
@@ -86,8 +87,8 @@ def continuous_controller() -> control.TransferFunction:
     return control.tf(CONTINUOUS_NUM, CONTINUOUS_DEN)
 
 
-#: The document's perturbed controller (scenarios.md): q6 and q5 +200 %, p6 +300 % (factors on
-#: the continuous coefficients, highest power first).
+#: The document's perturbed controller ([Marques]; docs/reference/designs.md): q6 and q5
+#: +200 %, p6 +300 % (factors on the continuous coefficients, highest power first).
 PERTURBED_SCALES: dict[str, list[float]] = {
     "numerator_scale": [3.0, 3.0, 1.0, 1.0, 1.0, 1.0, 1.0],
     "denominator_scale": [4.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0],

@@ -110,7 +110,7 @@ def code_digest(obj: Any) -> str | None:
     target = getattr(target, "func", target)  # functools.partial
     try:
         path = inspect.getsourcefile(target)
-    except TypeError:
+    except (TypeError, OSError):  # built-ins; a class of a __main__ without a file (Jupyter)
         return None
     if path is None or not Path(path).is_file():
         return None

@@ -191,7 +191,8 @@ class TwoLinkArmEnv(ArmEnv):
     r"""Nonlinear two-link planar arm (``bhadra``, ``khan`` or ``textbook-rr``).
 
     ## Description
-    The arm of models.md §1: ``M(q) qdd + C(q, qd) qd + Fv qd + Fc sign(qd) + G(q) = tau +
+    The two-link arm of [Bhadra], [Khan] and [CS223A] (equations and parameter tables:
+    ``docs/reference/plants.md``): ``M(q) qdd + C(q, qd) qd + Fv qd + Fc sign(qd) + G(q) = tau +
     tau_dist`` with geared motors and an optional tip payload, integrated with fixed-step RK4
     (``substeps`` per control period ``dt``, the torque held over the period). ``q1`` is measured
     from the horizontal, ``q2`` relative to link 1; ``q = (90°, 0)`` is upright. The [Bhadra] arm is
@@ -290,13 +291,13 @@ class OneLinkArmEnv(ArmEnv):
     r"""Single-axis plant: the [Marques] voltage-driven one-link arm or the [CS223A] block.
 
     ## Description
-    ``J thdd + B thd + Fc sign(thd) + k th + MgL sin th = Km (u + d)`` (models.md §3); for the
-    blocks ``th`` is the position ``x`` [m] of a 4 kg mass sliding on a spring. For
-    ``marques`` the angle is measured from hanging straight down; the arm is open-loop stable about
-    ``th = 0`` and unstable about ``th = 180°``. The input is the motor voltage and the output the
-    potentiometer voltage ``y = A th`` with ``A = 6.96 V / 2π rad`` (a continuous angle: the
-    simulated potentiometer does not wrap at 360°). Default control period 1 ms, the rate at which
-    the document ran its H-infinity controller.
+    ``J thdd + B thd + Fc sign(thd) + k th + MgL sin th = Km (u + d)`` (the single-axis model of
+    ``docs/reference/plants.md``); for the blocks ``th`` is the position ``x`` [m] of a 4 kg mass
+    sliding on a spring. For ``marques`` the angle is measured from hanging straight down; the arm
+    is open-loop stable about ``th = 0`` and unstable about ``th = 180°``. The input is the motor
+    voltage and the output the potentiometer voltage ``y = A th`` with ``A = 6.96 V / 2π rad`` (a
+    continuous angle: the simulated potentiometer does not wrap at 360°). Default control period
+    1 ms, the rate at which the document ran its H-infinity controller.
 
     ## Action Space
     ``Box(-10, 10, (1,), float32)``: motor voltage [V] (``marques``; the block: force [N],

@@ -4,7 +4,7 @@ Every plant is reduced to a short *lumped* coefficient vector that the compiled 
 (:mod:`armbench.envs.kernels`) reads. The physical dataclasses below are the public, documented
 form; :meth:`lumped` is the only place where physics constants are combined.
 
-Sources (see ``models.md`` of the project reference):
+Sources (the equations and tables: ``docs/reference/plants.md``):
 
 * ``bhadra``  -- [Bhadra] heavy geared two-link arm (Siciliano & Sciavicco general form).
 * ``khan``    -- [Khan] light two-link arm with viscous friction.
@@ -75,7 +75,7 @@ def _check_fields(obj: Any, positive: tuple[str, ...], nonnegative: tuple[str, .
 
 @dataclass(frozen=True)
 class TwoLinkParams:
-    """Two-link planar arm with geared motors, tip payload and friction (models.md §1).
+    """Two-link planar arm with geared motors, tip payload and friction ([Bhadra], [Khan]).
 
     ``q1`` is measured from the horizontal x axis, ``q2`` relative to link 1, both
     counter-clockwise; gravity points along -y.
@@ -310,7 +310,7 @@ def _checked_two_link(p: npt.NDArray[np.float64], name: str) -> npt.NDArray[np.f
 
 
 PARAMETER_SETS: dict[str, Params] = {
-    # [Bhadra] Table of models.md §1: heavy geared arm, no friction.
+    # [Bhadra]'s parameter table (docs/reference/plants.md): heavy geared arm, no friction.
     "bhadra": TwoLinkParams(
         a1=1.0,
         a2=1.0,

@@ -430,7 +430,7 @@ def _per_joint_values(name: str, value: object, allowed: str, positive: bool = F
 
 #: Documented per-episode parameter ranges (``randomization="default"``). Multiplicative
 #: ``scale`` ranges and absolute ``absolute`` ranges (payload in kg).
-#: ``marques`` is the identified interval model of [Marques] (models.md §3):
+#: ``marques`` is the identified interval model of [Marques] (docs/reference/plants.md):
 #: ``(0.4127 ± 0.0373) / ((0.0138 ± 0.0075) s² + (0.0402 ± 0.0276) s + 1)``, i.e. ``Km`` ±9.0 %,
 #: ``J`` ±54.3 %, ``B`` ±68.7 % with ``MgL`` fixed. The others are armbench's choice: ±10-20 %
 #: on masses and inertias, ±30 % on friction, and [Khan]'s uncertain payload ``m3`` up to 0.5 kg.

@@ -15,8 +15,9 @@ sensitivity, closed-loop poles and fragility (seed-independent).
 The controllers never see a scenario's perturbation: classical designs and the agents' training
 use the task's nominal plant (:meth:`Scenario.design_config`).
 
-Names of the document experiments follow ``../shared/reference/scenarios.md``; the source of
-every number is given in the scenario's ``source``.
+The document experiments are described, with their sources, in ``docs/reference/experiments.md``
+(the site's "The documents' experiments"); the source of every number is given in the
+scenario's ``source``.
 """
 
 from __future__ import annotations
@@ -384,7 +385,7 @@ def _document() -> list[Scenario]:
             "marques-uncertainty",
             "marques-stable",
             "the +-1 V random steps on a plant drawn from the identified interval model per seed",
-            "[Marques] interval model (models.md section 3)",
+            "[Marques] interval model (identified plant uncertainty)",
             {**_marques_walk(1.0), "randomization": "default"},
             success_window_s=0.5,
             tags=("document", "sweep"),
@@ -524,7 +525,8 @@ def _beyond() -> list[Scenario]:
 
 
 def _sweeps(bhadra_step: dict[str, Any], marques_2v: dict[str, Any]) -> list[Scenario]:
-    interval = {  # [Marques] interval model: Km +-9.0 %, J +-54.3 %, B +-68.7 % (models.md §3)
+    # [Marques] interval model (docs/reference/plants.md): Km +-9.0 %, J +-54.3 %, B +-68.7 %
+    interval = {
         "Km": 0.0373 / 0.4127,
         "J": 0.0075 / 0.0138,
         "B": 0.0276 / 0.0402,
@@ -577,7 +579,7 @@ def _sweeps(bhadra_step: dict[str, Any], marques_2v: dict[str, Any]) -> list[Sce
             "marques-stable",
             "the 2 V step on the nominal plant and the 8 vertices of the identified interval "
             "model (Km, J, B at their limits)",
-            "[Marques] interval model (models.md section 3)",
+            "[Marques] interval model (identified plant uncertainty)",
             marques_2v,
             cases=(Case("nominal"), *vertices),
             nominal_case="nominal",
