@@ -29,7 +29,7 @@ ARMS = {
     "cs223a-block": "armbench/CS223ABlock-v0",
 }
 
-KB_PLANT = ([1.0, -1.0], [1.0, -1.0, -2.0])  # Keel & Bhattacharyya example 1 (controllers.md)
+KB_PLANT = ([1.0, -1.0], [1.0, -1.0, -2.0])  # Keel & Bhattacharyya example 1 (designs.md)
 KB_CTRL = (
     [379, 39383, 192306, 382993, 383284, 192175, 38582],
     [3, -328, -38048, -179760, -314330, -239911, -67626],

@@ -175,7 +175,7 @@ def test_design_table_and_errors(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_analyze_psm_keel_bhattacharyya_example_1(capsys: pytest.CaptureFixture[str]) -> None:
-    # controllers.md: rho = 0.158139031 at omega ~ 14.2717 rad/s
+    # designs.md: rho = 0.158139031 at omega ~ 14.2717 rad/s
     ctrl = (
         "379,39383,192306,382993,383284,192175,38582/3,-328,-38048,-179760,-314330,-239911,-67626"
     )

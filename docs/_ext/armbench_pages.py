@@ -230,7 +230,7 @@ def render_picture(env_id: str, kwargs: dict[str, Any], path: Path, seconds: flo
         obs, *_ = env.step(np.asarray(action, np.float32).reshape(-1))
     frame = np.asarray(env.render())
     env.close()
-    Image.fromarray(frame[::2, ::2]).save(path, optimize=True)
+    Image.fromarray(frame).save(path, optimize=True)
     return True
 
 

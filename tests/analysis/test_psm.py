@@ -1,6 +1,6 @@
 """Tests of the ℓ2 parametric stability margin and the fragility check.
 
-Known answers and loops from /work/shared/reference/controllers.md, section "Parametric stability
+Known answers and loops from /work/shared/reference/designs.md, section "Parametric stability
 margin and controller fragility" [Marques, after Keel & Bhattacharyya 1997].
 """
 
@@ -27,13 +27,13 @@ from armbench.analysis.psm import (
 )
 from armbench.errors import DesignError
 
-# controllers.md, Keel & Bhattacharyya's example 1 (powers 6 … 0).
+# designs.md, Keel & Bhattacharyya's example 1 (powers 6 … 0).
 KB_PLANT = ([1.0, -1.0], [1.0, -1.0, -2.0])
 KB_Q = [379, 39383, 192306, 382993, 383284, 192175, 38582]
 KB_P = [3, -328, -38048, -179760, -314330, -239911, -67626]
-KB_RHO, KB_OMEGA = 0.158139031, 14.2717  # controllers.md: ρ = 0.158139031 at ω ≈ 14.2717 rad/s
+KB_RHO, KB_OMEGA = 0.158139031, 14.2717  # designs.md: ρ = 0.158139031 at ω ≈ 14.2717 rad/s
 
-# controllers.md, second test loop from [Marques] (powers 5 … 0), H-infinity controller.
+# designs.md, second test loop from [Marques] (powers 5 … 0), H-infinity controller.
 M_PLANT = ([1.0], [1.0, -1.0])
 M_Q = [
     0.000000159999999997,
@@ -101,7 +101,7 @@ def _jw_lstsq_norms(plant, c0: np.ndarray, n_num: int, omega: np.ndarray) -> np.
     return out
 
 
-# --- known answer 1: Keel & Bhattacharyya example 1 (controllers.md) -------------------------
+# --- known answer 1: Keel & Bhattacharyya example 1 (designs.md) -------------------------
 
 
 def test_keel_bhattacharyya_rho_and_omega() -> None:
@@ -177,7 +177,7 @@ def test_coarse_grid_without_refinement_is_close_and_refinement_is_not_worse() -
     assert grid.rho == pytest.approx(KB_RHO, rel=1e-8)
 
 
-# --- known answer 2: the Marques loop (controllers.md): structure + brute-force oracle -------
+# --- known answer 2: the Marques loop (designs.md): structure + brute-force oracle -------
 
 
 def test_marques_loop_tiny_relative_margin_and_huge_relative_perturbation() -> None:
@@ -264,7 +264,7 @@ def test_sweep_is_vectorised_over_1e5_frequencies() -> None:
     assert norms.shape == (100_000,) and np.all(np.isfinite(norms))
 
 
-# --- known answer 4: fragility (controllers.md) --------------------------------------------------
+# --- known answer 4: fragility (designs.md) --------------------------------------------------
 
 
 def test_fragility_below_rho_is_always_stable() -> None:

@@ -32,7 +32,7 @@ def test_servo_lqr_is_the_augmented_lqr_of_bhadra() -> None:
     q, r = np.diag([1.0, 1, 1, 1, 0, 0]), 1e-4 * np.eye(2)
     d = design_servo_lqr(lin.A[2:, :2], lin.B[2:], q, r, state_scale=180 / np.pi)
     z, i = np.zeros((2, 2)), np.eye(2)
-    a = np.block([[z, i, z], [z, z, i], [z, lin.A[2:, :2], z]])  # controllers.md A_LQ
+    a = np.block([[z, i, z], [z, z, i], [z, lin.A[2:, :2], z]])  # designs.md A_LQ
     b = np.vstack([z, z, lin.B[2:] * 180 / np.pi])
     k_ref, _, poles = control.lqr(a, b, q, r)
     np.testing.assert_allclose(d.gain, k_ref, rtol=1e-8)
@@ -62,7 +62,7 @@ def test_design_lqr_validation(a, b, q, r, match: str) -> None:  # type: ignore[
 
 
 def test_design_pd_cs223a_known_answer_and_validation() -> None:
-    g = design_pd(4.0, 20.0, 25.0, 36.0)  # controllers.md: kp = 11, kv = 4
+    g = design_pd(4.0, 20.0, 25.0, 36.0)  # designs.md: kp = 11, kv = 4
     np.testing.assert_allclose([g.kp[0], g.kd[0]], [11.0, 4.0])
     with pytest.raises(DesignError, match="own damping"):
         design_pd(4.0, 40.0, 25.0, 36.0)
@@ -72,7 +72,7 @@ def test_design_pd_cs223a_known_answer_and_validation() -> None:
 
 
 def test_critically_damped_gains() -> None:
-    kp, kv = critically_damped_gains([10.0, 20.0])  # controllers.md: RR computed torque
+    kp, kv = critically_damped_gains([10.0, 20.0])  # designs.md: RR computed torque
     np.testing.assert_allclose(kp, [100.0, 400.0])
     np.testing.assert_allclose(kv, [20.0, 40.0])
     with pytest.raises(DesignError):

@@ -1,5 +1,5 @@
-"""McFarlane–Glover loop shaping (controllers.md, "H-infinity loop shaping, McFarlane–Glover
-[Khan]"; plant: models.md §1, [Khan] linearisation about q = (0, 0)).
+"""McFarlane–Glover loop shaping (designs.md, "H-infinity loop shaping, McFarlane–Glover
+[Khan]"; plant: plants.md, [Khan] linearisation about q = (0, 0)).
 
 Independent oracles for ε_max = 1/γ_min:
 1. Hankel norm of the normalised right coprime factors [N; M] (built from python-control's own
@@ -121,7 +121,7 @@ def _max_real_pole(sys: control.StateSpace) -> float:
 
 @pytest.mark.parametrize("G", PLANTS)
 def test_are_residuals_and_solutions(G: control.StateSpace) -> None:
-    # The two generalised AREs of controllers.md, written out independently of the module.
+    # The two generalised AREs of designs.md, written out independently of the module.
     X, Z = ncf_riccati(G)
     A, B, C, D = (np.asarray(x, dtype=float) for x in (G.A, G.B, G.C, G.D))
     R = np.eye(D.shape[0]) + D @ D.T
@@ -212,7 +212,7 @@ def test_controller_is_for_negative_feedback() -> None:
     assert _max_real_pole(control.feedback(G, design.controller, sign=+1)) > 0
     W1, W2 = design.weights
     w = np.logspace(-2, 2, 50)
-    paper_k = control.series(W2, design.k_inf, W1)  # controllers.md: K = W1 K∞ W2
+    paper_k = control.series(W2, design.k_inf, W1)  # designs.md: K = W1 K∞ W2
     np.testing.assert_allclose(_freq(design.controller, w), -_freq(paper_k, w), rtol=1e-9)
 
 

@@ -1,4 +1,4 @@
-"""LQG/LTR ([Bhadra] procedure, controllers.md) on the linear and nonlinear upright arm."""
+"""LQG/LTR ([Bhadra] procedure, designs.md) on the linear and nonlinear upright arm."""
 
 from __future__ import annotations
 

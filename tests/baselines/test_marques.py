@@ -1,4 +1,4 @@
-"""The published [Marques] H-infinity controllers (controllers.md) on the nonlinear one-link arm."""
+"""The published [Marques] H-infinity controllers (designs.md) on the nonlinear one-link arm."""
 
 from __future__ import annotations
 
@@ -14,11 +14,11 @@ from armbench.baselines import ControllerDivergedError, make
 from armbench.baselines.marques import continuous_controller, marques_controller
 from armbench.envs import Step
 
-A = 6.96 / (2 * np.pi)  # potentiometer V/rad (models.md §3)
+A = 6.96 / (2 * np.pi)  # potentiometer V/rad (plants.md)
 PERTURBED = {"numerator_scale": [3, 3, 1, 1, 1, 1, 1], "denominator_scale": [4, 1, 1, 1, 1, 1, 1]}
 
 
-# [Marques] design 2 as published (controllers.md, "Published design-2 controller" and
+# [Marques] design 2 as published (designs.md, "Published design-2 controller" and
 # "Discrete versions"), highest power first, written here literally: the oracle of the tests
 # below, independent of armbench.baselines.marques
 PUBLISHED_CONTINUOUS_NUM = [
@@ -151,7 +151,7 @@ def closed_loop(
     ("task", "step_v"),
     [("armbench/MarquesStable-v0", s) for s in (1.0, 2.0, 3.0, 4.0)]
     + [("armbench/MarquesInverted-v0", s) for s in (1.0, 1.5, 1.7)],
-)  # scenarios.md: the document's step sizes in each region
+)  # experiments.md: the document's step sizes in each region
 def test_1ms_controller_holds_both_regions_within_10_volts(task: str, step_v: float) -> None:
     raw: list[float] = []
     lost, y, u = closed_loop(task, step_v, raw=raw)
@@ -160,7 +160,7 @@ def test_1ms_controller_holds_both_regions_within_10_volts(task: str, step_v: fl
     # the applied input is what the +-10 V amplifier makes of the controller's output
     np.testing.assert_allclose(u, np.clip(c, -10.0, 10.0), rtol=0, atol=1e-5)
     # the controller's first output is D e: q6 / p6 of the printed 1 ms controller
-    # (controllers.md, 3.644823913 V/V) times the step (the first error, noise-free enough)
+    # (designs.md, 3.644823913 V/V) times the step (the first error, noise-free enough)
     assert c[0] == pytest.approx(3.644823913 * step_v, rel=1e-3)
     assert np.max(np.abs(c)) > 10.0  # then it asks for more than the amplifier gives...
     saturated = np.flatnonzero(np.abs(c) > 10.0)
@@ -170,7 +170,7 @@ def test_1ms_controller_holds_both_regions_within_10_volts(task: str, step_v: fl
 
 
 def test_large_inverted_steps_are_lost() -> None:
-    # scenarios.md: larger steps about the inverted pose are lost (+-10 V cannot bring it back);
+    # experiments.md: larger steps about the inverted pose are lost (+-10 V cannot bring it back);
     # the simulated threshold lies between 2.0 and 2.5 V (the document: about 1.7 V)
     assert closed_loop("armbench/MarquesInverted-v0", 2.5)[0]
 
@@ -185,7 +185,7 @@ def test_20ms_controller_as_printed_loses_the_arm(task: str) -> None:
 
 @pytest.mark.parametrize("task", ["armbench/MarquesStable-v0", "armbench/MarquesInverted-v0"])
 def test_perturbed_controller_behaves_like_the_nominal_one(task: str) -> None:
-    # scenarios.md: q6, q5 +200 % and p6 +300 % (continuous coefficients), run at 1 ms
+    # experiments.md: q6, q5 +200 % and p6 +300 % (continuous coefficients), run at 1 ms
     lost_n, y_n, _ = closed_loop(task, 1.0, variant="continuous")
     lost_p, y_p, _ = closed_loop(task, 1.0, variant="continuous", **PERTURBED)
     assert not lost_n and not lost_p
@@ -216,7 +216,7 @@ def test_variant_validation() -> None:
 
 @pytest.mark.parametrize("den", [[0.0138, 0.0402, 1.0], [0.0138, 0.0402, -1.0]])
 def test_fragility_check_reports_the_perturbed_controller_stable(den: list[float]) -> None:
-    """controllers.md: +200 % on q6 and q5, +300 % on p6 keeps the loop stable although the
+    """designs.md: +200 % on q6 and q5, +300 % on p6 keeps the loop stable although the
     perturbation's norm exceeds the parametric stability margin rho (both linear models)."""
     from armbench.analysis.psm import fragility_check, parametric_stability_margin
 

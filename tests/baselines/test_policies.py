@@ -42,7 +42,7 @@ def rollout(
 
 # ----------------------------------------------------------------------------- [CS223A]
 def test_cs223a_pd_gains_on_the_block() -> None:
-    # controllers.md: closed-loop stiffness 36, critical damping -> kp = 11, kv = 4
+    # designs.md: closed-loop stiffness 36, critical damping -> kp = 11, kv = 4
     pol = make("pd", gym.make("armbench/CS223ABlock-v0"))
     np.testing.assert_allclose(pol.gains.kp, [11.0])  # type: ignore[attr-defined]
     np.testing.assert_allclose(pol.gains.kd, [4.0])  # type: ignore[attr-defined]
@@ -58,7 +58,7 @@ def test_cs223a_partitioned_gains() -> None:
 
 
 def test_rr_steady_state_error_under_constant_disturbance() -> None:
-    # controllers.md: the steady state satisfies M(q) Kp e = tau_dist; at q2 = 180 deg
+    # designs.md: the steady state satisfies M(q) Kp e = tau_dist; at q2 = 180 deg
     # M = diag(3, 1), so e = (2 / 300, 4 / 400) for tau_dist = (2, 4) N m
     env = gym.make("armbench/TextbookRR-v0", noise=SensorNoise(), max_episode_steps=2000)
     pol = make("computed-torque", env)
@@ -70,7 +70,7 @@ def test_rr_steady_state_error_under_constant_disturbance() -> None:
 
 
 def test_block_coulomb_steady_state_error() -> None:
-    # controllers.md: a constant disturbance force 4 leaves e = 4 / (4 * 9) = 0.111
+    # designs.md: a constant disturbance force 4 leaves e = 4 / (4 * 9) = 0.111
     env = gym.make("armbench/CS223ABlockCoulomb-v0", noise=SensorNoise())
     pol = make("computed-torque", env)
     xs, _, _ = rollout(env, pol, 3000, initial_state=[0.0], disturbance=Disturbance(constant=4.0))
@@ -82,7 +82,7 @@ def test_block_coulomb_steady_state_error() -> None:
 def test_bhadra_lqr_reproduces_the_documents_step_responses(
     joint: int, overshoot: float, settling: float
 ) -> None:
-    # controllers.md: a 1 deg step on theta1 gives about 30 % overshoot and about 3 s settling,
+    # designs.md: a 1 deg step on theta1 gives about 30 % overshoot and about 3 s settling,
     # on theta2 about 20 % and 2.5 s (nonlinear arm, no noise)
     env = gym.make("armbench/BhadraUpright-v0", noise=SensorNoise(), max_episode_steps=1000)
     pol = make("lqr", env)

@@ -431,7 +431,7 @@ def test_default_randomization_preset_applies(env_id: str) -> None:
 
 
 def test_marques_preset_is_the_identified_interval_model() -> None:
-    """models.md §3: G = (0.4127 ± 0.0373) / ((0.0138 ± 0.0075) s² + (0.0402 ± 0.0276) s + 1)."""
+    """plants.md: G = (0.4127 ± 0.0373) / ((0.0138 ± 0.0075) s² + (0.0402 ± 0.0276) s + 1)."""
     from armbench.envs import make_model
     from armbench.envs.tasks import RANDOMIZATION_PRESETS
 

@@ -1,4 +1,4 @@
-"""Plant models against the published linearisations (models.md) and finite differences."""
+"""Plant models against the published linearisations (plants.md) and finite differences."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ def truncate(x: np.ndarray, decimals: int) -> np.ndarray:
 # ------------------------------------------------------------------------- [Bhadra]
 BHADRA_A = np.array(
     [[0, 0, 1, 0], [0, 0, 0, 1], [4.0421, 0.6419, 0, 0], [0.4017, 1.7479, 0, 0]]
-)  # models.md §1, [Bhadra] about q = (90 deg, 0), rad units
+)  # plants.md, [Bhadra] about q = (90 deg, 0), rad units
 BHADRA_B = np.array([[0, 0], [0, 0], [0.0043, -0.0017], [-0.0017, 0.0088]])
 BHADRA_B_DEG = np.array([[0.2482, -0.0983], [-0.0983, 0.5066]])  # deg/s^2 per N m
 
@@ -69,7 +69,7 @@ def test_khan_linearisation() -> None:
     sys = make_model("khan").linearize([0.0, 0.0])
     a_pub = np.array(
         [[0, 0, 1, 0], [0, 0, 0, 1], [0, 0, -19.73, 36.18], [0, 0, 24.12, -99.78]]
-    )  # models.md §1, [Khan]
+    )  # plants.md, [Khan]
     b_pub = np.array([[0, 0], [0, 0], [0.98, -1.20], [-1.20, 3.32]])
     np.testing.assert_allclose(truncate(sys.A, 2), a_pub, atol=1e-12)
     np.testing.assert_allclose(truncate(sys.B, 2), b_pub, atol=1e-12)
@@ -84,7 +84,7 @@ def test_khan_linearisation() -> None:
     ],
 )
 def test_marques_linear_models(theta: float, den: list[float], poles: list[complex]) -> None:
-    # models.md §3: G(s) = 0.4127 / (0.0138 s^2 + 0.0402 s +- 1), V -> V
+    # plants.md: G(s) = 0.4127 / (0.0138 s^2 + 0.0402 s +- 1), V -> V
     tf = control.ss2tf(make_model("marques").linearize([theta]))
     num = np.asarray(tf.num[0][0], dtype=float)
     d = np.asarray(tf.den[0][0], dtype=float)
@@ -149,17 +149,18 @@ def test_equilibrium_input_holds_the_plant(name: str) -> None:
 
 
 def test_static_gravity_torques_and_default_limits() -> None:
-    # Joint 2 of [Bhadra]: m2 lc2 g = 245.25 N m, as models.md states. Joint 1: the equations that
+    # Joint 2 of [Bhadra]: m2 lc2 g = 245.25 N m, as plants.md states. Joint 1: the equations that
     # reproduce [Bhadra]'s published A (A[2, 0] = 4.0421) give (m1 lc1 + (mm2 + m2) a1 + m2 lc2) g
-    # = 105 kg m * g = 1030 N m; models.md's "about 1275 N m" (= 130 kg m * g) is not consistent
-    # with that linearisation, so the default limits are checked against the larger figure.
+    # = 105 kg m * g = 1030 N m; the sometimes quoted "about 1275 N m" (= 130 kg m * g) is not
+    # consistent with that linearisation, so the default limits are checked against the larger
+    # figure.
     from armbench.envs.tasks import TASKS
 
     g = make_model("bhadra").equilibrium_input([0.0, 0.0])
     np.testing.assert_allclose(g, [105 * 9.81, 245.25], rtol=1e-12)
     limits = np.asarray(TASKS["bhadra-upright"].action_limit)
     assert np.all(limits > [1275.0, 245.0])
-    # [Khan]: about 13.7 and 2.0 N m (models.md §1)
+    # [Khan]: about 13.7 and 2.0 N m (plants.md)
     gk = make_model("khan").equilibrium_input([0.0, 0.0])
     np.testing.assert_allclose(gk, [13.73, 1.96], atol=5e-3)
     assert np.all(np.asarray(TASKS["khan-tracking"].action_limit) > 100.0 + gk)
@@ -184,7 +185,7 @@ def test_forward_dynamics_matches_lagrange_equation() -> None:
     p = m.params
     c2, s2 = np.cos(q[1]), np.sin(q[1])
     mm = m.mass_matrix(q)
-    h = -(p.m2 * p.lc2 + p.m3 * p.a2) * p.a1 * s2  # models.md §1
+    h = -(p.m2 * p.lc2 + p.m3 * p.a2) * p.a1 * s2  # plants.md
     c = np.array([[h * qd[1], h * (qd[0] + qd[1])], [-h * qd[0], 0.0]])
     g1 = (p.m1 * p.lc1 + p.mm2 * p.a1 + p.m2 * p.a1 + p.m3 * p.a1) * p.g * np.cos(q[0]) + (
         p.m2 * p.lc2 + p.m3 * p.a2

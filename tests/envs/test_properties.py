@@ -2,7 +2,7 @@
 
 Every property is checked against an oracle that does not come from the code under test:
 
-* ``M(q)`` against the closed-form matrix of models.md §1 built from the physical parameters;
+* ``M(q)`` against the closed-form matrix of plants.md built from the physical parameters;
 * ``Mdot`` by central finite differences of :meth:`ArmModel.mass_matrix`;
 * energy conservation of the RK4 kernel, and its ~h^4 convergence when the step is halved;
 * the static input against the gradient of the potential in :meth:`ArmModel.energy`.
@@ -77,7 +77,7 @@ def two_link_models(draw: st.DrawFn, friction_free: bool = False) -> ArmModel:
 
 
 def lagrange_mass_matrix(p: TwoLinkParams, q2: float) -> np.ndarray:
-    """``M(q)`` of models.md §1 written from the physical parameters (independent of lumped())."""
+    """``M(q)`` of plants.md written from the physical parameters (independent of lumped())."""
     c2 = math.cos(q2)
     m11 = (
         p.I1
@@ -100,7 +100,7 @@ def lagrange_mass_matrix(p: TwoLinkParams, q2: float) -> np.ndarray:
 
 
 def lagrange_gravity(p: TwoLinkParams, q: np.ndarray) -> np.ndarray:
-    """``G(q)`` of models.md §1 from the physical parameters."""
+    """``G(q)`` of plants.md from the physical parameters."""
     c1, c12 = math.cos(q[0]), math.cos(q[0] + q[1])
     g12 = (p.m2 * p.lc2 + p.m3 * p.a2) * p.g
     g1 = (p.m1 * p.lc1 + p.mm2 * p.a1 + p.m2 * p.a1 + p.m3 * p.a1) * p.g * c1 + g12 * c12
@@ -441,7 +441,7 @@ def test_equilibrium_input_holds_the_plant_at_rest(model: ArmModel, data: st.Dat
     """``forward_dynamics(q, 0, equilibrium_input(q)) = 0`` and ``Km u_eq = dV/dq``.
 
     ``dV/dq`` by central differences of the potential in :meth:`ArmModel.energy` (``qd = 0``);
-    for the physical two-link sets also against ``G(q)`` of models.md §1.
+    for the physical two-link sets also against ``G(q)`` of plants.md.
     """
     n = model.n_joints
     q_max = 10.0 if model.lumped[3] != 0.0 and n == 1 else 100.0  # spring: keep V moderate

@@ -27,7 +27,7 @@ def metrics(controller: str, label: str, seeds: tuple[int, ...] = (0, 1)) -> dic
 
 
 def test_cs223a_rr_steady_state_error_under_constant_disturbance() -> None:
-    # scenarios.md / controllers.md: M(q) Kp e = tau_dist; at q2 = 180 deg M = diag(3, 1),
+    # experiments.md / designs.md: M(q) Kp e = tau_dist; at q2 = 180 deg M = diag(3, 1),
     # Kp = diag(100, 400): e = r - y = -(2 / 300, 4 / 400) rad (sensor noise: rtol 5 %)
     m = metrics("computed-torque", "rr-hold-disturbance")
     np.testing.assert_allclose(m[("steady_state_error", 1)], -2 / 300, rtol=0.05)
@@ -36,7 +36,7 @@ def test_cs223a_rr_steady_state_error_under_constant_disturbance() -> None:
 
 
 def test_cs223a_block_steady_state_error_is_0_111() -> None:
-    # scenarios.md: force 4 under model-based control with Coulomb friction: e about 0.111
+    # experiments.md: force 4 under model-based control with Coulomb friction: e about 0.111
     m = metrics("computed-torque", "block-coulomb-disturbance")
     np.testing.assert_allclose(m[("steady_state_error", 1)], -4 / 36, rtol=0.01)
 
@@ -48,7 +48,7 @@ def test_cs223a_block_steady_state_error_is_0_111() -> None:
 def test_bhadra_lqr_step_responses(
     label: str, joint: int, overshoot: float, settling: float
 ) -> None:
-    # scenarios.md / controllers.md: about 30 % overshoot and 3 s settling on theta1, about
+    # experiments.md / designs.md: about 30 % overshoot and 3 s settling on theta1, about
     # 20 % and 2.5 s on theta2 ("about": read to +-25 % for the overshoot and +-30 % for the
     # 2 %-band settling time, which the 0.01 deg sensor noise moves by about 0.4 s per seed)
     m = metrics("lqr", label)
@@ -58,7 +58,7 @@ def test_bhadra_lqr_step_responses(
 
 
 def test_marques_controller_holds_the_documents_steps() -> None:
-    # scenarios.md: steps of 1-4 V hanging and 1, 1.5, 1.7 V inverted are held within 10 V.
+    # experiments.md: steps of 1-4 V hanging and 1, 1.5, 1.7 V inverted are held within 10 V.
     # The applied input is clipped to +-10 V by construction, so "max |u| <= 10" cannot fail;
     # what can: the controller's own output exceeds 10 V at each step (about 39 V per volt of
     # step, see tests/baselines/test_marques.py), so the applied peak is exactly the limit, the
@@ -78,7 +78,7 @@ def test_marques_controller_holds_the_documents_steps() -> None:
 
 
 def test_marques_perturbed_controller_behaves_like_the_nominal_one() -> None:
-    # scenarios.md: q6, q5 +200 % and p6 +300 %, on the random waveform: like the nominal one
+    # experiments.md: q6, q5 +200 % and p6 +300 %, on the random waveform: like the nominal one
     sc = get_scenario("marques-random-steps")
     case = sc.cases[0]
     env = design_env(sc.design_config(case))
@@ -93,7 +93,7 @@ def test_marques_perturbed_controller_behaves_like_the_nominal_one() -> None:
 
 
 def test_khan_design_recovers_from_the_constant_disturbance_in_tens_of_seconds() -> None:
-    # scenarios.md: [Khan]'s loop-shaping controller brings the error back to zero about 30 s
+    # experiments.md: [Khan]'s loop-shaping controller brings the error back to zero about 30 s
     # after a persistent 100 N m at both joints. (The paper's sinusoidal case is not asserted:
     # at 100 rad/s, far above any of these loops' bandwidth, the steady error is the open-loop
     # response |G(j100)| 100 N m, 0.004 / 0.014 rad, whatever the controller.) On the

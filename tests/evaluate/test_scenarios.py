@@ -12,7 +12,7 @@ from armbench.envs.vector import ArmVectorEnv
 from armbench.evaluate.episodes import design_env, simulate
 from armbench.evaluate.scenarios import SCENARIOS, SUITES, get_scenario, select, suite
 
-# ../shared/reference/scenarios.md, as named in the evaluator issue
+# docs/reference/experiments.md, as named in the evaluator issue
 DOCUMENT_SCENARIOS = (
     "bhadra-step-q1",
     "bhadra-step-q2",
@@ -35,7 +35,7 @@ def test_every_document_experiment_is_registered_and_tagged() -> None:
     for name in DOCUMENT_SCENARIOS:
         assert "document" in get_scenario(name).tags, name
     steps = [c.label for c in get_scenario("marques-steps-stable").cases]
-    assert steps == ["1V", "2V", "3V", "4V"]  # scenarios.md: 1, 2, 3 and 4 V
+    assert steps == ["1V", "2V", "3V", "4V"]  # experiments.md: 1, 2, 3 and 4 V
     assert [c.label for c in get_scenario("marques-steps-inverted").cases] == ["1V", "1.5V", "1.7V"]
 
 
