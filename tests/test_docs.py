@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: References to the project's reference pages outside the repository (they dangle for every
 #: user): the package must cite the documents or the site's pages (docs/reference/) instead.
-OUTSIDE_REFERENCES = ("models.md", "controllers.md", "scenarios.md", "../shared")
+OUTSIDE_REFERENCES = ("models.md", "controllers.md", "scenarios.md", "../shared", "/work/shared")
 
 
 def _generator() -> ModuleType:

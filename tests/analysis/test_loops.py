@@ -12,6 +12,7 @@ from armbench.analysis.loops import _osborne_bound as osborne_bound
 from armbench.analysis.loops import (
     make_loop,
     margins,
+    osborne_bounds,
     pole_info,
     robust_stability_input_multiplicative,
     sensitivity_peaks,
@@ -118,6 +119,16 @@ def test_osborne_bound_is_exact_for_rank_one_matrices() -> None:
         bound = osborne_bound(m)
         assert bound == pytest.approx(mu, rel=1e-6)
         assert bound <= np.linalg.norm(m, 2) + 1e-12
+
+
+def test_osborne_bounds_of_a_stack_are_exact_for_rank_one_matrices() -> None:
+    # the stacked form (one balancing over all frequencies) against the same formula per matrix
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(50, 3)) + 1j * rng.normal(size=(50, 3))
+    b = rng.normal(size=(50, 3)) + 1j * rng.normal(size=(50, 3))
+    m = np.einsum("ki,kj->kij", a, b.conj())
+    mu = np.sum(np.abs(a) * np.abs(b), axis=1)
+    np.testing.assert_allclose(osborne_bounds(m), mu, rtol=1e-6)
 
 
 def test_robust_stability_input_multiplicative() -> None:

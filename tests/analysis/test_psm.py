@@ -1,7 +1,7 @@
 """Tests of the ℓ2 parametric stability margin and the fragility check.
 
-Known answers and loops from /work/shared/reference/designs.md, section "Parametric stability
-margin and controller fragility" [Marques, after Keel & Bhattacharyya 1997].
+Known answers and loops of [Marques] and Keel & Bhattacharyya 1997, written out in
+docs/reference/designs.md, section "The parametric stability margin".
 """
 
 from __future__ import annotations
