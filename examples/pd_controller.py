@@ -1,4 +1,4 @@
-"""A hand-written controller on the armbench leaderboard (example (a) of the README).
+"""A hand-written controller on the armbench leaderboard (docs/guide/own-controller.md).
 
 ``JointPD`` is a PD law with gravity compensation and a velocity feed-forward of the reference,
 written against the public controller contract only (:mod:`armbench.baselines.catalog`): it

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Train with rl_zoo3 on armbench's shipped hyperparameters, import the run, evaluate it
-# (example (c) of the README). Needs `pip install "armbench[zoo]"`.
+# (docs/guide/own-controller.md). Needs `pip install "armbench[zoo]"`.
 #   STEPS      training steps (default 200000)
 #   LOGS       rl_zoo3's log folder (default logs)
 #   ZOO_ARGS   extra rl_zoo3 arguments, e.g. "--hyperparams n_envs:8"

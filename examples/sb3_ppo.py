@@ -1,5 +1,5 @@
 """Train a PPO with plain Stable-Baselines3, import it, and put it on the leaderboard
-(example (b) of the README).
+(docs/guide/own-controller.md).
 
     python examples/sb3_ppo.py --timesteps 200000 --out ppo-khan
 

@@ -1,4 +1,4 @@
-"""Draw one frame of each plant family for the README: ``docs/render-families.png``.
+"""Draw one frame of each plant family for the environments guide: ``docs/render-families.png``.
 
 Each plant runs a classical baseline from a fixed seed and the frame is taken mid-episode with
 ``render_mode="rgb_array"``, exactly as a user's ``env.render()`` would. Usage:
