@@ -8,8 +8,8 @@ equations for ``s* = jω`` (ω > 0), one for ``s* = 0``, and the degree drop (th
 ``s^N``, ``N = max(deg Gn + deg Kn, deg Gd + deg Kd)``, vanishes; ρ = 0 if it vanishes nominally).
 The minimum-norm solution of each is ``Aᵀ (A Aᵀ)⁻¹ b`` (pseudo-inverse if rank deficient, none if
 inconsistent); ρ is the smallest norm over the boundary, and every ``‖Δc‖₂ < ρ`` keeps the loop
-stable [controllers.md, "Parametric stability margin and controller fragility"; Keel &
-Bhattacharyya 1997].
+stable [Keel & Bhattacharyya 1997, as applied by [Marques]; ``docs/reference/designs.md``,
+"The parametric stability margin"].
 """
 
 from __future__ import annotations
@@ -348,8 +348,9 @@ def parametric_stability_margin(
         Continuous-time SISO ``Gn/Gd`` and ``Kn/Kd`` in unity negative feedback.
     omega : array_like, optional
         Sweep frequencies in rad/s (> 0). Default: ``n_omega`` log-spaced points from
-        10^(⌊log10 min|r|⌋ − 3) to 10^(⌈log10 max|r|⌉ + 3), plus |r| and |Im r|, r the nominal
-        closed-loop poles (the minima can be narrow valleys near lightly damped poles).
+        ``10^(⌊log10 min|r|⌋ − 3)`` to ``10^(⌈log10 max|r|⌉ + 3)``, plus ``|r|`` and
+        ``|Im r|``, r the nominal closed-loop poles (the minima can be narrow valleys near
+        lightly damped poles).
     n_omega : int
         Points of the default grid (3 to :data:`MAX_N_OMEGA`).
     omega_max : float, optional

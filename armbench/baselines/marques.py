@@ -1,15 +1,15 @@
 """The published [Marques] H-infinity controller (design 2), continuous and discrete.
 
-Coefficients as printed in [Marques] (the design-2 controller table and the discrete
-versions at T = 20 ms and 1 ms), highest power first; :mod:`armbench.evaluate.published`
-reads them from here. The controller maps the tracking error in potentiometer volts
-to the motor voltage (unity negative feedback, ``u = C e``, ``e = r - y``).
+Coefficients from [Marques] (its design-2 controller and the discrete versions; the tables are
+reproduced in ``docs/reference/designs.md``), highest power first. The controller maps the
+tracking error in potentiometer volts to the motor voltage (unity negative feedback,
+``u = C e``, ``e = r - y``).
 
 What the simulation shows (tests in ``tests/baselines/test_marques.py``):
 
 * The 1 ms discrete controller is the Tustin transform of the continuous one at T = 1 ms
   (coefficients agree to the printed digits) and stabilises the nonlinear arm in both regions.
-* The 20 ms controller as printed has a pole at |z| = 1.024, outside the unit circle: the
+* The 20 ms controller as printed has a pole at ``|z|`` = 1.024, outside the unit circle: the
   controller itself is unstable. The document reports that it stabilised the real arm in the
   stable region only; in simulation it loses the arm in both regions (its unstable mode grows
   until the ±10 V limit is reached).
@@ -87,8 +87,8 @@ def continuous_controller() -> control.TransferFunction:
     return control.tf(CONTINUOUS_NUM, CONTINUOUS_DEN)
 
 
-#: [Marques]' perturbed controller: q6 and q5 +200 %, p6 +300 % (factors on
-#: the continuous coefficients, highest power first).
+#: The document's perturbed controller ([Marques]; docs/reference/designs.md): q6 and q5
+#: +200 %, p6 +300 % (factors on the continuous coefficients, highest power first).
 PERTURBED_SCALES: dict[str, list[float]] = {
     "numerator_scale": [3.0, 3.0, 1.0, 1.0, 1.0, 1.0, 1.0],
     "denominator_scale": [4.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0],

@@ -93,7 +93,7 @@ def _jw_lstsq_norms(plant, c0: np.ndarray, n_num: int, omega: np.ndarray) -> np.
     return out
 
 
-# --- known answer 1: Keel & Bhattacharyya example 1 (controllers.md) -------------------------
+# --- known answer 1: Keel & Bhattacharyya example 1 (designs.md) -------------------------
 
 
 def test_keel_bhattacharyya_rho_and_omega() -> None:
@@ -169,7 +169,7 @@ def test_coarse_grid_without_refinement_is_close_and_refinement_is_not_worse() -
     assert grid.rho == pytest.approx(KB_RHO, rel=1e-8)
 
 
-# --- known answer 2: the Marques loop (controllers.md): structure + brute-force oracle -------
+# --- known answer 2: the Marques loop (designs.md): structure + brute-force oracle -------
 
 
 def test_marques_loop_tiny_relative_margin_and_huge_relative_perturbation() -> None:
@@ -256,7 +256,7 @@ def test_sweep_is_vectorised_over_1e5_frequencies() -> None:
     assert norms.shape == (100_000,) and np.all(np.isfinite(norms))
 
 
-# --- known answer 4: fragility (controllers.md) --------------------------------------------------
+# --- known answer 4: fragility (designs.md) --------------------------------------------------
 
 
 def test_fragility_below_rho_is_always_stable() -> None:

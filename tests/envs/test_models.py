@@ -206,10 +206,11 @@ def test_equilibrium_input_holds_the_plant(name: str) -> None:
 
 
 def test_static_gravity_torques_and_default_limits() -> None:
-    # Joint 2 of [Bhadra]: m2 lc2 g = 245.25 N m, as models.md states. Joint 1: the equations that
+    # Joint 2 of [Bhadra]: m2 lc2 g = 245.25 N m, as plants.md states. Joint 1: the equations that
     # reproduce [Bhadra]'s published A (A[2, 0] = 4.0421) give (m1 lc1 + (mm2 + m2) a1 + m2 lc2) g
-    # = 105 kg m * g = 1030 N m; models.md's "about 1275 N m" (= 130 kg m * g) is not consistent
-    # with that linearisation, so the default limits are checked against the larger figure.
+    # = 105 kg m * g = 1030 N m; the sometimes quoted "about 1275 N m" (= 130 kg m * g) is not
+    # consistent with that linearisation, so the default limits are checked against the larger
+    # figure.
     from armbench.envs.tasks import TASKS
 
     g = make_model("bhadra").equilibrium_input([0.0, 0.0])
@@ -243,7 +244,7 @@ def test_forward_dynamics_matches_lagrange_equation() -> None:
     p = m.params
     c2, s2 = np.cos(q[1]), np.sin(q[1])
     mm = m.mass_matrix(q)
-    h = -(p.m2 * p.lc2 + p.m3 * p.a2) * p.a1 * s2  # models.md §1
+    h = -(p.m2 * p.lc2 + p.m3 * p.a2) * p.a1 * s2  # plants.md
     c = np.array([[h * qd[1], h * (qd[0] + qd[1])], [-h * qd[0], 0.0]])
     g1 = (p.m1 * p.lc1 + p.mm2 * p.a1 + p.m2 * p.a1 + p.m3 * p.a1) * p.g * np.cos(q[0]) + (
         p.m2 * p.lc2 + p.m3 * p.a2
