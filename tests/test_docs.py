@@ -136,13 +136,18 @@ def test_every_shipped_agent_has_its_card(site: tuple[ModuleType, Path]) -> None
         assert (out / "agents" / f"{name}.md").exists()
 
 
-def test_reproduce_page_only_with_reproduce(site: tuple[ModuleType, Path]) -> None:
-    gen, out = site
+def test_every_document_has_its_reproduce_page(site: tuple[ModuleType, Path]) -> None:
+    from armbench.evaluate.reproduce import document_names
+
+    _, out = site
     toc = (out / "reproduce-toc.md").read_text()
-    if gen.reproduce_function() is None:  # no page is made up without the function
-        assert "toctree" not in toc and not (out / "reproduce").exists()
-    else:
-        assert "Reproducing the documents" in toc
+    assert "Reproducing the documents" in toc and "guide/reproduce" in toc
+    for doc in document_names(None):
+        page = (out / "reproduce" / f"{doc}.md").read_text()
+        assert f"generated/reproduce/{doc}" in toc
+        assert "| match |" in page or "| differs |" in page, doc  # the table is there
+        for figure in re.findall(r"\]\(([^)]+\.png)\)", page):  # and every figure it shows
+            assert (out / "reproduce" / figure).is_file(), (doc, figure)
 
 
 def test_the_package_cites_only_files_in_the_repository() -> None:

@@ -239,11 +239,16 @@ class ArmModel:
 
 
 def _python_rk4() -> Any:
-    """The kernels' ``rk4`` as plain Python calling the plain-Python ``accel`` (same code
-    objects, uncompiled, so they run on symbolic scalars)."""
-    plain = K.rk4.py_func
-    scope = {**plain.__globals__, "accel": K.accel.py_func}
-    return types.FunctionType(plain.__code__, scope, plain.__name__, plain.__defaults__)
+    """The kernels' ``rk4`` as plain Python calling the plain-Python ``accel`` and
+    ``mass_two_link`` (same code objects, uncompiled, so they run on symbolic scalars)."""
+
+    def plain(fn: Any, **calls: Any) -> Any:
+        py = fn.py_func
+        scope = {**py.__globals__, **calls}
+        return types.FunctionType(py.__code__, scope, py.__name__, py.__defaults__)
+
+    accel = plain(K.accel, mass_two_link=K.mass_two_link.py_func)
+    return plain(K.rk4, accel=accel)
 
 
 def make_model(name: str, **overrides: float) -> ArmModel:

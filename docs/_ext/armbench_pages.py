@@ -15,7 +15,7 @@ import importlib
 import json
 import os
 import shutil
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -674,7 +674,9 @@ def reproduce_pages(out: Path) -> list[Path]:
     pages = []
     for doc in repro.document_names(None):
         repro.write(base / doc, [doc])
-        text = (base / doc / "reproduce.md").read_text()
+        source = base / doc / "reproduce.md"
+        text = source.read_text()
+        source.unlink()  # the page below is its copy (Sphinx would build this one too)
         body = text.split("\n", 1)[1].replace("](figures/", f"]({doc}/figures/")
         page = base / f"{doc}.md"
         page.write_text(
