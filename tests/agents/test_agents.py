@@ -294,3 +294,12 @@ def test_action_repeat_trains_at_a_multiple_of_the_task_period() -> None:
     assert TrainConfig(algo="ppo", task="khan-tracking").deploy_action_repeat == 1
     with pytest.raises(ValueError, match="action_repeat must be a positive integer"):
         TrainConfig(algo="ppo", task="khan-tracking", action_repeat=0)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_every_headline_id_has_hyperparameters(algo: str) -> None:
+    """Both rewards of every headline task train with every algorithm (-v0 and -v1 entries)."""
+    for task in AGENT_TASKS:
+        for reward in ("cost", "score"):
+            cfg = TrainConfig(algo=algo, task=task, reward=reward)  # type: ignore[arg-type]
+            assert load_hyperparameters(algo, cfg.env_id).n_timesteps > 0, (algo, cfg.env_id)

@@ -211,6 +211,11 @@ def test_training_on_a_v1_id_trains_on_the_score() -> None:
     from armbench.agents import TrainConfig
     from armbench.agents.training import make_train_env
 
-    for env_id, reward in [("armbench/KhanTracking-v1", "score"), ("khan-tracking", "cost")]:
-        venv = make_train_env(TrainConfig(algo="ppo", task=env_id), n_envs=2, seed=0)
+    for cfg, reward in [
+        (TrainConfig(algo="ppo", task="armbench/KhanTracking-v1"), "score"),
+        (TrainConfig(algo="ppo", task="armbench/KhanTracking-v0"), "cost"),
+        (TrainConfig(algo="ppo", task="khan-tracking"), "score"),  # a headline task's default
+        (TrainConfig(algo="ppo", task="khan-tracking", reward="cost"), "cost"),
+    ]:
+        venv = make_train_env(cfg, n_envs=2, seed=0)
         assert venv.venv.venv.sim.task.reward == reward

@@ -1,7 +1,7 @@
 # TD3 hyperparameters (rl-baselines3-zoo format). Start: rl-zoo's Pendulum-v1 (gamma 0.98,
 # normal action noise 0.1, lr 1e-3, net [400, 300]); changed: a smaller net, 8 parallel envs,
 # observation normalisation, gamma 0.99.
-armbench/BhadraUpright-v0:
+armbench/BhadraUpright-v0: &td3_bhadraupright
   normalize: "dict(norm_obs=True, norm_reward=True)"
   n_envs: 8
   policy: 'MlpPolicy'
@@ -16,7 +16,7 @@ armbench/BhadraUpright-v0:
   learning_rate: !!float 1e-3
   policy_kwargs: "dict(net_arch=[64, 64])"
 
-armbench/KhanTracking-v0:
+armbench/KhanTracking-v0: &td3_khantracking
   normalize: "dict(norm_obs=True, norm_reward=True)"
   n_envs: 8
   policy: 'MlpPolicy'
@@ -31,7 +31,7 @@ armbench/KhanTracking-v0:
   learning_rate: !!float 1e-3
   policy_kwargs: "dict(net_arch=[64, 64])"
 
-armbench/MarquesStable-v0:
+armbench/MarquesStable-v0: &td3_marquesstable
   normalize: "dict(norm_obs=True, norm_reward=True)"
   n_envs: 8
   policy: 'MlpPolicy'
@@ -46,7 +46,7 @@ armbench/MarquesStable-v0:
   learning_rate: !!float 1e-3
   policy_kwargs: "dict(net_arch=[64, 64])"
 
-armbench/MarquesInverted-v0:
+armbench/MarquesInverted-v0: &td3_marquesinverted
   normalize: "dict(norm_obs=True, norm_reward=True)"
   n_envs: 8
   policy: 'MlpPolicy'
@@ -60,3 +60,9 @@ armbench/MarquesInverted-v0:
   train_freq: 1
   learning_rate: !!float 1e-3
   policy_kwargs: "dict(net_arch=[64, 64])"
+
+# the -v1 ids (the benchmark score as reward): the same hyperparameters
+armbench/BhadraUpright-v1: *td3_bhadraupright
+armbench/KhanTracking-v1: *td3_khantracking
+armbench/MarquesInverted-v1: *td3_marquesinverted
+armbench/MarquesStable-v1: *td3_marquesstable
