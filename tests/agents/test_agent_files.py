@@ -264,29 +264,28 @@ def test_malformed_weights(tmp_path: Path, edit: ArrayEdit, match: str) -> None:
         load(agent)
 
 
-def test_member_declaring_more_bytes_than_its_array_is_refused(tmp_path: Path) -> None:
-    agent = copy_agent(tmp_path)
+def write_padded_arrays(agent: Path, member: str, padding: int) -> None:
+    """Rewrite ``weights.npz`` with ``padding`` zero bytes after ``member``'s array (hashes
+    updated, so only the reader's own checks can refuse it)."""
     arrays = read_arrays(agent)
     with zipfile.ZipFile(agent / "weights.npz", "w") as zf:
         for k, a in arrays.items():
             buf = io.BytesIO()
             np.lib.format.write_array(buf, a)
-            data = buf.getvalue() + (b"\0" * 50_000 if k == "w0" else b"")
-            zf.writestr(f"{k}.npy", data)
+            zf.writestr(f"{k}.npy", buf.getvalue() + (b"\0" * padding if k == member else b""))
     rehash(agent)
+
+
+def test_member_declaring_more_bytes_than_its_array_is_refused(tmp_path: Path) -> None:
+    agent = copy_agent(tmp_path)
+    write_padded_arrays(agent, "w0", 50_000)
     with pytest.raises(AgentFileError, match=r"w0.npy declares 57\d+ bytes uncompressed"):
         load(agent)
 
 
 def test_data_after_the_array_is_refused(tmp_path: Path) -> None:
     agent = copy_agent(tmp_path)
-    arrays = read_arrays(agent)
-    with zipfile.ZipFile(agent / "weights.npz", "w") as zf:
-        for k, a in arrays.items():
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, a)
-            zf.writestr(f"{k}.npy", buf.getvalue() + (b"\0" * 8 if k == "b0" else b""))
-    rehash(agent)
+    write_padded_arrays(agent, "b0", 8)
     with pytest.raises(AgentFileError, match=r"b0.npy has data after its \(64,\) array"):
         load(agent)
 
