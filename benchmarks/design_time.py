@@ -2,19 +2,21 @@
 
 Anchors measured in the same run: ``control.lqr`` on the [Bhadra] augmented LQR problem (for the
 designs) and a vectorised ``numpy.polyval`` of the characteristic polynomial over the same
-frequency grid (for the PSM sweep). Usage: ``python benchmarks/design_time.py [--repeats N]``.
+frequency grid (for the PSM sweep), each in one round-robin comparison with what it anchors
+(``harness.measure``). Usage: ``python benchmarks/design_time.py [--repeats N] [--json PATH]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import time
 import warnings
 from collections.abc import Callable
+from functools import partial
 
 import control
 import gymnasium as gym
+import harness
 import numpy as np
 
 import armbench
@@ -36,15 +38,9 @@ KB_CTRL = (
 )
 
 
-def best_time(fn: Callable[[], object], repeats: int) -> float:
-    """Best wall time of ``repeats`` calls [s] (after one warm-up call)."""
-    fn()
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+ANCHOR = "control.lqr ([Bhadra] 6-state problem)"
+#: Timed repeats of the PSM comparison, at least (its calls take milliseconds).
+PSM_REPEATS = 5
 
 
 def lqr_anchor() -> Callable[[], object]:
@@ -60,32 +56,44 @@ def lqr_anchor() -> Callable[[], object]:
 def main(argv: list[str] | None = None) -> int:
     """Print design times against the ``control.lqr`` anchor and the PSM sweep timing."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3)
-    args = parser.parse_args(argv)
-    anchor = best_time(lqr_anchor(), max(args.repeats, 5))
-    print(f"anchor control.lqr ([Bhadra] 6-state problem): {anchor * 1e3:.3f} ms\n")
-    print(f"{'arm':<14}{'design':<18}{'time [ms]':>12}{'x anchor':>12}")
+    args = harness.add_common_args(parser, repeats=3).parse_args(argv)
+    run = harness.Run("armbench design time", {"repeats": args.repeats})
+    run.print_header()
+    calls: dict[str, Callable[[], object]] = {ANCHOR: lqr_anchor()}
+    rows = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for arm, env_id in ARMS.items():
             env = gym.make(env_id)
             for name in available(env):
-                t = best_time(lambda env=env, name=name: make(name, env), args.repeats)
-                print(f"{arm:<14}{name:<18}{t * 1e3:>12.2f}{t / anchor:>12.1f}")
+                calls[f"{arm} {name}"] = partial(make, name, env)
+                rows.append((arm, name))
+        run.add(harness.measure(calls, "s", args.repeats))
+    print(f"\nanchor {ANCHOR}: {run.measurements[ANCHOR].best * 1e3:.3f} ms\n")
+    cells = []
+    for arm, name in rows:
+        key = f"{arm} {name}"
+        ms = f"{run.measurements[key].best * 1e3:.2f}"
+        cells.append([arm, name, ms, f"{run.ratio(key, ANCHOR):.1f}"])
+    print(harness.format_table(["arm", "design", "time [ms]", "x anchor"], cells, left=2))
     plant, ctrl = control.tf(*KB_PLANT), control.tf(*KB_CTRL)
     omega = np.logspace(-3, 5, 100_000)
     basis = characteristic_basis(np.array(KB_PLANT[0]), np.array(KB_PLANT[1]), 7, 7)
     c0 = np.concatenate([KB_CTRL[0], KB_CTRL[1]]).astype(float)
-    t_sweep = best_time(lambda: psm_sweep(basis, c0, omega), 5)
     delta = np.polyadd(np.polymul(KB_PLANT[0], KB_CTRL[0]), np.polymul(KB_PLANT[1], KB_CTRL[1]))
-    t_poly = best_time(lambda: np.polyval(delta, 1j * omega), 5)
-    t_full = best_time(lambda: parametric_stability_margin(plant, ctrl), 5)
+    psm = {
+        "PSM sweep": lambda: psm_sweep(basis, c0, omega),
+        "numpy.polyval of delta": lambda: np.polyval(delta, 1j * omega),
+        "parametric_stability_margin": lambda: parametric_stability_margin(plant, ctrl),
+    }
+    sweep, poly, full = run.add(harness.measure(psm, "s", max(args.repeats, PSM_REPEATS))).values()
     print(
-        f"\nPSM sweep, 1e5 frequencies: {t_sweep * 1e3:.2f} ms "
-        f"({t_sweep / t_poly:.1f} x numpy.polyval of delta on the same grid, {t_poly * 1e3:.2f} ms)"
+        f"\nPSM sweep, 1e5 frequencies: {sweep.best * 1e3:.2f} ms "
+        f"({run.ratio(sweep.name, poly.name):.1f} x numpy.polyval of delta on the same grid, "
+        f"{poly.best * 1e3:.2f} ms)"
     )
-    print(f"parametric_stability_margin (default grid + refinement): {t_full * 1e3:.2f} ms")
-    return 0
+    print(f"parametric_stability_margin (default grid + refinement): {full.best * 1e3:.2f} ms")
+    return run.finish(args.json)
 
 
 if __name__ == "__main__":
