@@ -32,7 +32,7 @@ import math
 import os
 import time
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import Any
 
 import gymnasium as gym
 import harness
@@ -65,29 +65,44 @@ MIN_WARMUP_VECTOR_STEPS = 5
 BUSY_CPU = 0.9
 
 
-class Workload(Protocol):
-    """Something that can be warmed up, then stepped for a time budget."""
+class Workload:
+    """Something that can be warmed up, then stepped in chunks for a time budget.
 
-    name: str
-    num_envs: int
-    #: Env steps and episode ends over all ``run`` calls so far.
-    steps: int
-    ends: int
+    Attributes
+    ----------
+    name : str
+        Display name (the measurement's name).
+    num_envs : int
+        Environments stepped per call (1 for a single env).
+    steps, ends : int
+        Env steps done and episodes ended over all :meth:`run` calls so far.
+    """
+
+    def __init__(self, name: str, num_envs: int) -> None:
+        self.name, self.num_envs = name, num_envs
+        self.steps = self.ends = 0
 
     def warmup(self) -> None:
         """Run untimed steps (the first ones compile or load the numba kernels)."""
-        ...
+
+    def chunk(self) -> tuple[int, int]:
+        """Step a little; return the env steps done and the episodes that ended."""
+        raise NotImplementedError
 
     def run(self, budget: float) -> int:
-        """Step for about ``budget`` seconds of wall-clock time; return the env steps done."""
-        ...
+        """Step in chunks until ``budget`` seconds have passed; return the env steps done."""
+        steps, deadline = 0, time.perf_counter() + budget
+        while time.perf_counter() < deadline:
+            done, ends = self.chunk()
+            steps, self.ends = steps + done, self.ends + ends
+        self.steps += steps
+        return steps
 
     def close(self) -> None:
         """Release the environments."""
-        ...
 
 
-class SingleEnvWorkload:
+class SingleEnvWorkload(Workload):
     """A ``gym.make`` env stepped with pre-sampled random actions, reset on every episode end.
 
     Parameters
@@ -99,8 +114,8 @@ class SingleEnvWorkload:
     """
 
     def __init__(self, env_id: str, seed: int) -> None:
-        self.name, self.num_envs, self.seed = env_id, 1, seed
-        self.steps = self.ends = 0
+        super().__init__(env_id, 1)
+        self.seed = seed
         self.env: gym.Env[Any, Any] = gym.make(env_id)
         self.env.action_space.seed(seed)
         self.actions: list[Any] = [self.env.action_space.sample() for _ in range(SINGLE_ACTIONS)]
@@ -127,21 +142,16 @@ class SingleEnvWorkload:
         self._next = i
         return ends
 
-    def run(self, budget: float) -> int:
-        """Step in chunks of ``CHUNK`` until ``budget`` seconds have passed."""
-        steps, deadline = 0, time.perf_counter() + budget
-        while time.perf_counter() < deadline:
-            self.ends += self._steps(CHUNK)
-            steps += CHUNK
-        self.steps += steps
-        return steps
+    def chunk(self) -> tuple[int, int]:
+        """``CHUNK`` steps between two clock reads."""
+        return CHUNK, self._steps(CHUNK)
 
     def close(self) -> None:
         """Close the env."""
         self.env.close()
 
 
-class VectorEnvWorkload:
+class VectorEnvWorkload(Workload):
     """A ``gym.make_vec`` env stepped with a few pre-sampled random action batches, cycled.
 
     Episode ends are handled by the vector env's own autoreset (Gymnasium's default next-step
@@ -160,8 +170,8 @@ class VectorEnvWorkload:
     """
 
     def __init__(self, name: str, num_envs: int, mode: str, seed: int) -> None:
-        self.name, self.num_envs, self.seed = name, num_envs, seed
-        self.steps = self.ends = 0
+        super().__init__(name, num_envs)
+        self.seed = seed
         self.venv: gym.vector.VectorEnv[Any, Any, Any] = gym.make_vec(
             ARM_ID, num_envs=num_envs, vectorization_mode=mode
         )
@@ -174,33 +184,21 @@ class VectorEnvWorkload:
     def warmup(self) -> None:
         """Reset with the seed and step one episode length (reach the steady state)."""
         self.venv.reset(seed=self.seed)
-        self._steps(max(MIN_WARMUP_VECTOR_STEPS, episode_length(ARM_ID)))
+        for _ in range(max(MIN_WARMUP_VECTOR_STEPS, episode_length(ARM_ID))):
+            self.chunk()
 
-    def _steps(self, count: int) -> int:
-        """Do ``count`` vector steps; return the number of sub-episodes that ended."""
-        venv, actions = self.venv, self.actions
-        ends = 0
-        for _ in range(count):
-            _, _, terminated, truncated, _ = venv.step(actions[self._next])
-            self._next = (self._next + 1) % len(actions)
-            ends += int(np.count_nonzero(terminated | truncated))
-        return ends
-
-    def run(self, budget: float) -> int:
-        """Step until ``budget`` seconds have passed (one clock read per vector step)."""
-        steps, deadline = 0, time.perf_counter() + budget
-        while time.perf_counter() < deadline:
-            self.ends += self._steps(1)
-            steps += self.num_envs
-        self.steps += steps
-        return steps
+    def chunk(self) -> tuple[int, int]:
+        """One vector step (one clock read per vector step)."""
+        _, _, terminated, truncated, _ = self.venv.step(self.actions[self._next])
+        self._next = (self._next + 1) % len(self.actions)
+        return self.num_envs, int(np.count_nonzero(terminated | truncated))
 
     def close(self) -> None:
         """Close the vector env."""
         self.venv.close()
 
 
-class KernelWorkload:
+class KernelWorkload(Workload):
     """The batched simulator's ``step()`` of a native vector env, without the Gymnasium layer.
 
     Every repeat first restores the simulator arrays to a snapshot taken after the vector env's
@@ -216,14 +214,13 @@ class KernelWorkload:
     """
 
     def __init__(self, vector: VectorEnvWorkload) -> None:
-        self.name = f"kernel only: sim.step(), N={vector.num_envs}"
-        self.num_envs = vector.num_envs
-        self.steps = self.ends = 0
+        super().__init__(f"kernel only: sim.step(), N={vector.num_envs}", vector.num_envs)
         self.sim: Any = vector.venv.unwrapped.sim  # type: ignore[attr-defined]
         self.actions = [np.asarray(a, dtype=np.float64) for a in vector.actions]
         self._snapshot = {
             k: v.copy() for k, v in vars(self.sim).items() if isinstance(v, np.ndarray)
         }
+        self._next = 0
         self.final_status: dict[str, float] = {}
 
     def _restore(self) -> None:
@@ -234,28 +231,23 @@ class KernelWorkload:
     def warmup(self) -> None:
         """Step a few times (the kernel is already compiled by the vector env's warm-up)."""
         self._restore()
-        for a in self.actions:
-            np.copyto(self.sim.u_cmd, a)
-            self.sim.step()
+        for _ in self.actions:
+            self.chunk()
+
+    def chunk(self) -> tuple[int, int]:
+        """One ``sim.step()`` with the next action batch."""
+        np.copyto(self.sim.u_cmd, self.actions[self._next])
+        self.sim.step()
+        self._next = (self._next + 1) % len(self.actions)
+        return self.num_envs, 0
 
     def run(self, budget: float) -> int:
         """Step the simulator from the snapshot until ``budget`` seconds have passed."""
         self._restore()
-        sim, actions = self.sim, self.actions
-        k = steps = 0
-        deadline = time.perf_counter() + budget
-        while time.perf_counter() < deadline:
-            np.copyto(sim.u_cmd, actions[k])
-            sim.step()
-            k = (k + 1) % len(actions)
-            steps += 1
-        status = np.asarray(sim.status)
-        self.final_status = {"steps": float(steps), "ok": float(np.mean(status == 0))}
-        self.steps += steps * self.num_envs
-        return steps * self.num_envs
-
-    def close(self) -> None:
-        """Nothing to release (the vector env owns the simulator)."""
+        steps = super().run(budget)
+        status = np.asarray(self.sim.status)
+        self.final_status = {"steps": steps / self.num_envs, "ok": float(np.mean(status == 0))}
+        return steps
 
 
 def episode_length(env_id: str) -> int:

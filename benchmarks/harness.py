@@ -55,10 +55,9 @@ class Measurement:
 
     def __post_init__(self) -> None:
         if not self.samples or not len(self.samples) == len(self.wall_s) == len(self.cpu_s):
-            raise ValueError(
-                f"Measurement {self.name!r} needs >= 1 sample and one wall and cpu time each; "
-                f"got {len(self.samples)}, {len(self.wall_s)} and {len(self.cpu_s)}"
-            )
+            lengths = [len(self.samples), len(self.wall_s), len(self.cpu_s)]
+            msg = f"needs >= 1 sample and one wall and cpu time each, got {lengths}"
+            raise ValueError(f"Measurement {self.name!r} {msg}")
 
     @property
     def best(self) -> float:
@@ -132,7 +131,9 @@ def measure(
             c0, t0 = cpu_clock(), clock()
             work = fn()
             wall, cpu = clock() - t0, cpu_clock() - c0
-            value = wall if unit == "s" else (float(work) / wall if wall > 0 else math.nan)
+            if unit != "s" and (isinstance(work, bool) or not isinstance(work, int | float)):
+                raise TypeError(f"{name!r} must return the work it did for {unit!r}, not {work!r}")
+            value = wall if unit == "s" else (work / wall if wall > 0 else math.nan)
             timed[name].append((value, wall, cpu))
     out = []
     for name, rows in timed.items():
@@ -197,7 +198,7 @@ def format_table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int
     """A padded Markdown table: the first ``left`` columns left-aligned, the others right."""
     if any(len(r) != len(header) for r in rows):
         raise ValueError(f"every row needs {len(header)} cells, like the header {list(header)}")
-    widths = [max(len(c), *(len(r[i]) for r in rows)) for i, c in enumerate(header)]
+    widths = [max([len(c), *(len(r[i]) for r in rows)]) for i, c in enumerate(header)]
 
     def line(cells: Sequence[str]) -> str:
         padded = (
@@ -244,8 +245,8 @@ def _positive(kind: type[int] | type[float]) -> Callable[[str], Any]:
     def parse(text: str) -> Any:
         try:
             value = kind(text)
-        except ValueError as e:
-            raise argparse.ArgumentTypeError(f"expected {kind.__name__} > 0, got {text!r}") from e
+        except ValueError:
+            value = 0
         if not (value > 0 and math.isfinite(value)):
             raise argparse.ArgumentTypeError(f"expected {kind.__name__} > 0, got {text!r}")
         return value
@@ -254,25 +255,24 @@ def _positive(kind: type[int] | type[float]) -> Callable[[str], Any]:
 
 
 def add_common_args(
-    parser: argparse.ArgumentParser, repeats: int, seconds: float | None = None, check: bool = False
+    parser: argparse.ArgumentParser,
+    repeats: int | None,
+    seconds: float | None = None,
+    check: bool = False,
 ) -> argparse.ArgumentParser:
-    """Add ``--repeats N`` and ``--json PATH``; ``--seconds S`` and ``--check`` when asked for."""
-    parser.add_argument(
-        "--repeats",
-        type=_positive(int),
-        default=repeats,
-        help=f"timed round-robin repeats (default {repeats})",
-    )
+    """Add ``--json PATH``, and ``--repeats N`` [1], ``--seconds S`` [s] and ``--check`` (exit 1
+    on a missed non-stretch target) unless their default is None or False."""
+    if repeats is not None:
+        help_r = f"timed round-robin repeats (default {repeats})"
+        parser.add_argument("--repeats", type=_positive(int), default=repeats, help=help_r)
     if seconds is not None:
         help_s = f"time budget per measurement [s], split over the repeats (default {seconds:g})"
         parser.add_argument("--seconds", type=_positive(float), default=seconds, help=help_s)
     if check:
-        parser.add_argument(
-            "--check", action="store_true", help="exit 1 if a (non-stretch) target is missed"
-        )
-    parser.add_argument(
-        "--json", metavar="PATH", help="also write every measurement as JSON to PATH"
-    )
+        help_c = "exit 1 if a (non-stretch) target is missed"
+        parser.add_argument("--check", action="store_true", help=help_c)
+    help_j = "also write every measurement as JSON to PATH"
+    parser.add_argument("--json", metavar="PATH", help=help_j)
     return parser
 
 
@@ -285,7 +285,15 @@ class Run:
     title : str
         The benchmark's name, the first line of :meth:`print_header`.
     settings : dict of str to object
-        The command-line settings (``vars(args)``).
+        The settings the numbers depend on (command-line options).
+    environment : dict of str to object
+        :func:`environment_info`, plus what a benchmark adds.
+    measurements : dict of str to Measurement
+        Everything :meth:`add` recorded, by name.
+    ratios : dict of str to float
+        Every :meth:`ratio` taken, keyed ``"name / anchor"`` [1].
+    targets : list of Target
+        Printed and checked by :meth:`finish`.
     """
 
     title: str
@@ -327,12 +335,13 @@ class Run:
         return value
 
     def finish(self, json_path: str | None = None, check: bool = False) -> int:
-        """Print the targets, write ``json_path``; return 1 if ``check`` and a target missed."""
+        """Print the targets, write ``json_path``; 1 if ``check`` and a non-stretch target
+        missed, else 0 (the exit status)."""
         if self.targets:
             print("\ntargets\n" + "\n".join(t.line() for t in self.targets))
         if json_path:
             with open(json_path, "w", encoding="utf-8") as f:
-                json.dump(_finite(self.as_dict()), f, indent=2)
+                json.dump(_finite(self.as_dict()), f, indent=2, default=str)
             print(f"\nresults written to {json_path}")
         missed = [t for t in self.targets if t.status == "MISS" and not t.stretch]
         if check and missed:
@@ -340,20 +349,16 @@ class Run:
         return int(check and bool(missed))
 
     def as_dict(self) -> dict[str, Any]:
-        """The ``--json`` payload (each measurement with its best, median and cpu/wall)."""
-        derived = ("best", "median", "repeats", "cpu_per_wall")
-        ms = {
-            n: asdict(m) | {k: getattr(m, k) for k in derived} for n, m in self.measurements.items()
-        }
-        targets = [asdict(t) | {"status": t.status} for t in self.targets]
-        return {
-            "title": self.title,
-            "settings": self.settings,
-            "environment": self.environment,
-            "measurements": ms,
-            "ratios": self.ratios,
-            "targets": targets,
-        }
+        """The ``--json`` payload: every field, each measurement with its best, median and
+        cpu/wall, each target with its status."""
+        out = asdict(self)
+        for name, m in self.measurements.items():
+            out["measurements"][name].update(
+                best=m.best, median=m.median, cpu_per_wall=m.cpu_per_wall
+            )
+        for t, d in zip(self.targets, out["targets"], strict=True):
+            d["status"] = t.status
+        return out
 
 
 def _finite(obj: Any) -> Any:

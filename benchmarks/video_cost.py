@@ -23,10 +23,10 @@ from armbench.evaluate import evaluate
 def main(argv: list[str] | None = None) -> int:
     """Run the suite three times into one directory and print the measurements."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    harness.add_common_args(p, repeats=None)
     p.add_argument("--suite", default="quick")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--seeds", type=int, help="seeds per case (default: the suite's)")
-    p.add_argument("--json", metavar="PATH", help="also write every measurement as JSON to PATH")
     args = p.parse_args(argv)
     run = harness.Run("armbench video cost", {k: v for k, v in vars(args).items() if k != "json"})
     run.print_header()

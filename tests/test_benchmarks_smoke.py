@@ -161,7 +161,20 @@ def test_harness_rejects_bad_input(harness: ModuleType) -> None:
             parser.parse_args(bad)
 
 
+def test_harness_docstring_examples(harness: ModuleType) -> None:
+    import doctest
+
+    result = doctest.testmod(harness)
+    assert result.attempted > 0 and result.failed == 0
+
+
+def test_harness_rate_entries_return_their_work(harness: ModuleType) -> None:
+    with pytest.raises(TypeError, match="'a' must return the work it did for 'steps/s', not None"):
+        harness.measure({"a": lambda: None}, "steps/s", repeats=1, warmup=0)
+
+
 def test_harness_table_aligns_columns(harness: ModuleType) -> None:
+    assert harness.format_table(["a", "b"], [], left=2) == "| a | b |\n|---|---|"
     text = harness.format_table(["arm", "ms"], [["bhadra", "1.5"], ["k", "12.25"]])
     assert text.splitlines() == [
         "| arm    |    ms |",
