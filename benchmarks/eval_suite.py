@@ -1,31 +1,62 @@
-"""Wall time and throughput of an evaluation suite (default: ``standard``, 2 jobs).
+"""Wall time and throughput of an evaluation suite (default: ``standard``, 2 jobs), against
+named anchors measured in the same run.
 
-Prints the suite's wall time against its budget (10 min for ``standard`` on the 2-core
-machines), controller-steps/s of the evaluator, and the same measure of an anchor run in the
-same process: SB3's ``evaluate_policy`` on a single env with a classical baseline (what a user
-would write by hand; ``--repeats`` timed repeats after a warm-up, the suite itself runs once).
-Exits with 1 when the suite overruns its budget. Usage:
-``python benchmarks/eval_suite.py [--suite S] [--jobs J] [--seeds N] [--json PATH]``.
+Anchors:
+
+- SB3's ``evaluate_policy`` on a single env with a classical baseline (what a user would write
+  by hand; ``--repeats`` timed repeats after a warm-up), in this process;
+- with ``--against REF``: the same suite run by the code of git revision ``REF`` (a temporary
+  ``git worktree``, the same virtual environment), so that a change of the evaluator is
+  measured as a speed-up on the same machine under the same load.
+
+The suite runs in a fresh Python process per measurement (this checkout's, and the
+worktree's), each after an untimed warm-up on one small scenario that fills its numba cache,
+so that neither side pays compilation. Prints the suite's wall time against its budget (10 min
+for ``standard`` on the 2-core machines), controller-steps/s, the ratios, and the targets:
+evaluator >= 50x ``evaluate_policy``, and >= 4x ``REF`` with ``--against``. Exits with 1 when
+the suite overruns its budget (the two ratio targets are printed, not enforced: they are the
+standard suite's). Usage: ``python benchmarks/eval_suite.py [--suite S]
+[--jobs J] [--seeds N] [--controllers A,B] [--against REF] [--json PATH]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
+import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import harness
 
-import armbench  # noqa: F401
+import armbench
 from armbench.baselines import make
-from armbench.evaluate import evaluate
 
 BUDGET_S = {"quick": 60.0, "standard": 600.0}
 ANCHOR = "SB3 evaluate_policy (LQR, one env)"
 EVALUATOR = "evaluator"
+ANCHOR_TARGET = 50.0  # evaluator / evaluate_policy (issue 12)
+AGAINST_TARGET = 4.0  # evaluator / the same suite on the code of --against (issue 12)
+
+#: Runs ``evaluate`` in a child process with the armbench of ``root`` and prints its counts.
+CHILD = """
+import json, sys, tempfile
+root = sys.argv[1]
+sys.path.insert(0, root)
+import armbench
+if not armbench.__file__.startswith(root):
+    raise SystemExit(f"imported armbench from {armbench.__file__}, not from {root}")
+from armbench.evaluate import evaluate
+kw = json.loads(sys.argv[2])
+with tempfile.TemporaryDirectory() as tmp:
+    r = evaluate(out_dir=tmp, **kw)
+print(json.dumps({"steps": r.controller_steps, "units": len(r.units), "rows": len(r.rows)}))
+"""
 
 
 def anchor_call(episodes: int = 4) -> Callable[[], float]:
@@ -43,41 +74,119 @@ def anchor_call(episodes: int = 4) -> Callable[[], float]:
     return call
 
 
+def run_child(root: Path, kwargs: dict[str, Any]) -> dict[str, int]:
+    """``evaluate(**kwargs)`` in a fresh process on the armbench at ``root``: its counts.
+
+    Raises
+    ------
+    RuntimeError
+        The child failed (its stderr's tail is in the message).
+    """
+    done = subprocess.run(
+        [sys.executable, "-c", CHILD, str(root), json.dumps(kwargs)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if done.returncode != 0:
+        raise RuntimeError(f"the suite at {root} failed:\n{done.stderr[-2000:]}")
+    return dict(json.loads(done.stdout.strip().splitlines()[-1]))
+
+
+def suite_call(
+    root: Path, kwargs: dict[str, Any], seen: list[dict[str, int]]
+) -> Callable[[], float]:
+    """A measurement entry: the suite on the armbench at ``root`` (after a warm-up on one
+    small scenario); returns its controller steps and appends its counts to ``seen``."""
+    warm = {"scenarios": ["khan-quintic", "marques-steps-stable"], "seeds": 1, "jobs": 1}
+    run_child(root, {**warm, "controllers": kwargs.get("controllers")})
+
+    def call() -> float:
+        seen.append(run_child(root, kwargs))
+        return float(seen[-1]["steps"])
+
+    return call
+
+
+@contextmanager
+def worktree(ref: str) -> Iterator[Path]:
+    """A temporary detached ``git worktree`` of ``ref`` of this checkout (removed afterwards).
+
+    Raises
+    ------
+    ValueError
+        ``ref`` is not a revision of this repository.
+    """
+    repo = Path(armbench.__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "ref"
+        made = subprocess.run(
+            ["git", "-C", str(repo), "worktree", "add", "--detach", str(path), ref],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        if made.returncode != 0:
+            raise ValueError(f"--against {ref!r}: cannot check it out: {made.stderr.strip()}")
+        try:
+            yield path
+        finally:
+            subprocess.run(
+                ["git", "-C", str(repo), "worktree", "remove", "--force", str(path)],
+                capture_output=True,
+                check=False,
+            )
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the suite into a fresh directory and print the measurements."""
+    """Run the suite (and the anchors) and print the measurements."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     harness.add_common_args(p, repeats=1)
     p.add_argument("--suite", default="standard")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--seeds", type=int, help="seeds per case (default: the suite's)")
     p.add_argument("--controllers", help="comma-separated (default: all)")
+    p.add_argument("--against", metavar="REF", help="also time the suite at git revision REF")
     args = p.parse_args(argv)
     run = harness.Run(
         "armbench evaluation suite", {k: v for k, v in vars(args).items() if k != "json"}
     )
     run.print_header()
     [anchor] = run.add(harness.measure({ANCHOR: anchor_call()}, "steps/s", args.repeats)).values()
-    results: list[Any] = []
-    with tempfile.TemporaryDirectory() as tmp:
-        kw: dict[str, Any] = {"suite_name": args.suite, "seeds": args.seeds, "jobs": args.jobs}
-        kw["controllers"] = args.controllers.split(",") if args.controllers else None
-
-        def suite() -> float:
-            results.append(evaluate(out_dir=Path(tmp), **kw))
-            return float(results[-1].controller_steps)
-
-        calls = {EVALUATOR: suite}
-        [evaluator] = run.add(harness.measure(calls, "steps/s", 1, warmup=0)).values()
-    result, wall, budget = results[0], evaluator.wall_s[0], BUDGET_S.get(args.suite)
-    print(
-        f"suite {args.suite}: {len(result.units)} units, {len(result.rows)} rows, jobs {args.jobs}"
-    )
+    kwargs: dict[str, Any] = {"suite_name": args.suite, "seeds": args.seeds, "jobs": args.jobs}
+    kwargs["controllers"] = args.controllers.split(",") if args.controllers else None
+    here = Path(armbench.__file__).resolve().parents[1]
+    counts: list[dict[str, int]] = []
+    against: list[dict[str, int]] = []
+    with worktree(args.against) if args.against else _nothing() as ref_root:
+        calls = {EVALUATOR: suite_call(here, kwargs, counts)}
+        if ref_root is not None:
+            calls[f"evaluator at {args.against}"] = suite_call(ref_root, kwargs, against)
+        measured = run.add(harness.measure(calls, "steps/s", args.repeats, warmup=0))
+    evaluator = measured[EVALUATOR]
+    wall, budget = min(evaluator.wall_s), BUDGET_S.get(args.suite)
+    c = counts[0]
+    print(f"suite {args.suite}: {c['units']} units, {c['rows']} rows, jobs {args.jobs}")
     print(f"wall time {wall:.1f} s" + (f" (budget {budget:.0f} s)" if budget else ""))
-    print(
-        f"evaluator: {evaluator.best:,.0f} controller-steps/s ({result.controller_steps:,} steps)"
+    print(f"evaluator: {evaluator.best:,.0f} controller-steps/s ({c['steps']:,} steps)")
+    print(f"anchor, {ANCHOR}: {anchor.best:,.0f} steps/s")
+    to_anchor = run.ratio(EVALUATOR, ANCHOR)
+    print(f"ratio evaluator / anchor: {to_anchor:.1f}x")
+    run.targets.append(  # the issue's targets are for the standard suite: informational here
+        harness.Target("evaluator / evaluate_policy", to_anchor, ANCHOR_TARGET, stretch=True)
     )
-    print(f"anchor, SB3 evaluate_policy (LQR, one env): {anchor.best:,.0f} steps/s")
-    print(f"ratio evaluator / anchor: {run.ratio(EVALUATOR, ANCHOR):.1f}x")
+    if args.against:
+        name = f"evaluator at {args.against}"
+        old = measured[name]
+        if against[0]["steps"] != c["steps"] or against[0]["rows"] != c["rows"]:
+            print(f"note: {args.against} ran {against[0]} against {c} here")
+        speedup = min(old.wall_s) / wall
+        print(f"{args.against}: wall time {min(old.wall_s):.1f} s; speed-up {speedup:.2f}x")
+        run.targets.append(
+            harness.Target(
+                f"suite wall time, {args.against} / this", speedup, AGAINST_TARGET, stretch=True
+            )
+        )
     if budget is not None:
         detail = f"{wall:.1f} s of {budget:.0f} s"
         run.targets.append(
@@ -86,6 +195,11 @@ def main(argv: list[str] | None = None) -> int:
         if wall > budget:
             print(f"OVER BUDGET: {wall:.1f} s > {budget:.0f} s")
     return run.finish(args.json, check=True)
+
+
+@contextmanager
+def _nothing() -> Iterator[None]:
+    yield None
 
 
 if __name__ == "__main__":

@@ -242,3 +242,12 @@ def test_eval_suite_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
     assert rc == (1 if "OVER BUDGET" in out else 0)
     assert "suite quick:" in out and "wall time" in out and "(budget 60 s)" in out
     assert "controller-steps/s" in out and "ratio evaluator / anchor" in out
+
+
+def test_eval_suite_checks_out_the_revision_it_is_compared_against() -> None:
+    module = _load_benchmark("eval_suite")
+    with module.worktree("HEAD") as root:
+        assert (root / "armbench" / "__init__.py").is_file()
+    assert not root.exists()  # removed afterwards
+    with pytest.raises(ValueError, match="cannot check it out"), module.worktree("no-such-ref"):
+        pass

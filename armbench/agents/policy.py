@@ -9,24 +9,74 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench.agents.artifact import Layer
+from armbench.envs import loop
 from armbench.predict_adapter import as_batch, recurrent_state, unbatch
 
 FloatArray = npt.NDArray[np.float64]
 
+_KINDS = {
+    "linear": loop.LAYER_LINEAR,
+    "tanh": loop.LAYER_TANH,
+    "relu": loop.LAYER_RELU,
+    "hardtanh": loop.LAYER_HARDTANH,
+}
+
+
+def pack_network(
+    layers: list[Layer],
+    squash: int,
+    normalisation: tuple[FloatArray, FloatArray, float] | None = None,
+) -> tuple[Any, ...]:
+    """The actor in the packed form of :func:`armbench.envs.loop.mlp_actions`.
+
+    ``squash`` is one of ``loop.SQUASH_*``; ``normalisation`` is ``(mean, std, clip)`` of the
+    observation (None: none).
+
+    Raises
+    ------
+    ValueError
+        A layer of a kind the packed form does not know.
+    """
+    unknown = sorted({layer.kind for layer in layers} - set(_KINDS))
+    if unknown:
+        raise ValueError(f"actor layers of unknown kind {unknown}; known: {sorted(_KINDS)}")
+    count = len(layers)
+    linear = [layer for layer in layers if layer.kind == "linear"]
+    w_shape = np.zeros((count, 2), dtype=np.int64)
+    w_off = np.zeros(count, dtype=np.int64)
+    b_off = np.zeros(count, dtype=np.int64)
+    w_at = b_at = 0
+    for i, layer in enumerate(layers):
+        w_off[i], b_off[i] = w_at, b_at
+        if layer.kind == "linear":
+            w_shape[i] = layer.w.shape
+            w_at += layer.w.size
+            b_at += layer.b.size
+    w_flat = np.concatenate([np.ravel(v.w) for v in linear]) if linear else np.zeros(0)
+    b_flat = np.concatenate([np.ravel(v.b) for v in linear]) if linear else np.zeros(0)
+    width = int(w_shape[0, 1]) if linear and layers[0].kind == "linear" else 0
+    mean, std, clip = normalisation or (np.zeros(width), np.ones(width), np.inf)
+    return (
+        np.array([_KINDS[layer.kind] for layer in layers], dtype=np.int64),
+        np.ascontiguousarray(w_flat, dtype=np.float64),
+        w_off,
+        w_shape,
+        np.ascontiguousarray(b_flat, dtype=np.float64),
+        b_off,
+        np.array([layer.low for layer in layers], dtype=np.float64),
+        np.array([layer.high for layer in layers], dtype=np.float64),
+        np.ascontiguousarray(mean, dtype=np.float64),
+        np.ascontiguousarray(std, dtype=np.float64),
+        float(clip),
+        normalisation is not None,
+        int(squash),
+    )
+
 
 def mlp_forward(layers: list[Layer], x: FloatArray) -> FloatArray:
-    """Evaluate the exported actor on a batch ``x`` (B, d)."""
-    h = x
-    for layer in layers:
-        if layer.kind == "linear":
-            h = h @ layer.w.T + layer.b
-        elif layer.kind == "tanh":
-            h = np.tanh(h)
-        elif layer.kind == "relu":
-            h = np.maximum(h, 0.0)
-        elif layer.kind == "hardtanh":
-            h = np.clip(h, layer.low, layer.high)
-    return h
+    """Evaluate the exported actor (the network alone) on a batch ``x`` (B, d)."""
+    net = pack_network(layers, loop.SQUASH_NONE)
+    return np.asarray(loop.mlp_actions(np.ascontiguousarray(x, dtype=np.float64), net))
 
 
 def _zeros(n_states: int) -> Callable[[int], FloatArray]:
@@ -61,6 +111,14 @@ class LearnedPolicy:
         self.action_repeat = int(meta.get("action_repeat", 1))
         self.normalized_actions = True
         self.n_actions = len(self.u_max)
+        stats = (
+            None
+            if self.obs_mean is None or self.obs_std is None or self.obs_clip is None
+            else (self.obs_mean, self.obs_std, self.obs_clip)
+        )
+        squash = loop.SQUASH_TANH if self.squash == "tanh" else loop.SQUASH_CLIP
+        #: the actor, normalisation and squashing in :func:`armbench.envs.loop.mlp_actions`'s form
+        self.network = pack_network(layers, squash, stats)
 
     def for_env(self, env: Any) -> LearnedPolicy:
         """Check the env's observation layout and adopt its action convention."""
@@ -82,10 +140,7 @@ class LearnedPolicy:
             raise ValueError(
                 f"observation batch must have shape (n_envs, {len(self.obs_names)}), got {x.shape}"
             )
-        if self.obs_mean is not None and self.obs_std is not None and self.obs_clip is not None:
-            x = np.clip((x - self.obs_mean) / self.obs_std, -self.obs_clip, self.obs_clip)
-        out = mlp_forward(self.layers, x)
-        return np.tanh(out) if self.squash == "tanh" else np.clip(out, -1.0, 1.0)
+        return np.asarray(loop.mlp_actions(np.ascontiguousarray(x), self.network))
 
     def predict(
         self,

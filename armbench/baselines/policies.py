@@ -8,7 +8,14 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench.baselines.design import PDGains, ServoLQR
-from armbench.baselines.protocol import ControllerPolicy, FloatArray, Measurements, ObservationMap
+from armbench.baselines.protocol import (
+    AffineLaw,
+    ControllerPolicy,
+    FloatArray,
+    Measurements,
+    ObservationMap,
+    selection,
+)
 from armbench.envs.models import ArmModel
 from armbench.errors import DesignError
 
@@ -167,6 +174,47 @@ class ServoLQRPolicy(ControllerPolicy):
         nxt = np.concatenate([z + self.dt * err, r_next, np.ones((m.q.shape[0], 1))], axis=1)
         return u, nxt
 
+    def affine_law(self) -> AffineLaw:
+        """The law in observation coordinates, on the same state ``[z, r_filtered, started]``
+        (the filter starts from the measured angle: ``E``; ``started`` is 1 after the first
+        step: ``x_offset``)."""
+        m, n = self.obs_map, self.obs_map.n_joints
+        s, g, dt = self.design.state_scale, m.output_gain, self.dt
+        dim = len(m.names)
+        pick_r, pick_e = selection(m, ("r",)), selection(m, ("e",))
+        pick_v = selection(m, ("qd", "yd"))
+        nx = self.n_states
+        eye, zero, col = np.eye(n), np.zeros((n, n)), np.zeros((n, 1))
+        # err = s (q - r) = err_x x + err_o o, with q = (r_y - e_y) / g
+        if self.prefilter_rad_s is None:
+            err_x = np.zeros((n, nx))
+            err_o = -(s / g) * pick_e
+            pole = 0.0
+            start_rf = np.zeros((n, dim))
+        else:
+            err_x = np.hstack([zero, -s * eye, col])
+            err_o = (s / g) * (pick_r - pick_e)
+            pole = float(np.exp(-self.prefilter_rad_s * dt))
+            start_rf = (pick_r - pick_e) / g
+        gain = self.design.gain
+        g_z, g_e, g_v = gain[:, :n], gain[:, n : 2 * n], gain[:, 2 * n : 3 * n]
+        keep_z = np.hstack([eye, zero, col])
+        a = np.vstack([keep_z + dt * err_x, np.hstack([zero, pole * eye, col]), np.zeros((1, nx))])
+        b = np.vstack([dt * err_o, ((1.0 - pole) / g) * pick_r, np.zeros((1, dim))])
+        return AffineLaw(
+            a=a,
+            b=b,
+            c=-g_z @ keep_z - g_e @ err_x,
+            d=-g_e @ err_o - g_v @ ((s / g) * pick_v),
+            u0=self.u_ff.copy(),
+            e=np.vstack([np.zeros((n, dim)), start_rf, np.zeros((1, dim))]),
+            antiwindup=np.zeros((nx, n)),
+            freeze=np.arange(nx) < n,
+            u_max=m.u_max.copy(),
+            action_divisor=self.action_divisor(),
+            x_offset=np.r_[np.zeros(2 * n), 1.0],
+        )
+
     def update_state_after_saturation(
         self, state: FloatArray, state_next: FloatArray, u: FloatArray, u_sat: FloatArray
     ) -> FloatArray:
@@ -213,6 +261,25 @@ class DiscreteLTIPolicy(ControllerPolicy):
         self.error_sign = error_sign
         #: The design result this controller realises (LQG/LTR, loop shaping, mixsyn), if any.
         self.design: Any = None
+
+    def affine_law(self) -> AffineLaw:
+        """The realisation in observation coordinates (the error entries picked from ``o``)."""
+        n = self.obs_map.n_joints
+        pick = self.error_sign * selection(self.obs_map, ("e",))
+        aw = self.antiwindup_gain
+        return AffineLaw(
+            a=self.a,
+            b=self.b @ pick,
+            c=self.c,
+            d=self.d @ pick,
+            u0=self.u_ff.copy(),
+            e=np.zeros((self.n_states, pick.shape[1])),
+            antiwindup=np.zeros((self.n_states, n)) if aw is None else np.asarray(aw, float),
+            freeze=np.zeros(self.n_states, dtype=bool),
+            u_max=self.obs_map.u_max.copy(),
+            action_divisor=self.action_divisor(),
+            x_offset=np.zeros(self.n_states),
+        )
 
     def control(self, m: Measurements, state: FloatArray) -> tuple[FloatArray, FloatArray]:
         """One step of the realisation."""

@@ -20,8 +20,9 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench.envs.layout import ObservationLayout
+from armbench.envs.loop import affine_step
 from armbench.errors import ControllerDivergedError, DesignError
-from armbench.predict_adapter import as_batch, recurrent_state, unbatch
+from armbench.predict_adapter import as_batch, episode_starts, recurrent_state, unbatch
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -112,14 +113,25 @@ class ObservationMap:
         cols["v"] = layout.columns("qd", "yd")
         return cols
 
-    def decode(self, obs: npt.NDArray[Any]) -> Measurements:
-        """Decode a (B, d) batch of observations into joint-space measurements."""
+    def as_batch(self, obs: npt.NDArray[Any]) -> FloatArray:
+        """A (B, d) batch of observations as float64, its shape checked.
+
+        Raises
+        ------
+        ValueError
+            Another shape than ``(n_envs, d)``.
+        """
         o = np.asarray(obs, dtype=np.float64)
         if o.ndim != 2 or o.shape[1] != len(self.names):
             raise ValueError(
                 f"observation batch must have shape (n_envs, {len(self.names)}), got {o.shape}; "
                 "was the controller built for this env?"
             )
+        return o
+
+    def decode(self, obs: npt.NDArray[Any]) -> Measurements:
+        """Decode a (B, d) batch of observations into joint-space measurements."""
+        o = self.as_batch(obs)
         g = self.output_gain
         cols = self._columns
         r_idx, e_idx = cols["r"], cols["e"]
@@ -145,6 +157,71 @@ class ObservationMap:
         """Physical inputs (B, n) -> the env's action batch (normalised if the env wants it)."""
         a = u / self.u_max if self.normalized_actions else u
         return np.asarray(a, dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class AffineLaw:
+    """A controller affine in the observation, written in observation coordinates.
+
+    With ``o`` a (float64) observation of ``d`` entries and ``x`` the controller state of ``nx``
+    entries: ``u = u0 + C x + D o`` (input units), ``x+ = A x + B o + L (sat(u) - u)``, the
+    entries flagged in ``freeze`` held on steps where any input saturates, ``x_offset`` added
+    to ``x+``, and ``x = E o`` at an episode's first step. ``sat`` clips at ``u_max``; the
+    action sent to the env is ``sat(u) / action_divisor`` (``u_max`` for an env with
+    normalised actions, else ones).
+
+    Attributes
+    ----------
+    a, b, c, d : (nx, nx), (nx, d), (n, nx), (n, d) arrays
+    u0 : (n,) array
+    e : (nx, d) array
+    antiwindup : (nx, n) array
+    freeze : (nx,) bool array
+    u_max, action_divisor : (n,) arrays
+    x_offset : (nx,) array
+    """
+
+    a: FloatArray
+    b: FloatArray
+    c: FloatArray
+    d: FloatArray
+    u0: FloatArray
+    e: FloatArray
+    antiwindup: FloatArray
+    freeze: npt.NDArray[np.bool_]
+    u_max: FloatArray
+    action_divisor: FloatArray
+    x_offset: FloatArray
+
+    def arrays(self) -> tuple[FloatArray, ...]:
+        """The float arrays in the order the compiled step takes them
+        (:func:`armbench.envs.loop.affine_step`), contiguous float64."""
+        return tuple(
+            np.ascontiguousarray(v, dtype=np.float64)
+            for v in (
+                self.a,
+                self.b,
+                self.c,
+                self.d,
+                self.u0,
+                self.e,
+                self.antiwindup,
+                self.u_max,
+                self.action_divisor,
+                self.x_offset,
+            )
+        )
+
+
+def selection(obs_map: ObservationMap, kinds: tuple[str, ...]) -> FloatArray:
+    """The ``(n, d)`` matrix picking, for each joint, the observation entry of the first of
+    ``kinds`` present (a zero row block if none is)."""
+    n, dim = obs_map.n_joints, len(obs_map.names)
+    out = np.zeros((n, dim))
+    cols = ObservationLayout.from_names(obs_map.names, n).columns(*kinds)
+    if cols is not None:
+        out[np.arange(n), cols] = 1.0
+    return out
 
 
 class ControllerPolicy(ABC):
@@ -185,6 +262,44 @@ class ControllerPolicy(ABC):
         """
         return state_next
 
+    def affine_law(self) -> AffineLaw | None:
+        """This controller as an :class:`AffineLaw` when it is one (None: it is not).
+
+        A subclass that returns one promises that its :meth:`control`,
+        :meth:`update_state_after_saturation` and :meth:`initial_state` compute that law
+        (the tests check each shipped one against them); ``predict`` then runs the law
+        compiled, and the evaluator runs whole episodes of it in one compiled loop.
+        """
+        return None
+
+    @property
+    def compiled_law(self) -> AffineLaw | None:
+        """:meth:`affine_law` when ``predict`` may run it: the class that wrote the law also
+        wrote this controller's ``control``, anti-windup and initial state, none of them is
+        replaced on the instance (a controller that changes any of them runs its own Python
+        law), and the observation map is armbench's. Checked at every call."""
+        cls = type(self)
+        owner = next((k for k in cls.__mro__ if "affine_law" in vars(k)), ControllerPolicy)
+        if owner is ControllerPolicy or type(self.obs_map) is not ObservationMap:
+            return None
+        for method in ("control", "update_state_after_saturation", "initial_state"):
+            if method in vars(self) or getattr(cls, method) is not getattr(owner, method):
+                return None
+        return self._law[0]
+
+    def action_divisor(self) -> FloatArray:
+        """What :meth:`ObservationMap.encode` divides the input by (``u_max`` or ones)."""
+        m = self.obs_map
+        return m.u_max.copy() if m.normalized_actions else np.ones(m.n_joints)
+
+    @functools.cached_property
+    def _law(self) -> tuple[AffineLaw | None, tuple[FloatArray, ...], npt.NDArray[np.bool_]]:
+        """The law (computed once) and its arrays in the compiled step's form."""
+        law = self.affine_law()
+        if law is None:
+            return None, (), np.zeros(0, dtype=bool)
+        return law, law.arrays(), np.ascontiguousarray(law.freeze, dtype=np.bool_)
+
     def predict(
         self,
         observation: npt.NDArray[Any],
@@ -197,14 +312,40 @@ class ControllerPolicy(ABC):
         x = recurrent_state(
             state, batch.shape[0], self.n_states, episode_start, self.initial_state, self.name
         )
+        if self.compiled_law is not None:
+            return self._predict_compiled(batch, x, state, episode_start, single)
         m = self.obs_map.decode(batch)
         with np.errstate(over="ignore", invalid="ignore"):
             u, x_next = self.control(m, x)
         if not (np.all(np.isfinite(u)) and np.all(np.isfinite(x_next))):
-            raise ControllerDivergedError(
-                f"{self.name}: the controller's output or state is not finite (the controller "
-                "itself is unstable or was driven out of range); its episode cannot go on"
-            )
+            raise self._diverged()
         u_sat = np.clip(u, -self.obs_map.u_max, self.obs_map.u_max)
         x_next = self.update_state_after_saturation(x, x_next, u, u_sat)
+        return unbatch(self.obs_map.encode(u_sat), x_next if self.n_states else None, single)
+
+    def _diverged(self) -> ControllerDivergedError:
+        return ControllerDivergedError(
+            f"{self.name}: the controller's output or state is not finite (the controller "
+            "itself is unstable or was driven out of range); its episode cannot go on"
+        )
+
+    def _predict_compiled(
+        self,
+        batch: npt.NDArray[Any],
+        x: FloatArray,
+        state: Any,
+        episode_start: npt.NDArray[Any] | None,
+        single: bool,
+    ) -> tuple[npt.NDArray[np.float32], FloatArray | None]:
+        """``predict`` through the compiled law (:func:`armbench.envs.loop.affine_step`)."""
+        o = self.obs_map.as_batch(batch)
+        rows = o.shape[0]
+        starts = episode_starts(state, rows, episode_start, self.name)
+        _, arrays, freeze = self._law
+        u_sat = np.empty((rows, self.obs_map.n_joints))
+        x_next = np.empty((rows, arrays[0].shape[0]))
+        with np.errstate(over="ignore", invalid="ignore"):
+            bad = affine_step(arrays, freeze, o, np.ascontiguousarray(x), starts, u_sat, x_next)
+        if bad.any():
+            raise self._diverged()
         return unbatch(self.obs_map.encode(u_sat), x_next if self.n_states else None, single)

@@ -1,8 +1,9 @@
 """numba's on-disk cache of the kernels, invalidated when any kernel source changes.
 
 numba keys a cached function on the timestamp and size of the file it is defined in. The
-kernels of :mod:`armbench.envs.kernels` are inlined into :mod:`armbench.envs.stepper`, so an
-edit of ``kernels.py`` alone would leave ``stepper.py``'s cached machine code stale. At import
+kernels of :mod:`armbench.envs.kernels` are inlined into :mod:`armbench.envs.stepper`, and both
+into the closed loops of :mod:`armbench.envs.loop`, so an edit of ``kernels.py`` alone would
+leave the other files' cached machine code stale. At import
 :func:`purge_stale` compares a SHA-256 of every kernel source with the stamp written next to
 the cache (``__pycache__/armbench-kernels.sha256``) and, when they differ, deletes the cached
 functions of those files (``*.nbi`` index and ``*.nbc`` code files) before numba can load them.
@@ -16,7 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 #: the files whose compiled functions depend on each other's source
-KERNEL_SOURCES = ("kernels.py", "stepper.py")
+KERNEL_SOURCES = ("kernels.py", "stepper.py", "loop.py")
 STAMP_NAME = "armbench-kernels.sha256"
 
 

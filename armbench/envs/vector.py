@@ -125,6 +125,12 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         self._autoreset[mask] = False
         return self.sim.obs.copy(), self._infos()
 
+    @property
+    def action_scale(self) -> npt.NDArray[np.float64]:
+        """What an action is multiplied by to give the input: ``u_max`` with normalised
+        actions, else ones, shape ``(n,)`` (a copy)."""
+        return np.array(self._scale, dtype=np.float64)
+
     # ------------------------------------------------------------------ step
     def step(
         self, actions: npt.ArrayLike

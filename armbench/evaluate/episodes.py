@@ -24,8 +24,11 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium.vector import AutoresetMode
 
+from armbench.agents.policy import LearnedPolicy
 from armbench.baselines import ControllerDivergedError
+from armbench.baselines.protocol import AffineLaw, ControllerPolicy
 from armbench.envs.arm_env import OneLinkArmEnv, TwoLinkArmEnv, plant_family
+from armbench.envs.loop import run_affine_episodes, run_mlp_episodes
 from armbench.envs.signals import Disturbance
 from armbench.envs.tasks import TASKS, TaskConfig
 from armbench.envs.vector import ArmVectorEnv
@@ -116,10 +119,44 @@ def task_band(task: str) -> float | None:
     return TASKS[task].success_band if task in TASKS else None
 
 
+#: Decisions timed per episode batch when the episodes run in the compiled loop (the loop
+#: itself is not timed step by step: these calls of the controller's ``predict`` on the
+#: batch's first observations give its decision time).
+TIMED_DECISIONS = 32
+
+
+def compiled_law(policy: Any) -> AffineLaw | None:
+    """The :class:`~armbench.baselines.protocol.AffineLaw` of ``policy`` when its episodes can
+    run in the compiled loop (``ControllerPolicy.compiled_law``); None otherwise."""
+    if not isinstance(policy, ControllerPolicy) or type(policy).predict is not (
+        ControllerPolicy.predict
+    ):
+        return None
+    return policy.compiled_law
+
+
+def compiled_agent(policy: Any) -> bool:
+    """True for a learned agent whose episodes can run in the compiled loop: armbench's own
+    :class:`~armbench.agents.LearnedPolicy` (a subclass may change ``predict``)."""
+    return type(policy) is LearnedPolicy
+
+
 def simulate(
-    policy: Any, config: TaskConfig, seeds: Sequence[int], delay_steps: int = 0
+    policy: Any,
+    config: TaskConfig,
+    seeds: Sequence[int],
+    delay_steps: int = 0,
+    compiled: bool = True,
 ) -> Episodes:
-    """Run ``policy`` on ``config`` for every seed (batched; seed by seed on divergence)."""
+    """Run ``policy`` on ``config`` for every seed (batched; seed by seed on divergence).
+
+    ``compiled``: run the episodes of a controller with an affine law (:func:`compiled_law`)
+    or of a learned agent (:func:`compiled_agent`) in one compiled loop
+    (:mod:`armbench.envs.loop`): the numbers of the step-by-step loop, bit for bit (the tests
+    compare them), without Python between the steps.
+    """
+    if compiled and (compiled_law(policy) is not None or compiled_agent(policy)):
+        return _simulate_compiled(policy, config, tuple(seeds), delay_steps)
     try:
         return _simulate_batch(policy, config, tuple(seeds), delay_steps, stop_on_diverge=False)
     except ControllerDivergedError:
@@ -199,25 +236,119 @@ def _simulate_batch(
         alive &= ~terminated
         if not alive.any():
             break
-    trajectories = []
-    for i in range(b):
+    trajectories = _trajectories(ys, rs, us, length, lost | ctrl_div, y0, sim.umax, dt)
+    timed = decision_s[: max(int(length.max()), 0)]
+    return Episodes(seeds, trajectories, cost, ctrl_div, steps, timed, failures)
+
+
+def _trajectories(
+    ys: FloatArray,
+    rs: FloatArray,
+    us: FloatArray,
+    length: npt.NDArray[np.int64],
+    diverged: npt.NDArray[np.bool_],
+    y0: FloatArray,
+    u_max: FloatArray,
+    dt: float,
+) -> tuple[Trajectory, ...]:
+    """Each row's record: its first ``length`` samples (a row that diverged before its first
+    step gets a one-sample record at its reset)."""
+    out = []
+    for i in range(ys.shape[1]):
         m = max(int(length[i]), 1)
-        if length[i] == 0:  # diverged before the first step: a one-sample record at reset
+        if length[i] == 0:
             ys[0, i], rs[0, i], us[0, i] = y0[i], y0[i], 0.0
-        trajectories.append(
+        out.append(
             Trajectory(
                 t=dt * np.arange(1, m + 1, dtype=np.float64),
                 y=ys[:m, i],
                 r=rs[:m, i],
                 u=us[:m, i],
-                u_max=sim.umax,
+                u_max=u_max,
                 dt=dt,
                 y0=y0[i],
-                diverged=bool(lost[i] or ctrl_div[i]),
+                diverged=bool(diverged[i]),
             )
         )
-    timed = decision_s[: max(int(length.max()), 0)]
-    return Episodes(seeds, tuple(trajectories), cost, ctrl_div, steps, timed, failures)
+    return tuple(out)
+
+
+def _simulate_compiled(
+    policy: Any,
+    config: TaskConfig,
+    seeds: tuple[int, ...],
+    delay_steps: int,
+) -> Episodes:
+    """:func:`_simulate_batch` in one compiled loop, for a controller with an affine law or a
+    learned agent."""
+    if not isinstance(delay_steps, int) or delay_steps < 0:
+        raise ValueError(f"delay_steps must be an integer >= 0, got {delay_steps!r}")
+    b = len(seeds)
+    venv = ArmVectorEnv(b, task=config, autoreset_mode=AutoresetMode.DISABLED)
+    sim = venv.sim
+    n, dt = sim.n, config.dt
+    obs, _ = venv.reset(seed=list(seeds))
+    y0, _ = sim.true_output_and_reference()
+    decision_s = _decision_times(policy, obs)
+    horizon = config.max_episode_steps
+    ys, rs, us = np.zeros((horizon, b, n)), np.zeros((horizon, b, n)), np.zeros((horizon, b, n))
+    length = np.full(b, horizon, dtype=np.int64)
+    lost = np.zeros(b, dtype=bool)
+    ctrl_div = np.zeros(b, dtype=bool)
+    cost = np.zeros(b)
+    arrays = (
+        sim.kind,
+        sim.x,
+        sim.u_cmd,
+        sim.u_applied,
+        sim.d_applied,
+        sim.params,
+        sim.umax,
+        sim.steps,
+        sim.keys,
+        sim.ref_kind,
+        sim.ref_par,
+        sim.dist_par,
+        sim.dist_state,
+        sim.integ,
+        sim.cfg_f,
+        sim.cfg_i,
+        sim.obs,
+        sim.reward,
+        sim.status,
+    )
+    records = (ys, rs, us, length, lost)
+    scale = np.asarray(venv.action_scale, dtype=np.float64)
+    law = compiled_law(policy)
+    if law is not None:
+        freeze = np.ascontiguousarray(law.freeze, dtype=np.bool_)
+        steps = run_affine_episodes(
+            arrays, float(dt), int(config.substeps), scale, law.arrays(), freeze, delay_steps,
+            horizon, *records, ctrl_div, cost,
+        )  # fmt: skip
+    else:
+        out_scale = np.ones(n) if policy.normalized_actions else policy.u_max
+        steps = run_mlp_episodes(
+            arrays, float(dt), int(config.substeps), scale, policy.network,
+            np.asarray(out_scale, dtype=np.float64), policy.action_repeat, delay_steps, horizon,
+            *records, cost,
+        )  # fmt: skip
+    trajectories = _trajectories(ys, rs, us, length, lost | ctrl_div, y0, sim.umax, dt)
+    return Episodes(seeds, trajectories, cost, ctrl_div, int(steps), decision_s, np.zeros(b))
+
+
+def _decision_times(policy: Any, obs: npt.NDArray[np.float32]) -> FloatArray:
+    """Wall time per row of :data:`TIMED_DECISIONS` ``predict`` calls on ``obs`` [s]."""
+    b = obs.shape[0]
+    times = np.zeros(TIMED_DECISIONS)
+    state: Any = None
+    start = np.ones(b, dtype=bool)
+    for k in range(TIMED_DECISIONS):
+        tick = time.perf_counter()
+        _, state = policy.predict(obs, state, episode_start=start, deterministic=True)
+        times[k] = (time.perf_counter() - tick) / b
+        start = np.zeros(b, dtype=bool)
+    return times
 
 
 def episode_success(traj: Trajectory, band: float, window_s: float) -> bool:

@@ -12,6 +12,7 @@ def fake_package(root: Path) -> Path:
     (root / "__pycache__").mkdir(parents=True)
     (root / "kernels.py").write_text("def f(): return 1\n")
     (root / "stepper.py").write_text("def g(): return 2\n")
+    (root / "loop.py").write_text("def h(): return 4\n")
     return root
 
 
@@ -44,5 +45,5 @@ def test_a_changed_kernel_source_drops_the_cache_of_every_kernel_file(tmp_path: 
 def test_the_package_stamp_matches_its_sources() -> None:
     envs = Path(armbench.envs.kernels.__file__).resolve().parent
     stamp = envs / "__pycache__" / STAMP_NAME
-    assert KERNEL_SOURCES == ("kernels.py", "stepper.py")
+    assert KERNEL_SOURCES == ("kernels.py", "stepper.py", "loop.py")
     assert stamp.read_text().strip() == source_digest(envs)

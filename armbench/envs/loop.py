@@ -1,0 +1,380 @@
+"""Compiled closed loops: a batch of envs and a controller affine in the observation, stepped
+together for a whole episode without Python between the steps.
+
+The controller, in observation coordinates (``o`` the observation as float64, ``x`` its state):
+
+.. math::
+
+    u_k = u_0 + C x_k + D o_k, \\qquad
+    x_{k+1} = A x_k + B o_k + x_{off} + L (\\operatorname{sat}(u_k) - u_k),
+
+with the state entries flagged in ``freeze`` held at ``x_k`` on the steps where any input
+saturates (conditional integration), and ``x_0 = E o_0``. Every discrete LTI controller and the
+servo LQR of :mod:`armbench.baselines` have this form (their ``affine_law()``).
+
+:func:`run_affine_episodes` does exactly what the evaluator's Python loop does with that
+controller's ``predict`` (:mod:`armbench.evaluate.episodes`): observations delayed by ``delay``
+steps, actions saturated at the controller's limits and cast to float32, rows whose episode
+ended parked with a zero input, a row whose controller output or state stops being finite
+stopped there (what the seed-by-seed re-run of the Python loop records). The plant step is
+:func:`armbench.envs.stepper.step_batch`, the same compiled kernel the envs run.
+
+:func:`run_mlp_episodes` does the same for a feed-forward policy network (the learned
+agents): observation normalisation, the layers, the squashing and the action hold of an
+action repeat, all in :func:`mlp_actions`, which the agents' ``predict`` calls too, so both
+loops compute the very same actions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from armbench.envs import kernels as K
+from armbench.envs.kernels import jit_inline, jit_kernel
+from armbench.envs.stepper import step_batch, true_tracking
+
+
+@jit_kernel
+def _saturates(u, u_sat):
+    """True where the saturated input differs from the command (the policies' test)."""
+    return abs(u - u_sat) > 1e-12 * max(1.0, abs(u_sat))
+
+
+#: layer kinds of a packed network (:func:`mlp_actions`)
+LAYER_LINEAR = 0
+LAYER_TANH = 1
+LAYER_RELU = 2
+LAYER_HARDTANH = 3
+#: output maps of a packed network
+SQUASH_CLIP = 0
+SQUASH_TANH = 1
+SQUASH_NONE = 2
+
+
+@jit_kernel
+def mlp_actions(x, net):
+    """Deterministic actions in ``[-1, 1]`` of a packed actor for a batch ``x`` (B, d).
+
+    ``net = (kinds (L,), w_flat, w_off (L,), w_shape (L, 2), b_flat, b_off (L,), low (L,),
+    high (L,), mean (d,), std (d,), clip, normalise, squash)``: layer ``l`` of kind
+    ``LAYER_LINEAR`` is ``h @ W.T + b`` with ``W = w_flat[w_off[l]:...].reshape(w_shape[l])``;
+    the observation is normalised as ``clip((x - mean) / std, -clip, clip)`` when ``normalise``;
+    the output is squashed by ``tanh`` (``squash = SQUASH_TANH``), clipped to ``[-1, 1]``
+    (``SQUASH_CLIP``) or left as it is (``SQUASH_NONE``: the network alone).
+    """
+    kinds, w_flat, w_off, w_shape, b_flat, b_off, low, high, mean, std, clip, norm, squash = net
+    h = x.copy()
+    if norm:
+        h = np.minimum(np.maximum((h - mean) / std, -clip), clip)
+    for layer in range(kinds.size):
+        kind = kinds[layer]
+        if kind == LAYER_LINEAR:
+            rows, cols = w_shape[layer, 0], w_shape[layer, 1]
+            w = w_flat[w_off[layer] : w_off[layer] + rows * cols].reshape((rows, cols))
+            h = np.dot(h, w.T) + b_flat[b_off[layer] : b_off[layer] + rows]
+        elif kind == LAYER_TANH:
+            h = np.tanh(h)
+        elif kind == LAYER_RELU:
+            h = np.maximum(h, 0.0)
+        elif kind == LAYER_HARDTANH:
+            h = np.minimum(np.maximum(h, low[layer]), high[layer])
+    if squash == SQUASH_TANH:
+        return np.tanh(h)
+    if squash == SQUASH_CLIP:
+        return np.minimum(np.maximum(h, -1.0), 1.0)
+    return h
+
+
+@jit_kernel
+def _advance(k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost):
+    """Step the plant with ``u_cmd``, record row ``k`` of ``ys``/``rs``/``us``, book the live
+    rows' costs and ends, store the new observation in ``hist[slot]``; the live rows of the
+    step."""
+    (
+        kind,
+        x,
+        u_cmd,
+        u_applied,
+        d_applied,
+        params,
+        umax,
+        steps,
+        keys,
+        ref_kind,
+        ref_par,
+        dist_par,
+        dist_state,
+        integ,
+        cfg_f,
+        cfg_i,
+        obs,
+        reward,
+        status,
+    ) = sim_arrays
+    step_batch(
+        kind,
+        x,
+        u_cmd,
+        u_applied,
+        d_applied,
+        params,
+        umax,
+        dt,
+        substeps,
+        steps,
+        keys,
+        ref_kind,
+        ref_par,
+        dist_par,
+        dist_state,
+        integ,
+        cfg_f,
+        cfg_i,
+        obs,
+        reward,
+        status,
+    )
+    rows, n = u_cmd.shape
+    r_now = np.empty((rows, n))
+    y_now = np.empty((rows, n))
+    true_tracking(kind, x, params, steps, dt, keys, ref_kind, ref_par, r_now, y_now)
+    live = 0
+    for i in range(rows):
+        for q in range(n):
+            ys[k, i, q] = y_now[i, q]
+            rs[k, i, q] = r_now[i, q]
+            us[k, i, q] = u_applied[i, q]
+        if alive[i]:
+            live += 1
+            cost[i] -= reward[i]
+            if status[i] != K.STATUS_OK:
+                length[i] = k + 1
+                lost[i] = True
+                alive[i] = False
+        hist[slot, i] = obs[i]
+    return live
+
+
+@jit_kernel
+def _history(obs, delay):
+    """The delay line: ``delay + 1`` copies of the first observation."""
+    hist = np.empty((delay + 1, obs.shape[0], obs.shape[1]), dtype=np.float32)
+    for s in range(delay + 1):
+        hist[s] = obs
+    return hist
+
+
+@jit_kernel
+def run_mlp_episodes(
+    sim_arrays,
+    dt,
+    substeps,
+    act_scale,
+    net,
+    out_scale,
+    repeat,
+    delay,
+    horizon,
+    ys,
+    rs,
+    us,
+    length,
+    lost,
+    cost,
+):
+    """:func:`run_affine_episodes` for a packed actor (:func:`mlp_actions`).
+
+    Every step the actor runs on the whole batch of last seen observations (rows whose episode
+    ended keep their last one, as in the Python loop), decides every ``repeat``-th step and
+    holds its action in between; the action sent is ``float32(a * out_scale)``
+    (``out_scale``: ones for an env with normalised actions, else ``u_max``).
+    """
+    u_cmd = sim_arrays[2]
+    obs = sim_arrays[16]
+    rows, n = u_cmd.shape
+    hist = _history(obs, delay)
+    seen = obs.astype(np.float64)
+    held = np.zeros((rows, n))
+    alive = np.ones(rows, dtype=np.bool_)
+    total = 0
+    for k in range(horizon):
+        slot = k % (delay + 1)
+        for i in range(rows):
+            if alive[i]:
+                for j in range(obs.shape[1]):
+                    seen[i, j] = np.float64(hist[slot, i, j])
+        a = mlp_actions(seen, net)
+        decide = k % repeat == 0
+        for i in range(rows):
+            for q in range(n):
+                if decide:
+                    held[i, q] = a[i, q]
+                act = np.float32(held[i, q] * out_scale[q])
+                u_cmd[i, q] = np.float64(act) * act_scale[q] if alive[i] else 0.0
+        live = _advance(
+            k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
+        )
+        total += live
+        if not alive.any():
+            break
+    return total
+
+
+@jit_inline
+def _affine_row(law, freeze, o, x, start, u_sat, x_next):  # noqa: C901 (one compiled step)
+    """One step of an affine law for one row (the one arithmetic of :func:`affine_step` and
+    :func:`run_affine_episodes`): writes ``u_sat`` and ``x_next``; False if the unsaturated
+    input or the next state is not finite (``x_next`` is then undefined).
+
+    ``u = u0 + (C x) + (D o)`` and ``x+ = ((A x) + (B o)) + x_off``, each product summed from
+    zero in index order; with ``start`` the state is ``E o`` instead of ``x``.
+    """
+    a, b, c, d, u0, e, aw, umax, _, x_off = law
+    nx, dim = b.shape
+    n = u0.shape[0]
+    xs = np.empty(nx)
+    for p in range(nx):
+        if start:
+            acc = 0.0
+            for j in range(dim):
+                acc += e[p, j] * o[j]
+            xs[p] = acc
+        else:
+            xs[p] = x[p]
+    finite = True
+    u = np.empty(n)
+    for q in range(n):
+        s1 = 0.0
+        for p in range(nx):
+            s1 += c[q, p] * xs[p]
+        s2 = 0.0
+        for j in range(dim):
+            s2 += d[q, j] * o[j]
+        u[q] = (u0[q] + s1) + s2
+        finite = finite and math.isfinite(u[q])
+    for p in range(nx):
+        s1 = 0.0
+        for m in range(nx):
+            s1 += a[p, m] * xs[m]
+        s2 = 0.0
+        for j in range(dim):
+            s2 += b[p, j] * o[j]
+        x_next[p] = (s1 + s2) + x_off[p]
+        finite = finite and math.isfinite(x_next[p])
+    if not finite:
+        return False
+    saturated = False
+    for q in range(n):
+        u_sat[q] = min(umax[q], max(-umax[q], u[q]))
+        saturated = saturated or _saturates(u[q], u_sat[q])
+    for p in range(nx):
+        if saturated and freeze[p]:
+            x_next[p] = xs[p]
+        s1 = 0.0
+        for q in range(n):
+            s1 += aw[p, q] * (u_sat[q] - u[q])
+        x_next[p] = x_next[p] + s1
+    return True
+
+
+@jit_kernel
+def affine_step(law, freeze, o, x, start, u_sat, x_next):
+    """One step of an affine law for a batch: ``o`` (B, d) float64 observations, ``x`` (B, nx)
+    states, ``start`` (B,) episode starts; writes ``u_sat`` (B, n) and ``x_next`` (B, nx).
+    Returns the rows whose input or state stopped being finite (B,) bool."""
+    bad = np.zeros(o.shape[0], dtype=np.bool_)
+    for i in range(o.shape[0]):
+        bad[i] = not _affine_row(law, freeze, o[i], x[i], start[i], u_sat[i], x_next[i])
+    return bad
+
+
+@jit_kernel
+def run_affine_episodes(
+    sim_arrays,
+    dt,
+    substeps,
+    act_scale,
+    law,
+    freeze,
+    delay,
+    horizon,
+    ys,
+    rs,
+    us,
+    length,
+    lost,
+    ctrl_div,
+    cost,
+):
+    """Run every row for up to ``horizon`` steps; returns the controller steps of live rows.
+
+    Parameters
+    ----------
+    sim_arrays : tuple
+        The simulator's arrays in :func:`~armbench.envs.stepper.step_batch` order, from
+        ``kind`` to ``status`` without ``dt`` and ``substeps``: ``(kind, x, u_cmd, u_applied,
+        d_applied, params, umax, steps, keys, ref_kind, ref_par, dist_par, dist_state, integ,
+        cfg_f, cfg_i, obs, reward, status)``, after the reset (written in place).
+    dt : float
+        Control period [s].
+    substeps : int
+        RK4 substeps per period.
+    act_scale : (n,) float64
+        The env's action scale (its ``u_max`` for normalised actions, else ones).
+    law : tuple
+        ``(A (nx, nx), B (nx, d), C (n, nx), D (n, d), u0 (n), E (nx, d), L (nx, n),
+        u_max (n), action_divisor (n), x_off (nx))``: the controller, its input limits
+        [input units] and the divisor that turns its input into its action (``u_max`` for
+        normalised actions).
+    freeze : (nx,) bool
+        The state entries held while an input saturates.
+    delay : int
+        Observation delay [steps].
+    horizon : int
+        Steps per episode.
+    ys, rs, us : (horizon, N, n) float64
+        Written: noise-free output, exact reference and applied input after each step.
+    length : (N,) int64
+        Written: steps of each row's episode (``horizon`` when it ran to the end).
+    lost, ctrl_div : (N,) bool
+        Written: the plant left its safe region or went non-finite; the controller diverged.
+    cost : (N,) float64
+        Written: minus the sum of the rewards of each row's live steps.
+    """
+    divisor = law[8]
+    u_cmd = sim_arrays[2]
+    obs = sim_arrays[16]
+    rows, n = u_cmd.shape
+    nx = law[0].shape[0]
+    hist = _history(obs, delay)
+    alive = np.ones(rows, dtype=np.bool_)
+    xc = np.zeros((rows, nx))
+    xn = np.zeros(nx)
+    u_sat = np.zeros(n)
+    o = np.zeros(obs.shape[1])
+    total = 0
+    for k in range(horizon):
+        slot = k % (delay + 1)
+        for i in range(rows):
+            for q in range(n):
+                u_cmd[i, q] = 0.0  # parked unless alive
+            if not alive[i]:
+                continue
+            for j in range(o.shape[0]):
+                o[j] = np.float64(hist[slot, i, j])
+            if not _affine_row(law, freeze, o, xc[i], k == 0, u_sat, xn):
+                ctrl_div[i] = True  # the controller diverged: its episode stops before this step
+                length[i] = k
+                alive[i] = False
+                continue
+            xc[i] = xn
+            for q in range(n):
+                u_cmd[i, q] = np.float64(np.float32(u_sat[q] / divisor[q])) * act_scale[q]
+        total += _advance(
+            k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
+        )
+        if not alive.any():
+            break
+    return total
