@@ -13,9 +13,11 @@ from armbench.baselines.protocol import (
     ControllerPolicy,
     FloatArray,
     Measurements,
+    ModelLaw,
     ObservationMap,
     selection,
 )
+from armbench.envs import loop
 from armbench.envs.models import ArmModel
 from armbench.errors import DesignError
 
@@ -54,6 +56,18 @@ class PIDPolicy(ControllerPolicy):
         self.gravity_compensation = gravity_compensation
         tau = velocity_filter_s if velocity_filter_s is not None else 5.0 * obs_map.dt
         self.alpha = obs_map.dt / (tau + obs_map.dt)
+
+    def model_law(self) -> ModelLaw:
+        """The law in :func:`armbench.envs.loop.model_step`'s form."""
+        g = self.gains
+        return ModelLaw.build(
+            self,
+            loop.LAW_PID,
+            self.model,
+            (g.kp, g.kd, g.ki),
+            self.gravity_compensation,
+            self.alpha,
+        )
 
     def _velocity(self, m: Measurements, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         n = self.obs_map.n_joints
@@ -109,6 +123,13 @@ class ComputedTorquePolicy(ControllerPolicy):
         self.model = model
         self.kp = np.asarray(kp, dtype=np.float64)
         self.kv = np.asarray(kv, dtype=np.float64)
+
+    def model_law(self) -> ModelLaw:
+        """The law in :func:`armbench.envs.loop.model_step`'s form."""
+        zero = np.zeros(self.obs_map.n_joints)
+        return ModelLaw.build(
+            self, loop.LAW_COMPUTED_TORQUE, self.model, (self.kp, self.kv, zero), False
+        )
 
     def control(self, m: Measurements, state: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Model-based law."""

@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench.envs.layout import ObservationLayout
-from armbench.envs.loop import affine_step
+from armbench.envs.loop import affine_step, model_step
 from armbench.errors import ControllerDivergedError, DesignError
 from armbench.predict_adapter import as_batch, episode_starts, recurrent_state, unbatch
 
@@ -213,6 +213,71 @@ class AffineLaw:
         )
 
 
+@dataclass(frozen=True)
+class ModelLaw:
+    """A controller that uses the plant model (PD/PID with gravity compensation, computed
+    torque), in the form of :func:`armbench.envs.loop.model_step`.
+
+    Attributes
+    ----------
+    ints : (loop.MODEL_INTS,) int64 array
+        The law's kind (``loop.LAW_PID`` or ``loop.LAW_COMPUTED_TORQUE``), the plant kind,
+        measured velocity (0/1), gravity compensation (0/1), then the observation columns of
+        r, e, v, rd and rdd (two per block, -1 where absent).
+    floats : (3,) array
+        Output gain, control period [s], velocity filter coefficient.
+    lumped : array
+        The design model's lumped coefficients (the kernels' ``p``).
+    kp, kd, ki : (n,) arrays
+        Gains in input units per rad (``kd`` is ``Kv`` [1/s] for computed torque).
+    u_max, action_divisor : (n,) arrays
+    n_states : int
+    """
+
+    ints: npt.NDArray[np.int64]
+    floats: FloatArray
+    lumped: FloatArray
+    kp: FloatArray
+    kd: FloatArray
+    ki: FloatArray
+    u_max: FloatArray
+    action_divisor: FloatArray
+    n_states: int
+
+    @classmethod
+    def build(
+        cls,
+        policy: ControllerPolicy,
+        kind: int,
+        plant: Any,
+        gains: tuple[FloatArray, FloatArray, FloatArray],
+        gravity: bool,
+        alpha: float = 0.0,
+    ) -> ModelLaw:
+        """The law of ``policy`` on the model ``plant`` (an ``ArmModel``)."""
+        m, n = policy.obs_map, policy.obs_map.n_joints
+        layout = ObservationLayout.from_names(m.names, n)
+        ints = [kind, plant.kind, int(m.has_velocity), int(gravity)]
+        for kinds in (("r",), ("e",), ("qd", "yd"), ("rd",), ("rdd",)):
+            cols = layout.columns(*kinds)
+            ints += (list(cols) + [-1] * (2 - n)) if cols is not None else [-1, -1]
+        return cls(
+            ints=np.array(ints, dtype=np.int64),
+            floats=np.array([m.output_gain, m.dt, alpha], dtype=np.float64),
+            lumped=np.ascontiguousarray(plant.lumped, dtype=np.float64),
+            kp=np.ascontiguousarray(np.broadcast_to(gains[0], (n,)), dtype=np.float64),
+            kd=np.ascontiguousarray(np.broadcast_to(gains[1], (n,)), dtype=np.float64),
+            ki=np.ascontiguousarray(np.broadcast_to(gains[2], (n,)), dtype=np.float64),
+            u_max=np.ascontiguousarray(m.u_max, dtype=np.float64),
+            action_divisor=policy.action_divisor(),
+            n_states=policy.n_states,
+        )
+
+    def arrays(self) -> tuple[Any, ...]:
+        """The law in the compiled step's form."""
+        return (self.ints, self.floats, self.lumped, self.kp, self.kd, self.ki, self.u_max)
+
+
 def selection(obs_map: ObservationMap, kinds: tuple[str, ...]) -> FloatArray:
     """The ``(n, d)`` matrix picking, for each joint, the observation entry of the first of
     ``kinds`` present (a zero row block if none is)."""
@@ -272,14 +337,23 @@ class ControllerPolicy(ABC):
         """
         return None
 
+    def model_law(self) -> ModelLaw | None:
+        """This controller as a :class:`ModelLaw` when it is one (None: it is not); the same
+        promise as :meth:`affine_law`."""
+        return None
+
     @property
-    def compiled_law(self) -> AffineLaw | None:
-        """:meth:`affine_law` when ``predict`` may run it: the class that wrote the law also
-        wrote this controller's ``control``, anti-windup and initial state, none of them is
-        replaced on the instance (a controller that changes any of them runs its own Python
-        law), and the observation map is armbench's. Checked at every call."""
+    def compiled_law(self) -> AffineLaw | ModelLaw | None:
+        """:meth:`affine_law` or :meth:`model_law` when ``predict`` may run it: the class that
+        wrote the law also wrote this controller's ``control``, anti-windup and initial
+        state, none of them is replaced on the instance (a controller that changes any of
+        them runs its own Python law), and the observation map is armbench's. Checked at
+        every call."""
         cls = type(self)
-        owner = next((k for k in cls.__mro__ if "affine_law" in vars(k)), ControllerPolicy)
+        owner = next(
+            (k for k in cls.__mro__ if "affine_law" in vars(k) or "model_law" in vars(k)),
+            ControllerPolicy,
+        )
         if owner is ControllerPolicy or type(self.obs_map) is not ObservationMap:
             return None
         for method in ("control", "update_state_after_saturation", "initial_state"):
@@ -293,12 +367,15 @@ class ControllerPolicy(ABC):
         return m.u_max.copy() if m.normalized_actions else np.ones(m.n_joints)
 
     @functools.cached_property
-    def _law(self) -> tuple[AffineLaw | None, tuple[FloatArray, ...], npt.NDArray[np.bool_]]:
+    def _law(self) -> tuple[AffineLaw | ModelLaw | None, tuple[Any, ...], npt.NDArray[np.bool_]]:
         """The law (computed once) and its arrays in the compiled step's form."""
-        law = self.affine_law()
+        law: AffineLaw | ModelLaw | None = self.affine_law()
+        if law is None:
+            law = self.model_law()
         if law is None:
             return None, (), np.zeros(0, dtype=bool)
-        return law, law.arrays(), np.ascontiguousarray(law.freeze, dtype=np.bool_)
+        freeze = law.freeze if isinstance(law, AffineLaw) else np.zeros(0, dtype=bool)
+        return law, law.arrays(), np.ascontiguousarray(freeze, dtype=np.bool_)
 
     def predict(
         self,
@@ -337,15 +414,20 @@ class ControllerPolicy(ABC):
         episode_start: npt.NDArray[Any] | None,
         single: bool,
     ) -> tuple[npt.NDArray[np.float32], FloatArray | None]:
-        """``predict`` through the compiled law (:func:`armbench.envs.loop.affine_step`)."""
+        """``predict`` through the compiled law (:func:`armbench.envs.loop.affine_step` or
+        :func:`~armbench.envs.loop.model_step`)."""
         o = self.obs_map.as_batch(batch)
         rows = o.shape[0]
         starts = episode_starts(state, rows, episode_start, self.name)
-        _, arrays, freeze = self._law
+        law, arrays, freeze = self._law
         u_sat = np.empty((rows, self.obs_map.n_joints))
-        x_next = np.empty((rows, arrays[0].shape[0]))
+        x_next = np.empty((rows, self.n_states))
+        x0 = np.ascontiguousarray(x)
         with np.errstate(over="ignore", invalid="ignore"):
-            bad = affine_step(arrays, freeze, o, np.ascontiguousarray(x), starts, u_sat, x_next)
+            if isinstance(law, AffineLaw):
+                bad = affine_step(arrays, freeze, o, x0, starts, u_sat, x_next)
+            else:
+                bad = model_step(arrays, o, x0, starts, u_sat, x_next)
         if bad.any():
             raise self._diverged()
         return unbatch(self.obs_map.encode(u_sat), x_next if self.n_states else None, single)

@@ -33,6 +33,7 @@ import numpy as np
 
 from armbench.envs import kernels as K
 from armbench.envs.kernels import jit_inline, jit_kernel
+from armbench.envs.params import KIND_TWO_LINK, S_J, S_KM
 from armbench.envs.stepper import step_batch, true_tracking
 
 
@@ -137,14 +138,10 @@ def _advance(k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length,
         status,
     )
     rows, n = u_cmd.shape
-    r_now = np.empty((rows, n))
-    y_now = np.empty((rows, n))
-    true_tracking(kind, x, params, steps, dt, keys, ref_kind, ref_par, r_now, y_now)
+    true_tracking(kind, x, params, steps, dt, keys, ref_kind, ref_par, rs[k], ys[k])
     live = 0
     for i in range(rows):
         for q in range(n):
-            ys[k, i, q] = y_now[i, q]
-            rs[k, i, q] = r_now[i, q]
             us[k, i, q] = u_applied[i, q]
         if alive[i]:
             live += 1
@@ -366,6 +363,165 @@ def run_affine_episodes(
                 o[j] = np.float64(hist[slot, i, j])
             if not _affine_row(law, freeze, o, xc[i], k == 0, u_sat, xn):
                 ctrl_div[i] = True  # the controller diverged: its episode stops before this step
+                length[i] = k
+                alive[i] = False
+                continue
+            xc[i] = xn
+            for q in range(n):
+                u_cmd[i, q] = np.float64(np.float32(u_sat[q] / divisor[q])) * act_scale[q]
+        total += _advance(
+            k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
+        )
+        if not alive.any():
+            break
+    return total
+
+
+#: kinds of a model-based law (:func:`model_step`)
+LAW_PID = 0
+LAW_COMPUTED_TORQUE = 1
+#: ``ints`` of a model-based law: its kind, the plant kind, measured velocity, gravity
+#: compensation, then the observation columns of r, e, v, rd, rdd (two per block, -1 absent)
+MODEL_INTS = 4 + 5 * 2
+
+
+@jit_inline
+def _model_row(law, o, x, start, u_sat, x_next):  # noqa: C901 (one compiled step)
+    """One step of a model-based law for one row (PD/PID with gravity compensation, or
+    computed torque), in the arithmetic of :func:`model_step`: writes ``u_sat`` and
+    ``x_next``; False if the input or the next state is not finite.
+
+    ``law = (ints, floats, p, kp, kd, ki, umax)``: ``ints`` as :data:`MODEL_INTS` describes,
+    ``floats = [output gain, dt, velocity filter coefficient]``, ``p`` the plant model's lumped
+    coefficients, the per-joint gains (``kd`` is ``Kv`` for computed torque) and the limits.
+    PID state: ``[z (n), q_prev (n), v_est (n), started]`` (zeros at an episode's start).
+    """
+    ints, floats, p, kp, kd, ki, umax = law
+    n = kp.shape[0]
+    g, dt, alpha = floats[0], floats[1], floats[2]
+    q = np.zeros(2)
+    qd = np.zeros(2)
+    e = np.zeros(2)
+    rd = np.zeros(2)
+    rdd = np.zeros(2)
+    for j in range(n):
+        q[j] = (o[ints[4 + j]] - o[ints[6 + j]]) / g
+        e[j] = o[ints[6 + j]] / g
+        if ints[2]:
+            qd[j] = o[ints[8 + j]] / g
+        if ints[10 + j] >= 0:
+            rd[j] = o[ints[10 + j]] / g
+        if ints[12 + j] >= 0:
+            rdd[j] = o[ints[12 + j]] / g
+    u = np.zeros(2)
+    two = ints[1] == KIND_TWO_LINK
+    if two:
+        m11, m12, m22 = K.mass_two_link(np.cos(q[1]), p)
+        km = 1.0
+    else:
+        m11, m12, m22 = p[S_J], 0.0, 0.0
+        km = p[S_KM]
+    finite = True
+    if ints[0] == LAW_PID:
+        nx = x.shape[0]
+        xs = np.zeros(nx)
+        if not start:
+            for i in range(nx):
+                xs[i] = x[i]
+        started = xs[3 * n] > 0.5
+        for j in range(n):
+            if ints[2]:
+                v = qd[j]
+                v_state = xs[2 * n + j]
+            else:
+                raw = (q[j] - xs[n + j]) / dt if started else 0.0
+                v = xs[2 * n + j] + alpha * (raw - xs[2 * n + j])
+                v_state = v
+            u[j] = kp[j] * e[j] + kd[j] * (rd[j] - v) + ki[j] * xs[j]
+            x_next[j] = xs[j] + dt * e[j]
+            x_next[n + j] = q[j]
+            x_next[2 * n + j] = v_state
+        x_next[3 * n] = 1.0
+        if ints[3]:  # gravity compensation: the input that holds the plant at rest at q
+            a1, a2 = K.accel(ints[1], q[0], q[1], 0.0, 0.0, 0.0, 0.0, p)
+            u[0] = u[0] + -(m11 * a1 + m12 * a2) / km
+            if two:
+                u[1] = u[1] + -(m12 * a1 + m22 * a2) / km
+        for j in range(n):
+            finite = finite and math.isfinite(u[j])
+        for i in range(nx):
+            finite = finite and math.isfinite(x_next[i])
+        if not finite:
+            return False
+        for j in range(n):
+            u_sat[j] = min(umax[j], max(-umax[j], u[j]))
+            if _saturates(u[j], u_sat[j]):
+                x_next[j] = xs[j]  # conditional integration, per joint
+        return True
+    a = np.zeros(2)
+    for j in range(n):
+        a[j] = rdd[j] + kd[j] * (rd[j] - qd[j]) + kp[j] * e[j]
+    b1, b2 = K.accel(ints[1], q[0], q[1], qd[0], qd[1], 0.0, 0.0, p)
+    u[0] = (m11 * (a[0] - b1) + m12 * (a[1] - b2)) / km
+    if two:
+        u[1] = (m12 * (a[0] - b1) + m22 * (a[1] - b2)) / km
+    for j in range(n):
+        finite = finite and math.isfinite(u[j])
+        u_sat[j] = min(umax[j], max(-umax[j], u[j]))
+    return finite
+
+
+@jit_kernel
+def model_step(law, o, x, start, u_sat, x_next):
+    """:func:`affine_step` for a model-based law (:func:`_model_row`)."""
+    bad = np.zeros(o.shape[0], dtype=np.bool_)
+    for i in range(o.shape[0]):
+        bad[i] = not _model_row(law, o[i], x[i], start[i], u_sat[i], x_next[i])
+    return bad
+
+
+@jit_kernel
+def run_model_episodes(
+    sim_arrays,
+    dt,
+    substeps,
+    act_scale,
+    law,
+    divisor,
+    nx,
+    delay,
+    horizon,
+    ys,
+    rs,
+    us,
+    length,
+    lost,
+    ctrl_div,
+    cost,
+):
+    """:func:`run_affine_episodes` for a model-based law with ``nx`` states; its actions are
+    ``float32(sat(u) / divisor)``."""
+    u_cmd = sim_arrays[2]
+    obs = sim_arrays[16]
+    rows, n = u_cmd.shape
+    hist = _history(obs, delay)
+    alive = np.ones(rows, dtype=np.bool_)
+    xc = np.zeros((rows, nx))
+    xn = np.zeros(nx)
+    u_sat = np.zeros(n)
+    o = np.zeros(obs.shape[1])
+    total = 0
+    for k in range(horizon):
+        slot = k % (delay + 1)
+        for i in range(rows):
+            for q in range(n):
+                u_cmd[i, q] = 0.0  # parked unless alive
+            if not alive[i]:
+                continue
+            for j in range(o.shape[0]):
+                o[j] = np.float64(hist[slot, i, j])
+            if not _model_row(law, o, xc[i], k == 0, u_sat, xn):
+                ctrl_div[i] = True
                 length[i] = k
                 alive[i] = False
                 continue

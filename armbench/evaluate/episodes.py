@@ -26,9 +26,9 @@ from gymnasium.vector import AutoresetMode
 
 from armbench.agents.policy import LearnedPolicy
 from armbench.baselines import ControllerDivergedError
-from armbench.baselines.protocol import AffineLaw, ControllerPolicy
+from armbench.baselines.protocol import AffineLaw, ControllerPolicy, ModelLaw
 from armbench.envs.arm_env import OneLinkArmEnv, TwoLinkArmEnv, plant_family
-from armbench.envs.loop import run_affine_episodes, run_mlp_episodes
+from armbench.envs.loop import run_affine_episodes, run_mlp_episodes, run_model_episodes
 from armbench.envs.signals import Disturbance
 from armbench.envs.tasks import TASKS, TaskConfig
 from armbench.envs.vector import ArmVectorEnv
@@ -125,9 +125,10 @@ def task_band(task: str) -> float | None:
 TIMED_DECISIONS = 32
 
 
-def compiled_law(policy: Any) -> AffineLaw | None:
-    """The :class:`~armbench.baselines.protocol.AffineLaw` of ``policy`` when its episodes can
-    run in the compiled loop (``ControllerPolicy.compiled_law``); None otherwise."""
+def compiled_law(policy: Any) -> AffineLaw | ModelLaw | None:
+    """The compiled law of ``policy`` (:class:`~armbench.baselines.protocol.AffineLaw` or
+    :class:`~armbench.baselines.protocol.ModelLaw`) when its episodes can run in the compiled
+    loop (``ControllerPolicy.compiled_law``); None otherwise."""
     if not isinstance(policy, ControllerPolicy) or type(policy).predict is not (
         ControllerPolicy.predict
     ):
@@ -320,7 +321,12 @@ def _simulate_compiled(
     records = (ys, rs, us, length, lost)
     scale = np.asarray(venv.action_scale, dtype=np.float64)
     law = compiled_law(policy)
-    if law is not None:
+    if isinstance(law, ModelLaw):
+        steps = run_model_episodes(
+            arrays, float(dt), int(config.substeps), scale, law.arrays(), law.action_divisor,
+            law.n_states, delay_steps, horizon, *records, ctrl_div, cost,
+        )  # fmt: skip
+    elif law is not None:
         freeze = np.ascontiguousarray(law.freeze, dtype=np.bool_)
         steps = run_affine_episodes(
             arrays, float(dt), int(config.substeps), scale, law.arrays(), freeze, delay_steps,

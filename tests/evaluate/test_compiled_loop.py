@@ -100,7 +100,7 @@ def test_a_subclass_that_changes_the_law_runs_step_by_step() -> None:
     doubled = Doubled(lqr.obs_map, lqr.design, lqr.u_ff)
     assert compiled_law(lqr) is not None
     assert compiled_law(doubled) is None
-    assert compiled_law(make("pid", env)) is None  # gravity compensation: not affine
+    assert compiled_law(make("pid", env)) is not None  # a model-based law
 
     class Plain(ControllerPolicy):
         def control(self, m: Any, state: Any) -> Any:
@@ -127,16 +127,27 @@ def python_law(policy: ControllerPolicy, obs: np.ndarray, x: np.ndarray) -> tupl
         ("bhadra-upright", "hinf-loopshaping", {}),
         ("marques-stable", "marques-hinf", {}),
         ("marques-inverted", "hinf-mixsyn", {}),
+        ("khan-tracking", "pd", {}),
+        ("bhadra-upright", "pid", {}),
+        ("marques-inverted", "pid", {}),
+        ("khan-tracking-output", "pid", {}),  # velocities estimated by the filter
+        ("khan-tracking", "computed-torque", {}),
+        ("marques-stable", "computed-torque", {}),
     ],
 )
-def test_each_affine_law_is_its_controllers_python_law(
+def test_each_compiled_law_is_its_controllers_python_law(
     task: str, name: str, options: dict[str, Any]
 ) -> None:
     """The oracle: ``control`` + ``update_state_after_saturation`` on random observations
     and states (saturating and not) against the compiled law that ``predict`` runs."""
+    from armbench.baselines.policies import PIDPolicy
     from armbench.envs.tasks import TASKS
 
-    policy = make(name, design_env(TASKS[task]), **options)
+    if task.endswith("-output"):
+        config = TASKS[task.removesuffix("-output")].replace(output_feedback=True)
+    else:
+        config = TASKS[task]
+    policy = make(name, design_env(config), **options)
     assert compiled_law(policy) is not None
     rng = np.random.default_rng(7)
     dim = len(policy.obs_map.names)
@@ -148,7 +159,7 @@ def test_each_affine_law_is_its_controllers_python_law(
         )
         if x1 is None:
             x = np.zeros((16, 0))
-        elif isinstance(policy, ServoLQRPolicy):
+        elif isinstance(policy, ServoLQRPolicy | PIDPolicy):
             x[:, -1] = 1.0  # the "started" flag is 0 or 1
         u_ref, x_ref = python_law(policy, obs.astype(np.float64), x)
         action, x_fast = policy.predict(obs, x, np.zeros(16, dtype=bool))
@@ -206,3 +217,20 @@ def test_a_compiled_case_times_its_controllers_predict() -> None:
     _, run = run_case(policy, sc, case, [1, 2, 3], chunk=2)
     assert run.decision_time_s.shape == (2 * 2 * TIMED_DECISIONS,)  # 2 chunks, each + twin
     assert np.all(run.decision_time_s > 0)
+
+
+@pytest.mark.parametrize(
+    ("scenario", "index", "name"),
+    [
+        ("khan-quintic", 0, "computed-torque"),
+        ("bhadra-step-q1", 0, "pid"),
+        ("khan-saturation", 0, "pd"),
+        ("marques-steps-inverted", 0, "pid"),
+        ("marques-delay", -1, "computed-torque"),
+    ],
+)
+def test_model_laws_in_the_compiled_loop_match_the_step_by_step_loop_bit_for_bit(
+    scenario: str, index: int, name: str
+) -> None:
+    step, fast = run_both(scenario, index, name, {})
+    assert_same(step, fast)

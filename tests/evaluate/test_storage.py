@@ -228,8 +228,13 @@ def test_a_unit_simulates_its_seeds_in_chunks_with_identical_rows(
 
     sc = get_scenario("khan-sine-disturbance")  # has a twin
     case = sc.cases[0]
-    # pd runs step by step (gravity compensation: no affine law), so every step is timed
-    policy = resolve("pd").build(episodes.design_env(sc.design_config(case)))
+    lqr = resolve("lqr").build(episodes.design_env(sc.design_config(case)))
+
+    class StepByStep:  # a user's policy object: run step by step, every step timed
+        def predict(self, *args: object, **kwargs: object) -> object:
+            return lqr.predict(*args, **kwargs)
+
+    policy = StepByStep()
     seeds = [1000, 1001, 1002, 1003, 1004]
     whole, run = episodes.run_case(policy, sc, case, seeds, chunk=len(seeds))
     batches: list[int] = []
