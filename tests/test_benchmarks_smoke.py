@@ -251,3 +251,12 @@ def test_eval_suite_checks_out_the_revision_it_is_compared_against() -> None:
     assert not root.exists()  # removed afterwards
     with pytest.raises(ValueError, match="cannot check it out"), module.worktree("no-such-ref"):
         pass
+
+
+def test_monte_carlo_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    module = _load_benchmark("monte_carlo")
+    assert module.main(["--seeds", "2", "--jobs", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "2 seeds x 8 controllers" in out and "ratio Monte Carlo / anchor" in out
+    for name in module.CLASSICAL:
+        assert f"| {name}" in out  # every controller's compute time
