@@ -98,7 +98,8 @@ def suite_call(
 ) -> Callable[[], float]:
     """A measurement entry: the suite on the armbench at ``root`` (after a warm-up on one
     small scenario); returns its controller steps and appends its counts to ``seen``."""
-    warm = {"scenarios": ["khan-quintic", "marques-steps-stable"], "seeds": 1, "jobs": 1}
+    scenarios = ["khan-quintic", "bhadra-step-q1", "marques-steps-stable", "marques-steps-inverted"]
+    warm = {"scenarios": scenarios, "seeds": 1, "jobs": 1}  # a scenario of every headline task
     run_child(root, {**warm, "controllers": kwargs.get("controllers")})
 
     def call() -> float:
