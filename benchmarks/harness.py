@@ -189,9 +189,14 @@ class Target:
         return "PASS" if self.value >= self.minimum else "MISS"
 
     def line(self) -> str:
-        """The report line, e.g. ``  [    PASS    ] description: detail``."""
+        """The report line, e.g. ``  [    PASS    ] description: detail`` (without a detail:
+        the measured and the required ratio)."""
         tag = f"{self.status} stretch" if self.stretch else self.status
-        return f"  [{tag:^12s}] {self.description}: {self.detail}"
+        detail = self.detail
+        if not detail:
+            measured = "not measured" if self.value is None else f"{self.value:.3g}x"
+            detail = f"{measured}, needs >= {self.minimum:g}x"
+        return f"  [{tag:^12s}] {self.description}: {detail}"
 
 
 def format_table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 1) -> str:

@@ -110,6 +110,8 @@ def test_harness_targets_pass_miss_skip(harness: ModuleType) -> None:
     assert Target("r >= 2", math.nan, 2.0).status == "MISS"
     assert Target("r >= 2", None, 2.0).status == "SKIP"
     assert Target("r >= 2", 3.0, 2.0, "3.0x").line() == "  [    PASS    ] r >= 2: 3.0x"
+    assert Target("r", 13.1, 50.0, stretch=True).line().endswith("r: 13.1x, needs >= 50x")
+    assert Target("r", None, 50.0).line().endswith("r: not measured, needs >= 50x")
     with pytest.raises(ValueError, match="minimum must be finite"):
         Target("r", 1.0, math.inf)
 

@@ -20,7 +20,10 @@ Sign convention (verified in the tests): ``augw`` feeds the controller ``v = w â
 
 from __future__ import annotations
 
+import copy
+import functools
 import multiprocessing as mp
+import pickle
 import time
 import warnings
 from collections.abc import Mapping, Sequence
@@ -343,6 +346,19 @@ class _LocalPipe:
         """Nothing to release."""
 
 
+def _solve_once(job: _Job, timeout_s: float) -> dict[str, Any]:
+    """:func:`_run_bounded`, each distinct problem solved once per process (the evaluator
+    designs a controller for every case of a scenario, on the same nominal plant)."""
+    return copy.deepcopy(_solved(pickle.dumps(job, protocol=5), timeout_s))
+
+
+@functools.lru_cache(maxsize=64)  # bounded: a few kB per solved problem
+def _solved(job_pickle: bytes, timeout_s: float) -> dict[str, Any]:
+    """The solution of the pickled job (a failure raises and is not cached)."""
+    job: _Job = pickle.loads(job_pickle)
+    return _run_bounded(job, timeout_s)
+
+
 def _run_bounded(job: _Job, timeout_s: float) -> dict[str, Any]:
     if mp.current_process().daemon:
         # a daemonic process (a Dask worker, a multiprocessing.Pool worker) may not start
@@ -383,7 +399,7 @@ def _synthesize(
     P: ct.StateSpace, job: _Job, timeout_s: float, checks: list[str], t0: float
 ) -> HinfDesign:
     """Bounded solve, controller rebuild and the internal-stability post-check."""
-    res = _run_bounded(job, timeout_s)
+    res = _solve_once(job, timeout_s)
     K, cl = ct.ss(*res["K"]), ct.ss(*res["cl"])
     A, B, C, D = _mats(P)
     m1, p1 = B.shape[1] - job.ncon, C.shape[0] - job.nmeas

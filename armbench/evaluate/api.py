@@ -18,7 +18,7 @@ from armbench.evaluate.controllers import ControllerSpec, default_controllers, p
 from armbench.evaluate.episodes import design_env
 from armbench.evaluate.figures import write_figures
 from armbench.evaluate.notices import notify
-from armbench.evaluate.report import build_report, leaderboard_markdown
+from armbench.evaluate.report import TaskTables, build_report, leaderboard_markdown, unit_files
 from armbench.evaluate.results import sort_rows, write_tables
 from armbench.evaluate.runner import (
     Row,
@@ -242,9 +242,9 @@ def evaluate(
             from armbench.evaluate.distributed import dask_executor
 
             with dask_executor(scheduler) as remote:
-                results = run_units(units, out, n_jobs, progress, remote)
+                results = run_units(units, out, n_jobs, progress, remote, stored)
         else:
-            results = run_units(units, out, n_jobs, progress, executor)
+            results = run_units(units, out, n_jobs, progress, executor, stored)
         rows = sort_rows(r for res in results for r in res.rows)
         meta = {
             "command": command,
@@ -267,8 +267,14 @@ def evaluate(
             meta["videos"] = [v.to_json() for v in write_videos(out, units, results, jobs=n_jobs)]
         write_atomic(out / "run.json", json.dumps(meta, indent=1) + "\n")
         write_tables(rows, out)
-        drawn = write_figures(out, rows, [u.key for u in units]) if figures else None
-        text = build_report(out, rows, meta, drawn)
+        finished = [r.as_dict() for r in results]
+        tables = TaskTables.build(rows)
+        drawn = (
+            write_figures(out, rows, units=finished, cells=tables.cells, jobs=n_jobs)
+            if figures
+            else None
+        )
+        text = build_report(out, rows, meta, drawn, finished, tables)
     return Evaluation(out, rows, results, text, time.perf_counter() - start, reused)
 
 
@@ -310,7 +316,10 @@ def report(out_dir: str | Path) -> str:
     rows = read_tables(out)
     meta_path = out / "run.json"
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
-    return build_report(out, rows, meta, write_figures(out, rows, meta.get("unit_keys")))
+    units = unit_files(out, meta.get("unit_keys"))
+    tables = TaskTables.build(rows)
+    drawn = write_figures(out, rows, units=units, cells=tables.cells)
+    return build_report(out, rows, meta, drawn, units, tables)
 
 
 __all__ = ["Evaluation", "evaluate", "leaderboard_markdown", "plan", "report"]

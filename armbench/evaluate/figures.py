@@ -6,13 +6,14 @@ from __future__ import annotations
 import io
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from armbench.evaluate.results import cell_stats, index, wilson
-from armbench.evaluate.runner import Row, write_atomic
+from armbench.evaluate.results import CellStats, cell_table, index, wilson
+from armbench.evaluate.runner import Row, die_with_parent, make_executor, write_atomic
 from armbench.evaluate.scenarios import SCENARIOS
 
 MAX_RESPONSE_FIGURES = 120
@@ -38,12 +39,15 @@ def _safe(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
 
 
-def leaderboard_figure(path: Path, rows: Sequence[Row]) -> Path:
-    """Success rate per controller and category (horizontal grouped bars)."""
+def leaderboard_figure(
+    path: Path, rows: Sequence[Row], cells: Mapping[tuple[str, str], CellStats] | None = None
+) -> Path:
+    """Success rate per controller and category (horizontal grouped bars; ``cells``: a
+    :func:`~armbench.evaluate.results.cell_table` of ``rows``, to reuse)."""
     from armbench.evaluate.report import CATEGORIES, leaderboard
 
     plt = _plt()
-    leaders = leaderboard(rows)
+    leaders = leaderboard(rows, cells)
     fig, ax = plt.subplots(figsize=(8, 0.45 * len(leaders) + 1.5))
     height = 0.8 / len(CATEGORIES)
     for k, cat in enumerate(CATEGORIES):
@@ -102,8 +106,14 @@ def _yerr(values: np.ndarray, ci: np.ndarray) -> np.ndarray:
     return np.where(ok, np.vstack([lo, hi]), 0.0).clip(min=0.0)
 
 
-def robustness_figure(path: Path, name: str, rows: Sequence[Row]) -> Path | None:
-    """Success rate and mean cost along the cases of a sweep, per controller."""
+def robustness_figure(
+    path: Path,
+    name: str,
+    rows: Sequence[Row],
+    cells: Mapping[tuple[str, str], CellStats] | None = None,
+) -> Path | None:
+    """Success rate and mean cost along the cases of a sweep, per controller (``cells``: as
+    :func:`leaderboard_figure`'s)."""
     scenario = SCENARIOS.get(name)
     if scenario is None:
         return None
@@ -112,11 +122,12 @@ def robustness_figure(path: Path, name: str, rows: Sequence[Row]) -> Path | None
     ctrls = sorted({c for c, lb in groups if lb in labels})
     if not ctrls or len(labels) < 2:
         return None
+    cells = cell_table(rows) if cells is None else cells
     plt = _plt()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
     x = np.arange(len(labels))
     for ctrl in ctrls:
-        stats = [cell_stats(groups[(ctrl, lb)]) if (ctrl, lb) in groups else None for lb in labels]
+        stats = [cells[(ctrl, lb)] if (ctrl, lb) in groups else None for lb in labels]
         rate = np.array([s.success_rate if s else np.nan for s in stats])
         ci = np.array([wilson(s.successes, s.episodes) if s else (np.nan,) * 2 for s in stats])
         a1.errorbar(x, rate, yerr=_yerr(rate, ci), fmt="o-", capsize=2, elinewidth=0.7, label=ctrl)
@@ -140,12 +151,16 @@ def robustness_figure(path: Path, name: str, rows: Sequence[Row]) -> Path | None
     return path
 
 
-def cost_heatmap(path: Path, rows: Sequence[Row]) -> Path | None:
+def cost_heatmap(
+    path: Path, rows: Sequence[Row], cells: Mapping[tuple[str, str], CellStats] | None = None
+) -> Path | None:
     """Mean cost of every controller on every case relative to the case's best (log colour),
-    with the success fraction written in each cell."""
+    with the success fraction written in each cell (``cells``: as
+    :func:`leaderboard_figure`'s)."""
     from armbench.evaluate.report import category
 
     groups = index(rows)
+    cells = cell_table(rows) if cells is None else cells
     labels = sorted({lb for _, lb in groups if category(lb) != "linear"})
     ctrls = sorted({c for c, lb in groups if lb in labels})
     if not labels or not ctrls:
@@ -153,7 +168,7 @@ def cost_heatmap(path: Path, rows: Sequence[Row]) -> Path | None:
     ratio = np.full((len(labels), len(ctrls)), np.nan)
     text = [["" for _ in ctrls] for _ in labels]
     for i, lb in enumerate(labels):
-        stats = {c: cell_stats(groups[(c, lb)]) for c in ctrls if (c, lb) in groups}
+        stats = {c: cells[(c, lb)] for c in ctrls if (c, lb) in groups}
         costs = [s.cost_mean for s in stats.values() if math.isfinite(s.cost_mean)]
         best = min(costs) if costs else math.nan
         for j, c in enumerate(ctrls):
@@ -297,45 +312,103 @@ def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
     return path
 
 
+@dataclass(frozen=True)
+class FigureInputs:
+    """What the figures of one report are drawn from (a figure worker's copy)."""
+
+    fig_dir: Path
+    rows: Sequence[Row]
+    cells: Mapping[tuple[str, str], CellStats]
+    responses: Mapping[str, Mapping[str, Any]]  # scenario label -> controller -> trace
+
+
+#: A figure worker's inputs, set once by its initialiser (:func:`_figure_worker`): with the
+#: ``fork`` start method the rows are inherited, not pickled per figure.
+_WORKER_INPUTS: list[FigureInputs] = []
+
+
+def _figure_worker(parent_pid: int, inputs: FigureInputs) -> None:
+    die_with_parent(parent_pid)
+    _WORKER_INPUTS[:] = [inputs]
+
+
+def _draw_in_worker(kind: str, key: str) -> Path | None:
+    return draw_figure(_WORKER_INPUTS[0], kind, key)
+
+
+def figure_list(inputs: FigureInputs) -> list[tuple[str, str]]:
+    """The ``(kind, key)`` of every figure of a report, in the report's order."""
+    from armbench.evaluate.report import task_of
+
+    rows = inputs.rows
+    out: list[tuple[str, str]] = []
+    if any(r["seed"] is not None for r in rows):
+        out += [("leaderboard", ""), ("cost_heatmap", "")]
+    out += [
+        ("pareto", t)
+        for t in sorted({task_of(r["scenario"]) for r in rows if r["seed"] is not None})
+    ]
+    out += [("margins", lb) for lb in sorted({r["scenario"] for r in rows if r["seed"] is None})]
+    out += [("response", lb) for lb in sorted(inputs.responses)[:MAX_RESPONSE_FIGURES]]
+    out += [("robustness", n) for n, sc in SCENARIOS.items() if "sweep" in sc.tags]
+    return out
+
+
+def draw_figure(inputs: FigureInputs, kind: str, key: str) -> Path | None:
+    """Draw one figure of :func:`figure_list` (None: it has nothing to show)."""
+    from armbench.evaluate.report import task_of
+
+    d, rows, cells = inputs.fig_dir, inputs.rows, inputs.cells
+    if kind == "leaderboard":
+        return leaderboard_figure(d / "leaderboard.png", rows, cells)
+    if kind == "cost_heatmap":
+        return cost_heatmap(d / "cost_heatmap.png", rows, cells)
+    if kind == "pareto":
+        sel = [r for r in rows if task_of(r["scenario"]) == key]
+        return pareto_figure(d / f"pareto_{_safe(key)}.png", key, sel)
+    if kind == "margins":
+        return margins_figure(d / f"margins_{_safe(key)}.png", key, rows)
+    if kind == "response":
+        return response_figure(d / f"response_{_safe(key)}.png", key, inputs.responses[key])
+    if kind == "robustness":
+        return robustness_figure(d / f"robustness_{_safe(key)}.png", key, rows, cells)
+    raise ValueError(f"unknown figure kind {kind!r}")
+
+
 def write_figures(
-    out_dir: Path, rows: Sequence[Row], unit_keys: Sequence[str] | None = None
+    out_dir: Path,
+    rows: Sequence[Row],
+    unit_keys: Sequence[str] | None = None,
+    *,
+    units: Sequence[dict[str, Any]] | None = None,
+    cells: Mapping[tuple[str, str], CellStats] | None = None,
+    jobs: int = 1,
 ) -> list[Path]:
     """Every figure of the report into ``out_dir/figures``; returns their paths.
 
-    The response figures are drawn from the traces stored with the units of ``out_dir``
-    (those of ``unit_keys`` only, when given: the run's own units)."""
-    from armbench.evaluate.report import traces as stored_traces
+    The response figures are drawn from the traces of ``units`` (as
+    :func:`armbench.evaluate.report.unit_files` reads them; None: the units stored in
+    ``out_dir``, those of ``unit_keys`` only when given: the run's own units). With
+    ``jobs > 1`` the figures are drawn by that many worker processes (the same PNG bytes).
+    ``cells``: a :func:`~armbench.evaluate.results.cell_table` of ``rows``, to reuse."""
+    from armbench.evaluate.report import traces, unit_files
 
-    traces = stored_traces(out_dir, unit_keys)
-    fig_dir = out_dir / "figures"
-    fig_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    if any(r["seed"] is not None for r in rows):
-        paths.append(leaderboard_figure(fig_dir / "leaderboard.png", rows))
-        heat = cost_heatmap(fig_dir / "cost_heatmap.png", rows)
-        if heat is not None:
-            paths.append(heat)
-    from armbench.evaluate.report import task_of
-
-    for task in sorted({task_of(r["scenario"]) for r in rows if r["seed"] is not None}):
-        sel = [r for r in rows if task_of(r["scenario"]) == task]
-        p = pareto_figure(fig_dir / f"pareto_{_safe(task)}.png", task, sel)
-        if p is not None:
-            paths.append(p)
-    for label in sorted({r["scenario"] for r in rows if r["seed"] is None}):
-        p = margins_figure(fig_dir / f"margins_{_safe(label)}.png", label, rows)
-        if p is not None:
-            paths.append(p)
+    if units is None:
+        units = unit_files(out_dir, unit_keys)
     by_label: dict[str, dict[str, Any]] = {}
-    for (ctrl, label), tr in traces.items():
+    for (ctrl, label), tr in traces(units).items():
         by_label.setdefault(label, {})[ctrl] = tr
-    for label in sorted(by_label)[:MAX_RESPONSE_FIGURES]:
-        paths.append(
-            response_figure(fig_dir / f"response_{_safe(label)}.png", label, by_label[label])
-        )
-    for name, scenario in SCENARIOS.items():
-        if "sweep" in scenario.tags:
-            p = robustness_figure(fig_dir / f"robustness_{_safe(name)}.png", name, rows)
-            if p is not None:
-                paths.append(p)
-    return paths
+    inputs = FigureInputs(
+        out_dir / "figures", rows, cell_table(rows) if cells is None else cells, by_label
+    )
+    inputs.fig_dir.mkdir(parents=True, exist_ok=True)
+    todo = figure_list(inputs)
+    if jobs <= 1 or len(todo) < 2:
+        drawn = [draw_figure(inputs, kind, key) for kind, key in todo]
+    else:
+        pool = make_executor(jobs, _figure_worker, (inputs,))
+        try:
+            drawn = list(pool.map(_draw_in_worker, *zip(*todo, strict=True)))
+        finally:
+            pool.shutdown(cancel_futures=True)
+    return [p for p in drawn if p is not None]

@@ -6,10 +6,11 @@ Built only from stored results (``results.json`` and the unit files' traces), so
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ import numpy as np
 from armbench.envs.signals import Disturbance
 from armbench.evaluate.results import (
     CellStats,
-    cell_stats,
+    cell_table,
     index,
     linear_values,
     sweep_stats,
@@ -51,12 +52,14 @@ LINEAR_COLUMNS = (
 )
 
 
+@functools.cache  # the scenario registry is fixed at import: a label's task never changes
 def task_of(label: str) -> str:
     """The registered task a scenario label runs on (``?`` for an unknown scenario)."""
     scenario = SCENARIOS.get(label.partition("/")[0])
     return scenario.task if scenario is not None else "?"
 
 
+@functools.cache  # as task_of: called per row, and a case's config is validated on build
 def category(label: str) -> str:
     """``tracking``, ``disturbance``, ``robustness`` or ``linear`` for a scenario label."""
     base, _, case_label = label.partition("/")
@@ -113,12 +116,24 @@ def score_blocks(rows: Sequence[Row]) -> dict[str, dict[tuple[str, int], float]]
     return dict(out)
 
 
-def leaderboard(rows: Sequence[Row]) -> list[Leader]:
+Cells = Mapping[tuple[str, str], CellStats]
+
+
+def _cells_of(rows: Sequence[Row], cells: Cells | None) -> Cells:
+    """The cells of ``rows``: taken from ``cells`` (a :func:`cell_table` of these rows or of
+    more) when given, else computed."""
+    if cells is None:
+        return cell_table(rows)
+    return {k: cells[k] for k in {(r["controller"], r["scenario"]) for r in rows}}
+
+
+def leaderboard(rows: Sequence[Row], cells: Cells | None = None) -> list[Leader]:
     """Leaderboard lines, best first: by mean rank over cases of the controller's mean score
     (the benchmark score, lower is better; a lost episode makes a case's mean ``inf``), with a
     stratified-bootstrap interval of each position (:func:`armbench.evaluate.stats.rank_intervals`).
-    Ties: higher success rate first, then name."""
-    cells = {k: cell_stats(v) for k, v in index(rows).items() if category(k[1]) != "linear"}
+    Ties: higher success rate first, then name. ``cells``: a :func:`cell_table` of ``rows`` (or
+    of rows that include them), to reuse."""
+    cells = {k: v for k, v in _cells_of(rows, cells).items() if category(k[1]) != "linear"}
     ranks = {r.controller: r for r in rank_intervals(score_blocks(rows))}
     leaders = []
     for ctrl in sorted({c for c, _ in cells}):
@@ -159,18 +174,45 @@ def _score_key(st: CellStats) -> tuple[float, float]:
     return (score, cost)
 
 
-def leaderboards_by_task(rows: Sequence[Row]) -> str:
+def rows_by_task(rows: Sequence[Row]) -> dict[str, list[Row]]:
+    """The rows of every task that has episode (not only linear) scenarios, by task name."""
+    out: dict[str, list[Row]] = defaultdict(list)
+    for r in rows:
+        out[task_of(r["scenario"])].append(r)
+    tasks = {task_of(r["scenario"]) for r in rows if category(r["scenario"]) != "linear"}
+    return {t: out[t] for t in sorted(tasks)}
+
+
+@dataclass(frozen=True)
+class TaskTables:
+    """What a report computes once from its rows: the cells and each task's statistics."""
+
+    cells: Cells
+    tasks: dict[str, list[Row]]
+    statistics: dict[str, TaskStatistics]
+
+    @classmethod
+    def build(cls, rows: Sequence[Row], alpha: float = ALPHA) -> TaskTables:
+        """The cells of ``rows`` and the paired statistics of each of its tasks."""
+        cells = cell_table(rows)
+        tasks = rows_by_task(rows)
+        stats = {t: task_statistics(sel, alpha, cells) for t, sel in tasks.items()}
+        return cls(cells, tasks, stats)
+
+
+def leaderboards_by_task(rows: Sequence[Row], tables: TaskTables | None = None) -> str:
     """One leaderboard per task: every controller there ran on the same cases and seeds, so
-    the table also has the paired tests' best group and the IQM of the relative score."""
-    tasks = sorted({task_of(r["scenario"]) for r in rows if category(r["scenario"]) != "linear"})
+    the table also has the paired tests' best group and the IQM of the relative score.
+    ``tables``: :meth:`TaskTables.build` of ``rows``, to reuse."""
+    tables = TaskTables.build(rows) if tables is None else tables
     parts = []
-    for task in tasks:
-        sel = [r for r in rows if task_of(r["scenario"]) == task]
-        parts += [f"### {task}", "", task_leaderboard_markdown(sel), ""]
+    for task, sel in tables.tasks.items():
+        table = task_leaderboard_markdown(sel, cells=tables.cells, stats=tables.statistics[task])
+        parts += [f"### {task}", "", table, ""]
     return "\n".join(parts).rstrip()
 
 
-def leaderboard_markdown(rows: Sequence[Row]) -> str:
+def leaderboard_markdown(rows: Sequence[Row], cells: Cells | None = None) -> str:
     """The leaderboard as a markdown table (any rows; for one task's rows see
     :func:`task_leaderboard_markdown`)."""
     lines = [
@@ -178,7 +220,7 @@ def leaderboard_markdown(rows: Sequence[Row]) -> str:
         "| success [95 % CI] | diverged | errors | tracking | disturbance | robustness |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for ld in leaderboard(rows):
+    for ld in leaderboard(rows, cells):
         cats = " | ".join(_pct(*ld.by_category[c]) for c in CATEGORIES)
         lines.append(
             f"| {ld.controller} | {_position(ld)} | {_fmt(ld.mean_rank)} | {ld.cases} "
@@ -206,11 +248,14 @@ class TaskStatistics:
     iqm: dict[str, tuple[float, float, float]]  # relative score: (iqm, low, high)
 
 
-def task_statistics(rows: Sequence[Row], alpha: float = ALPHA) -> TaskStatistics:
+def task_statistics(
+    rows: Sequence[Row], alpha: float = ALPHA, cells: Cells | None = None
+) -> TaskStatistics:
     """Pairwise Wilcoxon tests (Holm), the best group and the IQM of each controller's score
-    relative to the best mean score of every case, for the rows of one task."""
+    relative to the best mean score of every case, for the rows of one task (``cells``: as
+    :func:`leaderboard`'s)."""
     blocks = score_blocks(rows)
-    board = leaderboard(rows)
+    board = leaderboard(rows, cells)
     best = board[0].controller if board and blocks else None
     tests = pairwise_tests(deduplicate(blocks))
     group = best_group(best, tests, alpha) if best is not None else set()
@@ -246,16 +291,23 @@ def _lost_if_nan(v: float) -> float:
     return math.inf if math.isnan(v) else v
 
 
-def task_leaderboard_markdown(rows: Sequence[Row], alpha: float = ALPHA) -> str:
-    """One task's leaderboard with its statistics (the columns are explained in the report)."""
-    st = task_statistics(rows, alpha)
+def task_leaderboard_markdown(
+    rows: Sequence[Row],
+    alpha: float = ALPHA,
+    cells: Cells | None = None,
+    stats: TaskStatistics | None = None,
+) -> str:
+    """One task's leaderboard with its statistics (the columns are explained in the report;
+    ``cells`` as :func:`leaderboard`'s, ``stats``: :func:`task_statistics` of ``rows`` at
+    ``alpha``, to reuse)."""
+    st = task_statistics(rows, alpha, cells) if stats is None else stats
     lines = [
         "| controller | position [95 % CI] | ≈ best | mean score rank | score IQM / best "
         "[95 % CI] | cases | episodes | success [95 % CI] | diverged | errors | tracking "
         "| disturbance | robustness |",
         "|---|---:|:---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for ld in leaderboard(rows):
+    for ld in leaderboard(rows, cells):
         cats = " | ".join(_pct(*ld.by_category[c]) for c in CATEGORIES)
         q = st.iqm.get(ld.controller)
         iq = f"{_fmt(q[0])} [{_fmt(q[1])}, {_fmt(q[2])}]" if q else "–"
@@ -268,14 +320,14 @@ def task_leaderboard_markdown(rows: Sequence[Row], alpha: float = ALPHA) -> str:
     return "\n".join(lines)
 
 
-def pairwise_markdown(rows: Sequence[Row]) -> str:
-    """Per task, the Holm-adjusted p-values of every pair (upper triangle)."""
-    tasks = sorted({task_of(r["scenario"]) for r in rows if category(r["scenario"]) != "linear"})
+def pairwise_markdown(rows: Sequence[Row], tables: TaskTables | None = None) -> str:
+    """Per task, the Holm-adjusted p-values of every pair (upper triangle; ``tables`` as
+    :func:`leaderboards_by_task`'s)."""
+    tables = TaskTables.build(rows) if tables is None else tables
     parts = []
-    for task in tasks:
-        sel = [r for r in rows if task_of(r["scenario"]) == task]
-        tests = task_statistics(sel).tests
-        names = [ld.controller for ld in leaderboard(sel)]
+    for task, sel in tables.tasks.items():
+        tests = tables.statistics[task].tests
+        names = [ld.controller for ld in leaderboard(sel, tables.cells)]
         if len(names) < 2:
             continue
         p = {(t.a, t.b): t for t in tests} | {(t.b, t.a): t for t in tests}
@@ -295,7 +347,7 @@ def pairwise_markdown(rows: Sequence[Row]) -> str:
     return "\n".join(parts).rstrip()
 
 
-def _scenario_tables(rows: Sequence[Row]) -> list[str]:
+def _scenario_tables(rows: Sequence[Row], cells: Cells) -> list[str]:
     groups = index(rows)
     labels = sorted({label for _, label in groups if category(label) != "linear"})
     out = []
@@ -312,7 +364,7 @@ def _scenario_tables(rows: Sequence[Row]) -> list[str]:
             "| saturated | input TV/s | dist. error RMS | recovery s |",
             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         ]
-        entries = [(c, cell_stats(v)) for (c, lb), v in groups.items() if lb == label]
+        entries = [(c, cells[(c, lb)]) for c, lb in groups if lb == label]
         for ctrl, st in sorted(entries, key=lambda e: (_score_key(e[1]), e[0])):
             m = st.metrics
             terms = " ".join(
@@ -382,7 +434,7 @@ def _linear_tables(rows: Sequence[Row]) -> list[str]:
     return out
 
 
-def _sweep_tables(rows: Sequence[Row]) -> list[str]:
+def _sweep_tables(rows: Sequence[Row], table: Cells) -> list[str]:
     groups = index(rows)
     out = []
     for name, scenario in SCENARIOS.items():
@@ -411,13 +463,13 @@ def _sweep_tables(rows: Sequence[Row]) -> list[str]:
         for ctrl in ctrls:
             cells, costs, succ, eps = [], {}, 0, 0
             nominal_rows = groups.get((ctrl, nominal)) if nominal else None
-            base = cell_stats(nominal_rows).cost_mean if nominal_rows else math.nan
+            base = table[(ctrl, nominal)].cost_mean if nominal and nominal_rows else math.nan
             for lb in labels:
                 grp = groups.get((ctrl, lb))
                 if grp is None:
                     cells.append("–")
                     continue
-                st = cell_stats(grp)
+                st = table[(ctrl, lb)]
                 succ, eps = succ + st.successes, eps + st.episodes
                 cost = (
                     f"{_fmt(st.cost_mean / base)}x"
@@ -441,18 +493,23 @@ def _sweep_tables(rows: Sequence[Row]) -> list[str]:
 
 
 def build_report(
-    out_dir: Path, rows: Sequence[Row], meta: dict[str, Any], figures: Sequence[Path] | None
+    out_dir: Path,
+    rows: Sequence[Row],
+    meta: dict[str, Any],
+    figures: Sequence[Path] | None,
+    units: Sequence[dict[str, Any]] | None = None,
+    tables: TaskTables | None = None,
 ) -> str:
     """Write ``report.md`` into ``out_dir`` and return the markdown; ``figures`` are the PNGs
-    drawn for it (:func:`armbench.evaluate.figures.write_figures`), None when not drawn."""
+    drawn for it (:func:`armbench.evaluate.figures.write_figures`), None when not drawn.
+    ``units``: the run's units as :func:`unit_files` reads them (None: read them);
+    ``tables``: :meth:`TaskTables.build` of ``rows`` (None: built here)."""
     from armbench.evaluate.video import videos_markdown
 
     drawn = list(figures or ())
-    errors = [
-        (u["key"], u["message"].splitlines()[0])
-        for u in unit_files(out_dir, meta.get("unit_keys"))
-        if u.get("status") == "error"
-    ]
+    units = unit_files(out_dir, meta.get("unit_keys")) if units is None else units
+    tables = TaskTables.build(rows) if tables is None else tables
+    errors = [(u["key"], u["message"].splitlines()[0]) for u in units if u.get("status") == "error"]
     lines = [
         "# armbench evaluation report",
         "",
@@ -499,14 +556,14 @@ def build_report(
         "task's episodes of the score relative to the best mean score of each case, with a "
         "95 % stratified bootstrap interval (Agarwal et al. 2021).",
         "",
-        leaderboards_by_task(rows),
+        leaderboards_by_task(rows, tables),
         "",
         "## All tasks pooled",
         "",
         "Controllers that apply to several tasks ran more (and different) cases than the agents, "
         "which run on their own task only: compare within a task above.",
         "",
-        leaderboard_markdown(rows),
+        leaderboard_markdown(rows, tables.cells),
         "",
         *[
             f"![{p.stem}](figures/{p.name})"
@@ -521,9 +578,9 @@ def build_report(
         "diverged (their cost is ∞). Scenarios without sensor noise or random draws "
         "(`block-coulomb-disturbance`) repeat the same episode for every seed.",
         "",
-        *_scenario_tables(rows),
+        *_scenario_tables(rows, tables.cells),
     ]
-    sweeps = _sweep_tables(rows)
+    sweeps = _sweep_tables(rows, tables.cells)
     if sweeps:
         lines += [
             "## Robustness",
@@ -535,9 +592,7 @@ def build_report(
             "",
             *sweeps,
         ]
-    timing = decision_time_markdown(
-        decision_times(unit_files(out_dir, meta.get("unit_keys")), task_of)
-    )
+    timing = decision_time_markdown(decision_times(units, task_of))
     if timing:
         lines += [
             "## Decision time",
@@ -556,7 +611,7 @@ def build_report(
             f"{', '.join(meta['unversioned'])}.",
             "",
         ]
-    pairwise = pairwise_markdown(rows)
+    pairwise = pairwise_markdown(rows, tables)
     if pairwise:
         lines += [
             "## Paired tests",
@@ -605,10 +660,11 @@ def unit_files(out_dir: Path, keys: Sequence[str] | None) -> list[dict[str, Any]
     return units
 
 
-def traces(out_dir: Path, keys: Sequence[str] | None) -> dict[tuple[str, str], dict[str, Any]]:
-    """The stored first-seed time responses, by (controller, scenario label)."""
+def traces(units: Sequence[dict[str, Any]]) -> dict[tuple[str, str], dict[str, Any]]:
+    """The first-seed time responses of ``units`` (as :func:`unit_files` reads them), by
+    (controller, scenario label)."""
     out = {}
-    for unit in unit_files(out_dir, keys):
+    for unit in units:
         if unit.get("trace") and unit.get("rows"):
             first = unit["rows"][0]
             out[(first["controller"], first["scenario"])] = unit["trace"]

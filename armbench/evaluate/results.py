@@ -169,6 +169,12 @@ def index(rows: Iterable[Row]) -> dict[tuple[str, str], list[Row]]:
     return out
 
 
+def cell_table(rows: Iterable[Row]) -> dict[tuple[str, str], CellStats]:
+    """:func:`cell_stats` of every (controller, scenario) group of ``rows``, computed once for a
+    report's tables and figures."""
+    return {k: cell_stats(v) for k, v in index(rows).items()}
+
+
 def cell_stats(rows: Sequence[Row]) -> CellStats:
     """Statistics of one (controller, scenario) group of rows."""
     by_seed: dict[int, dict[tuple[str, int | None], float]] = defaultdict(dict)

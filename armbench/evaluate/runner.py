@@ -27,7 +27,7 @@ import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -142,6 +142,11 @@ class UnitResult:
             "timing": self.timing,
         }
 
+    def as_dict(self) -> dict[str, Any]:
+        """The fields as a dict (shared, not copied): what the report reads from a unit file,
+        without the JSON round trip."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> UnitResult:
         """Inverse of :meth:`to_json`."""
@@ -185,7 +190,16 @@ def _trace(traj: Trajectory) -> dict[str, list[Any]]:
 
 
 def run_unit(unit: Unit) -> UnitResult:
-    """Execute one unit (never raises for a controller's failure: it is recorded)."""
+    """Execute one unit (never raises for a controller's failure: it is recorded), with one
+    BLAS thread (:func:`single_threaded_blas`: the same arithmetic in every process, and no
+    oversubscription by the parallel workers)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _run_unit(unit)
+
+
+def _run_unit(unit: Unit) -> UnitResult:
     start = time.perf_counter()
     try:
         if unit.scenario.kind == "linear":
@@ -339,9 +353,31 @@ def worker_count(jobs: int, units: int) -> int:
     return max(1, min(jobs, units, cpus))
 
 
+#: Environment variables that set the thread count of BLAS/OpenMP libraries loaded later.
+_BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def single_threaded_blas() -> None:
+    """Make this (worker) process's BLAS single-threaded: the libraries already loaded
+    (``threadpoolctl``) and those loaded later (their environment variables).
+
+    The evaluator runs one worker per CPU; with each worker's OpenBLAS also using every CPU,
+    the small dense solves of the designs (slycot's H-infinity synthesis, Riccati equations)
+    spin on each other's cores: measured 116 s against 13.5 s for ``hinf-mixsyn`` on the
+    standard suite with 2 workers on 2 cores.
+    """
+    from threadpoolctl import threadpool_limits
+
+    for var in _BLAS_THREAD_VARS:
+        os.environ[var] = "1"
+    threadpool_limits(limits=1)
+
+
 def die_with_parent(parent_pid: int) -> None:
     """Worker initialiser: end this worker when the process that started it dies (Linux's
-    ``PR_SET_PDEATHSIG``), so a ``kill -9`` of ``armbench evaluate`` leaves no worker behind."""
+    ``PR_SET_PDEATHSIG``), so a ``kill -9`` of ``armbench evaluate`` leaves no worker behind;
+    and one BLAS thread per worker (:func:`single_threaded_blas`)."""
+    single_threaded_blas()
     if sys.platform.startswith("linux"):
         import ctypes
         import signal
@@ -352,15 +388,22 @@ def die_with_parent(parent_pid: int) -> None:
         os._exit(1)
 
 
-def make_executor(jobs: int) -> Executor:
-    """A process pool of ``jobs`` workers (fork where available: workers share the import);
-    the workers die with this process."""
+def make_executor(
+    jobs: int,
+    initializer: Callable[..., None] = die_with_parent,
+    initargs: tuple[Any, ...] = (),
+) -> Executor:
+    """A process pool of ``jobs`` workers (fork where available: workers share the import,
+    and inherit ``initargs`` without pickling); the workers die with this process.
+
+    ``initializer(parent_pid, *initargs)`` runs in each worker; a custom one must call
+    :func:`die_with_parent` with ``parent_pid``."""
     methods = ("fork", "spawn") if os.name == "posix" else ("spawn",)
     return ProcessPoolExecutor(
         max_workers=jobs,
         mp_context=get_context(methods[0]),
-        initializer=die_with_parent,
-        initargs=(os.getpid(),),
+        initializer=initializer,
+        initargs=(os.getpid(), *initargs),
     )
 
 
@@ -398,11 +441,14 @@ def run_units(
     jobs: int = 1,
     progress: Callable[[int, int, UnitResult], None] | None = None,
     executor: Executor | None = None,
+    stored: dict[str, UnitResult] | None = None,
 ) -> list[UnitResult]:
-    """Run every unit not yet stored in ``out_dir/units``; return all results in unit order."""
+    """Run every unit not yet stored in ``out_dir/units``; return all results in unit order.
+    ``stored``: the reusable stored results of ``units`` (:func:`stored_results`), when the
+    caller has already read them."""
     units_dir = out_dir / "units"
     units_dir.mkdir(parents=True, exist_ok=True)
-    done = load_finished(units_dir, units)
+    done = load_finished(units_dir, units) if stored is None else dict(stored)
     todo = [u for u in units if u.key not in done]
     total, count = len(units), len(done)
 

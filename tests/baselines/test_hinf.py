@@ -168,6 +168,29 @@ def test_arm_mixsyn_stabilises_upright_bhadra() -> None:
     assert np.max(ct.feedback(G * design.K, np.eye(2)).poles().real) < 0
 
 
+def test_a_problem_is_solved_once_per_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The evaluator designs every case of a scenario on the same nominal plant: the second
+    identical synthesis reuses the first solution (a copy), another problem is solved anew."""
+    calls: list[float] = []
+    solve = hinf._run_bounded
+
+    def counted(job: Any, timeout_s: float) -> dict[str, Any]:
+        calls.append(job.gamma_factor)
+        return solve(job, timeout_s)
+
+    monkeypatch.setattr(hinf, "_run_bounded", counted)
+    hinf._solved.cache_clear()
+    a = hinf.marques_mixsyn()
+    b = hinf.marques_mixsyn()
+    assert calls == [1.1]
+    for x, y in zip(ct.ssdata(a.K), ct.ssdata(b.K), strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert a.K is not b.K
+    hinf.marques_mixsyn(gamma_factor=1.2)
+    assert calls == [1.1, 1.2]
+    hinf._solved.cache_clear()
+
+
 # ----------------------------------------------------------------------------- failure modes
 
 

@@ -1,0 +1,100 @@
+"""The report's shared work: figures drawn by worker processes, statistics computed once, one
+BLAS thread per unit."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+from threadpoolctl import threadpool_info, threadpool_limits
+
+from armbench.baselines import make
+from armbench.evaluate import evaluate
+from armbench.evaluate.figures import write_figures
+from armbench.evaluate.report import TaskTables, build_report, unit_files
+from armbench.evaluate.results import read_tables
+
+#: a tracking case, a sweep (robustness figure) and a linear analysis (margins figure)
+SCENARIOS = ["marques-steps-stable/1V", "khan-friction-sweep", "khan-tracking-linear"]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("run")
+    evaluate(
+        scenarios=SCENARIOS, controllers=["pd", "lqr"], seeds=2, out_dir=out, jobs=1, figures=False
+    )
+    return out
+
+
+def _stored(out: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]], dict[str, Any]]:
+    meta = json.loads((out / "run.json").read_text())
+    return read_tables(out), unit_files(out, meta["unit_keys"]), meta
+
+
+def test_figures_drawn_by_workers_are_the_serial_figures(run: Path) -> None:
+    rows, units, _ = _stored(run)
+    serial = write_figures(run, rows, units=units, jobs=1)
+    first = {p.name: p.read_bytes() for p in serial}
+    for p in serial:
+        p.unlink()
+    parallel = write_figures(run, rows, units=units, jobs=2)
+    assert [p.name for p in parallel] == [p.name for p in serial]  # the report's order
+    assert {p.name: p.read_bytes() for p in parallel} == first
+    kinds = {name.split("_")[0].removesuffix(".png") for name in first}
+    assert {"leaderboard", "pareto", "margins", "response", "robustness"} <= kinds
+
+
+def test_a_report_from_shared_tables_is_the_report_computed_alone(run: Path) -> None:
+    rows, units, meta = _stored(run)
+    alone = build_report(run, rows, meta, None)
+    shared = build_report(run, rows, meta, None, units, TaskTables.build(rows))
+    assert shared == alone
+    assert "### khan-tracking" in alone and "### marques-stable" in alone
+
+
+class ThreadProbe:
+    """A controller that records how many threads the loaded BLAS libraries may use."""
+
+    version = "probe-1"
+
+    def __init__(self, env: Any) -> None:
+        self.inner = make("lqr", env)
+        self.seen: set[int] = set()
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> Any:
+        self.seen |= {lib["num_threads"] for lib in threadpool_info()}
+        return self.inner.predict(observation, state, episode_start, deterministic)
+
+
+def test_units_run_with_one_blas_thread_and_restore_the_callers(tmp_path: Path) -> None:
+    probes: list[ThreadProbe] = []
+
+    def factory(env: Any) -> ThreadProbe:
+        probes.append(ThreadProbe(env))
+        return probes[-1]
+
+    with threadpool_limits(limits=2):  # the caller's setting, to be restored
+        evaluate(
+            scenarios=["marques-steps-stable/1V"],
+            controllers=[("probe", factory)],
+            seeds=1,
+            out_dir=tmp_path,
+            jobs=1,
+            figures=False,
+        )
+        after = {lib["num_threads"] for lib in threadpool_info()}
+    # the unit's instance is built last (the planner may build one to probe the code first,
+    # outside any unit: it sees the caller's 2 threads)
+    assert probes[-1].seen == {1}
+    assert after == {2}
+    errors = [r["value"] for r in read_tables(tmp_path) if r["metric"] == "error"]
+    assert errors == [0.0]
