@@ -4,7 +4,8 @@ named anchors measured in the same run.
 Anchors:
 
 - SB3's ``evaluate_policy`` on a single env with a classical baseline (what a user would write
-  by hand; ``--repeats`` timed repeats after a warm-up), in this process;
+  by hand; 10 episodes, the best of ``max(5, --repeats)`` timed repeats after a warm-up), in
+  this process;
 - with ``--against REF``: the same suite run by the code of git revision ``REF`` (a temporary
   ``git worktree``, the same virtual environment), so that a change of the evaluator is
   measured as a speed-up on the same machine under the same load.
@@ -42,6 +43,7 @@ ANCHOR = "SB3 evaluate_policy (LQR, one env)"
 EVALUATOR = "evaluator"
 ANCHOR_TARGET = 50.0  # evaluator / evaluate_policy (issue 12)
 AGAINST_TARGET = 4.0  # evaluator / the same suite on the code of --against (issue 12)
+ANCHOR_REPEATS = 5  # the anchor's timed repeats at least (about 0.5 s each)
 
 #: Runs ``evaluate`` in a child process with the armbench of ``root`` and prints its counts.
 CHILD = """
@@ -59,7 +61,7 @@ print(json.dumps({"steps": r.controller_steps, "units": len(r.units), "rows": le
 """
 
 
-def anchor_call(episodes: int = 4) -> Callable[[], float]:
+def anchor_call(episodes: int = 10) -> Callable[[], float]:
     """``evaluate_policy`` of LQR on KhanTracking-v0 over ``episodes``: returns the env steps."""
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
@@ -153,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
         "armbench evaluation suite", {k: v for k, v in vars(args).items() if k != "json"}
     )
     run.print_header()
-    [anchor] = run.add(harness.measure({ANCHOR: anchor_call()}, "steps/s", args.repeats)).values()
+    anchor_repeats = max(ANCHOR_REPEATS, args.repeats)  # a short measurement: best of several
+    [anchor] = run.add(harness.measure({ANCHOR: anchor_call()}, "steps/s", anchor_repeats)).values()
     kwargs: dict[str, Any] = {"suite_name": args.suite, "seeds": args.seeds, "jobs": args.jobs}
     kwargs["controllers"] = args.controllers.split(",") if args.controllers else None
     here = Path(armbench.__file__).resolve().parents[1]
