@@ -32,11 +32,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import harness
 
 import armbench
-from armbench.baselines import make
 
 BUDGET_S = {"quick": 60.0, "standard": 600.0}
 ANCHOR = "SB3 evaluate_policy (LQR, one env)"
@@ -59,21 +57,6 @@ with tempfile.TemporaryDirectory() as tmp:
     r = evaluate(out_dir=tmp, **kw)
 print(json.dumps({"steps": r.controller_steps, "units": len(r.units), "rows": len(r.rows)}))
 """
-
-
-def anchor_call(episodes: int = 10) -> Callable[[], float]:
-    """``evaluate_policy`` of LQR on KhanTracking-v0 over ``episodes``: returns the env steps."""
-    from stable_baselines3.common.evaluation import evaluate_policy
-    from stable_baselines3.common.monitor import Monitor
-
-    env = Monitor(gym.make("armbench/KhanTracking-v0"))
-    policy = make("lqr", env)
-
-    def call() -> float:
-        _, lengths = evaluate_policy(policy, env, episodes, return_episode_rewards=True)
-        return float(sum(lengths))  # type: ignore[arg-type]
-
-    return call
 
 
 def run_child(root: Path, kwargs: dict[str, Any]) -> dict[str, int]:
@@ -156,7 +139,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     run.print_header()
     anchor_repeats = max(ANCHOR_REPEATS, args.repeats)  # a short measurement: best of several
-    [anchor] = run.add(harness.measure({ANCHOR: anchor_call()}, "steps/s", anchor_repeats)).values()
+    [anchor] = run.add(
+        harness.measure(
+            {ANCHOR: harness.evaluate_policy_call("armbench/KhanTracking-v0", 10)},
+            "steps/s",
+            anchor_repeats,
+        )
+    ).values()
     kwargs: dict[str, Any] = {"suite_name": args.suite, "seeds": args.seeds, "jobs": args.jobs}
     kwargs["controllers"] = args.controllers.split(",") if args.controllers else None
     here = Path(armbench.__file__).resolve().parents[1]

@@ -199,6 +199,28 @@ class Target:
         return f"  [{tag:^12s}] {self.description}: {detail}"
 
 
+def evaluate_policy_call(
+    env_id: str, episodes: int, controller: str = "lqr"
+) -> Callable[[], float]:
+    """An anchor entry: SB3's ``evaluate_policy`` of the classical ``controller`` on one
+    ``env_id`` env over ``episodes`` (what a user would write by hand); returns the env steps."""
+    import gymnasium as gym
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+
+    import armbench  # noqa: F401  (registers the env ids)
+    from armbench.baselines import make
+
+    env = Monitor(gym.make(env_id))
+    policy = make(controller, env)
+
+    def call() -> float:
+        _, lengths = evaluate_policy(policy, env, episodes, return_episode_rewards=True)
+        return float(sum(lengths))  # type: ignore[arg-type]
+
+    return call
+
+
 def format_table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 1) -> str:
     """A padded Markdown table: the first ``left`` columns left-aligned, the others right."""
     if any(len(r) != len(header) for r in rows):

@@ -14,15 +14,12 @@ from __future__ import annotations
 import argparse
 import tempfile
 from collections import defaultdict
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import harness
 
 import armbench  # noqa: F401
-from armbench.baselines import make
 from armbench.evaluate import evaluate
 
 SCENARIO = "marques-uncertainty"
@@ -42,21 +39,6 @@ ANCHOR = "SB3 evaluate_policy (LQR, one MarquesStable-v0 env)"
 MONTE_CARLO = "Monte Carlo"
 
 
-def anchor_call(episodes: int = 1) -> Callable[[], float]:
-    """``evaluate_policy`` of LQR on ``MarquesStable-v0``: returns the env steps."""
-    from stable_baselines3.common.evaluation import evaluate_policy
-    from stable_baselines3.common.monitor import Monitor
-
-    env = Monitor(gym.make("armbench/MarquesStable-v0"))
-    policy = make("lqr", env)
-
-    def call() -> float:
-        _, lengths = evaluate_policy(policy, env, episodes, return_episode_rewards=True)
-        return float(sum(lengths))  # type: ignore[arg-type]
-
-    return call
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the Monte Carlo and print the measurements."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -68,7 +50,13 @@ def main(argv: list[str] | None = None) -> int:
     controllers = [*CLASSICAL, "mpc"] if args.with_mpc else list(CLASSICAL)
     run = harness.Run("armbench Monte Carlo", {k: v for k, v in vars(args).items() if k != "json"})
     run.print_header()
-    [anchor] = run.add(harness.measure({ANCHOR: anchor_call()}, "steps/s", args.repeats)).values()
+    [anchor] = run.add(
+        harness.measure(
+            {ANCHOR: harness.evaluate_policy_call("armbench/MarquesStable-v0", 1)},
+            "steps/s",
+            args.repeats,
+        )
+    ).values()
     print(f"anchor, {ANCHOR}: {anchor.best:,.0f} steps/s")
     results: list[Any] = []
     with tempfile.TemporaryDirectory() as tmp:

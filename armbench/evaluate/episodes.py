@@ -177,6 +177,49 @@ def simulate(
     )
 
 
+@dataclass(frozen=True)
+class _Batch:
+    """A reset vector env of one batch of seeds and the per-step records of its episodes
+    (``ys``, ``rs``, ``us``: ``(horizon, rows, n)``, true output, reference, applied input)."""
+
+    venv: ArmVectorEnv
+    sim: Any
+    obs: npt.NDArray[np.float32]
+    y0: FloatArray
+    ys: FloatArray
+    rs: FloatArray
+    us: FloatArray
+    length: npt.NDArray[np.int64]
+    lost: npt.NDArray[np.bool_]  # left the safe region or went non-finite
+    ctrl_div: npt.NDArray[np.bool_]
+    cost: FloatArray
+
+    @classmethod
+    def start(cls, config: TaskConfig, seeds: tuple[int, ...], delay_steps: int) -> _Batch:
+        """Reset ``len(seeds)`` envs of ``config`` with ``seeds`` (``ValueError`` for a bad
+        ``delay_steps``)."""
+        if not isinstance(delay_steps, int) or delay_steps < 0:
+            raise ValueError(f"delay_steps must be an integer >= 0, got {delay_steps!r}")
+        b = len(seeds)
+        venv = ArmVectorEnv(b, task=config, autoreset_mode=AutoresetMode.DISABLED)
+        obs, _ = venv.reset(seed=list(seeds))
+        y0, _ = venv.sim.true_output_and_reference()
+        shape = (config.max_episode_steps, b, venv.sim.n)
+        return cls(
+            venv,
+            venv.sim,
+            obs,
+            y0,
+            np.zeros(shape),
+            np.zeros(shape),
+            np.zeros(shape),
+            np.full(b, config.max_episode_steps, dtype=np.int64),
+            np.zeros(b, dtype=bool),
+            np.zeros(b, dtype=bool),
+            np.zeros(b),
+        )
+
+
 def _simulate_batch(
     policy: Any,
     config: TaskConfig,
@@ -184,21 +227,11 @@ def _simulate_batch(
     delay_steps: int,
     stop_on_diverge: bool,
 ) -> Episodes:
-    if not isinstance(delay_steps, int) or delay_steps < 0:
-        raise ValueError(f"delay_steps must be an integer >= 0, got {delay_steps!r}")
-    b = len(seeds)
-    venv = ArmVectorEnv(b, task=config, autoreset_mode=AutoresetMode.DISABLED)
-    sim = venv.sim
-    n, dt = sim.n, config.dt
-    obs, _ = venv.reset(seed=list(seeds))
-    y0, _ = sim.true_output_and_reference()
-    horizon = config.max_episode_steps
-    ys, rs, us = np.zeros((horizon, b, n)), np.zeros((horizon, b, n)), np.zeros((horizon, b, n))
-    length = np.full(b, horizon)
+    bt = _Batch.start(config, seeds, delay_steps)
+    venv, sim, obs, y0, ys, rs, us = bt.venv, bt.sim, bt.obs, bt.y0, bt.ys, bt.rs, bt.us
+    length, lost, ctrl_div, cost = bt.length, bt.lost, bt.ctrl_div, bt.cost
+    b, n, dt, horizon = len(seeds), sim.n, config.dt, config.max_episode_steps
     alive = np.ones(b, dtype=bool)
-    lost = np.zeros(b, dtype=bool)  # left the safe region or went non-finite
-    ctrl_div = np.zeros(b, dtype=bool)
-    cost = np.zeros(b)
     history: deque[npt.NDArray[np.float32]] = deque([obs] * (delay_steps + 1))
     state: Any = None
     start = np.ones(b, dtype=bool)
@@ -282,21 +315,11 @@ def _simulate_compiled(
 ) -> Episodes:
     """:func:`_simulate_batch` in one compiled loop, for a controller with an affine law or a
     learned agent."""
-    if not isinstance(delay_steps, int) or delay_steps < 0:
-        raise ValueError(f"delay_steps must be an integer >= 0, got {delay_steps!r}")
-    b = len(seeds)
-    venv = ArmVectorEnv(b, task=config, autoreset_mode=AutoresetMode.DISABLED)
-    sim = venv.sim
-    n, dt = sim.n, config.dt
-    obs, _ = venv.reset(seed=list(seeds))
-    y0, _ = sim.true_output_and_reference()
-    decision_s = _decision_times(policy, obs)
-    horizon = config.max_episode_steps
-    ys, rs, us = np.zeros((horizon, b, n)), np.zeros((horizon, b, n)), np.zeros((horizon, b, n))
-    length = np.full(b, horizon, dtype=np.int64)
-    lost = np.zeros(b, dtype=bool)
-    ctrl_div = np.zeros(b, dtype=bool)
-    cost = np.zeros(b)
+    bt = _Batch.start(config, seeds, delay_steps)
+    venv, sim, y0, ys, rs, us = bt.venv, bt.sim, bt.y0, bt.ys, bt.rs, bt.us
+    length, lost, ctrl_div, cost = bt.length, bt.lost, bt.ctrl_div, bt.cost
+    b, n, dt, horizon = len(seeds), sim.n, config.dt, config.max_episode_steps
+    decision_s = _decision_times(policy, bt.obs)
     arrays = (
         sim.kind,
         sim.x,
