@@ -13,7 +13,14 @@ from threadpoolctl import threadpool_info, threadpool_limits
 from armbench.baselines import make
 from armbench.evaluate import evaluate
 from armbench.evaluate.figures import write_figures
-from armbench.evaluate.report import TaskTables, build_report, unit_files
+from armbench.evaluate.report import (
+    TaskTables,
+    build_report,
+    leaderboard_markdown,
+    task_leaderboard_markdown,
+    task_of,
+    unit_files,
+)
 from armbench.evaluate.results import read_tables
 
 #: a tracking case, a sweep (robustness figure) and a linear analysis (margins figure)
@@ -52,7 +59,13 @@ def test_a_report_from_shared_tables_is_the_report_computed_alone(run: Path) -> 
     alone = build_report(run, rows, meta, None)
     shared = build_report(run, rows, meta, None, units, TaskTables.build(rows))
     assert shared == alone
-    assert "### khan-tracking" in alone and "### marques-stable" in alone
+    # each task's table as computed from that task's rows only, without shared cells
+    tasks = {task_of(r["scenario"]) for r in rows}
+    assert {"khan-tracking", "marques-stable"} <= tasks
+    for task in tasks:
+        sel = [r for r in rows if task_of(r["scenario"]) == task]
+        assert f"### {task}\n\n{task_leaderboard_markdown(sel)}\n" in shared
+    assert leaderboard_markdown(rows) in shared
 
 
 class ThreadProbe:
