@@ -117,29 +117,41 @@ class _FixedPoint:
         u, c_next = self.pmap.step(o[None, :], c[None, :])
         return o, u[0], c_next[0]
 
-    def residual(self, v: FloatArray) -> FloatArray:
-        q, z, c = self.split(v)
-        _, u, c_next = self.point(v)
+    def residuals(self, vs: FloatArray) -> FloatArray:
+        """The residual at each row of ``vs`` (m, len(v)): one batched call of the policy and
+        of the plant's equilibrium input for all rows; shape (m, len(residual))."""
+        n, nz = self.n, self.nz
+        q, z, c = vs[:, :n], vs[:, n : n + nz], vs[:, n + nz :]
+        zero = np.zeros(n)
+        o = np.stack(
+            [self.obs.evaluate(qi, zero, self.r, zi)[0] for qi, zi in zip(q, z, strict=True)]
+        )
+        u, c_next = self.pmap.step(o, c)
         u_eq = self.base.sim.model.equilibrium_input(q)
         err = self.r - self.obs.gain * q
-        r_int = np.array(
-            [
-                z[k] - self.pinned[k] if k in self.pinned else err[j]
-                for k, j in enumerate(self.obs.integral_joints)
-            ]
+        r_int = (
+            np.stack(
+                [
+                    z[:, k] - self.pinned[k] if k in self.pinned else err[:, j]
+                    for k, j in enumerate(self.obs.integral_joints)
+                ],
+                axis=1,
+            )
+            if self.obs.integral_joints
+            else np.zeros((len(vs), 0))
         )
         rows = [(u - u_eq) / self.umax, r_int, (c_next - c) / np.maximum(1.0, np.abs(c))]
-        if not self.obs.integral_joints:  # no integral: any steady-state error is allowed
-            rows[1] = np.zeros(0)
-        return np.concatenate(rows)
+        return np.concatenate(rows, axis=1)
+
+    def residual(self, v: FloatArray) -> FloatArray:
+        return self.residuals(v[None, :])[0]
 
     def jacobian(self, v: FloatArray) -> FloatArray:
+        """Central differences, all ``2 len(v)`` points in one :meth:`residuals` call."""
         h = 1e-6 * np.maximum(1.0, np.abs(v))
-        cols = [
-            (self.residual(v + hi * ei) - self.residual(v - hi * ei)) / (2 * hi)
-            for hi, ei in zip(h, np.eye(v.size), strict=True)
-        ]
-        return np.array(cols).T
+        steps = np.diag(h)
+        res = self.residuals(np.concatenate([v + steps, v - steps]))
+        return ((res[: v.size] - res[v.size :]) / (2 * h)[:, None]).T
 
 
 def _gauss_newton(fp: _FixedPoint, v0: FloatArray, tol: float) -> tuple[FloatArray, float]:
