@@ -28,10 +28,18 @@ def _plt() -> Any:
     return plt
 
 
-def _save(fig: Any, path: Path, dpi: int) -> None:
+def save_png(fig: Any, path: Path, dpi: int) -> None:
     """Render ``fig`` as PNG and write it atomically (an interrupted report leaves no torn file)."""
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    if isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine):
+        fig.savefig(buf, format="png", dpi=dpi)  # its layout pass before the draw settles it
+    else:
+        # laid out already (tight_layout): one draw; savefig would first run a second layout
+        # pass of the whole figure (a draw without rendering), a third of a report's time
+        fig.set_dpi(dpi)
+        fig.canvas.print_png(buf)
     write_atomic(path, buf.getvalue())
 
 
@@ -63,7 +71,7 @@ def leaderboard_figure(
     ax.set_xlabel("success rate")
     ax.legend(loc="lower right", fontsize="small")
     fig.tight_layout()
-    _save(fig, path, 90)
+    save_png(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -94,7 +102,7 @@ def response_figure(path: Path, label: str, curves: Mapping[str, Mapping[str, An
     axes[0, 0].legend(fontsize="x-small", ncol=2)
     fig.suptitle(f"{label} (first seed)")
     fig.tight_layout()
-    _save(fig, path, 80)
+    save_png(fig, path, 80)
     plt.close(fig)
     return path
 
@@ -146,7 +154,7 @@ def robustness_figure(
     a1.legend(fontsize="x-small")
     fig.suptitle(name)
     fig.tight_layout()
-    _save(fig, path, 80)
+    save_png(fig, path, 80)
     plt.close(fig)
     return path
 
@@ -194,7 +202,7 @@ def cost_heatmap(
     ax.set_yticklabels(labels, fontsize="x-small")
     fig.colorbar(im, ax=ax, label="log10(mean cost / best on the case)")
     ax.set_title("cost relative to the best controller per case; text: successes/episodes")
-    _save(fig, path, 90)
+    save_png(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -279,7 +287,7 @@ def pareto_figure(path: Path, task: str, rows: Sequence[Row]) -> Path | None:
     ax.scatter([], [], marker="^", c="w", edgecolors="k", label="learned")
     ax.legend(loc="upper right", fontsize="small")
     ax.set_title(f"{task}: tracking against input rate (lower left is better)")
-    _save(fig, path, 90)
+    save_png(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -307,7 +315,7 @@ def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
     a1.invert_yaxis()
     fig.suptitle(label)
     fig.tight_layout()
-    _save(fig, path, 80)
+    save_png(fig, path, 80)
     plt.close(fig)
     return path
 
