@@ -342,6 +342,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         progress_bar=not args.no_progress,
         hyperparameters=args.conf_file,
         overrides=parse_kwargs(args.hyperparams),
+        resume=args.resume,
     )
     run = train(cfg)
     print(f"trained {cfg.algo} on {cfg.task}: {run} (agent in {run / 'agent'})")
@@ -581,6 +582,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--hyperparams", nargs="*", metavar="KEY=VALUE", help="hyperparameter overrides"
     )
     p_train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_train.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run's last complete checkpoint (written every --eval-freq steps; "
+        "the same options, --timesteps may be raised)",
+    )
     p_train.set_defaults(func=_cmd_train)
     p_repro = sub.add_parser(
         "reproduce",

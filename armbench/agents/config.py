@@ -289,6 +289,13 @@ class TrainConfig:
         Path of a YAML file to use instead of the shipped one.
     overrides : dict
         Hyperparameters to replace (validated like the YAML entries).
+    resume : bool
+        Continue the run directory's last complete checkpoint (model, observation statistics,
+        the replay buffer of SAC/TD3 and the evaluation history) up to ``timesteps``, instead
+        of starting afresh. Every other option must be the interrupted run's (``timesteps``
+        may be raised). A resumed run is reproducible from its checkpoint (the envs and torch
+        are reseeded with ``seed + checkpoint steps``), not bit-identical to an uninterrupted
+        one.
     """
 
     algo: str
@@ -306,6 +313,7 @@ class TrainConfig:
     progress_bar: bool = False
     hyperparameters: str | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
+    resume: bool = False
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
@@ -316,8 +324,9 @@ class TrainConfig:
             )
         if self.reward not in ("score", "cost"):
             raise ValueError(f"TrainConfig.reward must be 'score' or 'cost', got {self.reward!r}")
-        if not isinstance(self.randomize, bool):
-            raise TypeError(f"TrainConfig.randomize must be a bool, got {self.randomize!r}")
+        for flag in ("randomize", "resume"):
+            if not isinstance(getattr(self, flag), bool):
+                raise TypeError(f"TrainConfig.{flag} must be a bool, got {getattr(self, flag)!r}")
         for name in ("timesteps", "n_envs", "action_repeat"):
             v = getattr(self, name)
             if v is not None and (not isinstance(v, int) or v < 1):

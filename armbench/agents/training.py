@@ -12,6 +12,14 @@ from typing import Any
 import numpy as np
 
 from armbench.agents.artifact import write_agent
+from armbench.agents.checkpoints import (
+    RUN_CONFIG,
+    check_resumable,
+    checkpoint_callback_class,
+    complete_checkpoints,
+    restore_evaluations,
+    run_identity,
+)
 from armbench.agents.config import TrainConfig, load_hyperparameters, parse_hyperparameters
 from armbench.agents.importing import actor_layers, obs_normalization
 
@@ -102,14 +110,22 @@ def _export_best_class() -> Any:
 def train(config: TrainConfig) -> Path:
     """Train an agent; returns the run directory (SB3 files, the safe agent, logs, config).
 
-    The run directory holds ``model.zip`` + ``vecnormalize.pkl`` (SB3, for resuming),
+    The run directory holds ``model.zip`` + ``vecnormalize.pkl`` (SB3's files),
     ``agent/`` (the safe format :func:`armbench.agents.load` reads; ``agent-best/`` is the best
-    evaluated one), ``config.json`` (the
-    resolved configuration and hyperparameters), TensorBoard logs, evaluations and checkpoints.
+    evaluated one), ``config.json`` (the resolved configuration and hyperparameters),
+    ``run-config.json`` (what a resumed run must share), TensorBoard logs, evaluations and
+    the checkpoints of :mod:`armbench.agents.checkpoints`; ``config.resume`` continues the
+    last complete checkpoint.
+
+    Raises
+    ------
+    FileNotFoundError
+        ``resume`` without a run directory or a complete checkpoint to continue.
+    ValueError
+        ``resume`` with options other than the run's.
     """
     import torch
-    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
-    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
     env_id = config.env_id
@@ -121,58 +137,75 @@ def train(config: TrainConfig) -> Path:
     timesteps = config.timesteps or hp.n_timesteps
     torch.set_num_threads(1)  # reproducible curves on CPU
     run = Path(config.out) / f"{config.algo}-{config.task.replace('/', '_')}-seed{config.seed}"
-    run.mkdir(parents=True, exist_ok=True)
-    venv = VecNormalize(
-        make_train_env(config, n_envs, config.seed),
-        norm_obs=hp.normalize_obs,
-        norm_reward=hp.normalize_reward,
-        gamma=hp.algo_kwargs.get("gamma", 0.99),
+    algo_cls = _algo_class(config.algo)
+    off_policy = config.algo in ("sac", "td3")
+    identity = run_identity(
+        {**dataclasses.asdict(config), "n_envs": n_envs}, dataclasses.asdict(hp)
     )
+    resumed = None
+    if config.resume:
+        check_resumable(run, identity)
+        resumed = next(complete_checkpoints(run / "checkpoints", off_policy), None)
+        if resumed is None:
+            raise FileNotFoundError(
+                f"cannot resume {run}: no complete checkpoint in {run / 'checkpoints'} (one is "
+                "written every --eval-freq env steps); train it afresh without --resume"
+            )
+    else:
+        run.mkdir(parents=True, exist_ok=True)
+        (run / RUN_CONFIG).write_text(json.dumps(identity, indent=2))
+    start_steps = resumed.steps if resumed else 0
+    seed = config.seed + start_steps  # a resumed run's envs and torch: fresh, seeded streams
+    train_env = make_train_env(config, n_envs, seed)
+    if resumed:
+        venv = VecNormalize.load(str(resumed.vecnormalize), train_env)
+    else:
+        venv = VecNormalize(
+            train_env,
+            norm_obs=hp.normalize_obs,
+            norm_reward=hp.normalize_reward,
+            gamma=hp.algo_kwargs.get("gamma", 0.99),
+        )
     eval_env = VecNormalize(
         make_train_env(config, min(8, config.n_eval_episodes), config.seed + 10_000),
         training=False,
         norm_obs=hp.normalize_obs,
         norm_reward=False,
     )
-    kwargs = dict(hp.algo_kwargs)
-    if hp.noise_std is not None:
-        n_act = int(np.prod(venv.action_space.shape or (1,)))
-        kwargs["action_noise"] = NormalActionNoise(np.zeros(n_act), hp.noise_std * np.ones(n_act))
-    policy_kwargs = dict(hp.policy_kwargs)
-    if "activation_fn" in policy_kwargs:
-        policy_kwargs["activation_fn"] = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}[
-            policy_kwargs["activation_fn"]
-        ]
-    model = _algo_class(config.algo)(
-        "MlpPolicy",
-        venv,
-        seed=config.seed,
-        device="cpu",
-        tensorboard_log=str(run / "tb"),
-        policy_kwargs=policy_kwargs,
-        verbose=0,
-        **kwargs,
-    )
+    if resumed:
+        model = algo_cls.load(resumed.model, env=venv, device="cpu")
+        model.set_random_seed(seed)
+        if resumed.replay_buffer is not None:
+            model.load_replay_buffer(resumed.replay_buffer)
+    else:
+        model = _new_model(algo_cls, venv, hp, config.seed, run)
     freq = max(1, config.eval_freq // n_envs)
     best = _export_best_class()(
         venv, config, run / "agent-best", {"hyperparameters": dataclasses.asdict(hp)}
     )
+    evaluation = EvalCallback(
+        eval_env,
+        n_eval_episodes=config.n_eval_episodes,
+        eval_freq=freq,
+        log_path=str(run / "eval"),
+        deterministic=True,
+        verbose=0,
+        callback_on_new_best=best,
+    )
+    if resumed:
+        restore_evaluations(evaluation, run / "eval", start_steps)
     callbacks = [
-        EvalCallback(
-            eval_env,
-            n_eval_episodes=config.n_eval_episodes,
-            eval_freq=freq,
-            log_path=str(run / "eval"),
-            deterministic=True,
-            verbose=0,
-            callback_on_new_best=best,
-        ),
-        CheckpointCallback(
-            save_freq=freq, save_path=str(run / "checkpoints"), save_vecnormalize=True
-        ),
+        evaluation,
+        checkpoint_callback_class()(freq, str(run / "checkpoints"), off_policy),
     ]
     start = time.perf_counter()
-    model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=config.progress_bar)
+    if timesteps > start_steps:
+        model.learn(
+            total_timesteps=timesteps - start_steps,
+            callback=callbacks,
+            progress_bar=config.progress_bar,
+            reset_num_timesteps=resumed is None,
+        )
     wall = time.perf_counter() - start
     model.save(run / "model.zip")
     venv.save(str(run / "vecnormalize.pkl"))
@@ -182,6 +215,7 @@ def train(config: TrainConfig) -> Path:
         "n_envs": n_envs,
         "timesteps": timesteps,
         "wall_time_s": wall,
+        "resumed_from_timesteps": start_steps,
         "machine": platform.processor() or platform.machine(),
     }
     (run / "config.json").write_text(json.dumps(resolved, indent=2, default=str))
@@ -199,6 +233,32 @@ def train(config: TrainConfig) -> Path:
         },
     )
     return run
+
+
+def _new_model(algo_cls: Any, venv: Any, hp: Any, seed: int, run: Path) -> Any:
+    """A fresh SB3 model with the run's hyperparameters."""
+    import torch
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    kwargs = dict(hp.algo_kwargs)
+    if hp.noise_std is not None:
+        n_act = int(np.prod(venv.action_space.shape or (1,)))
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(n_act), hp.noise_std * np.ones(n_act))
+    policy_kwargs = dict(hp.policy_kwargs)
+    if "activation_fn" in policy_kwargs:
+        policy_kwargs["activation_fn"] = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}[
+            policy_kwargs["activation_fn"]
+        ]
+    return algo_cls(
+        "MlpPolicy",
+        venv,
+        seed=seed,
+        device="cpu",
+        tensorboard_log=str(run / "tb"),
+        policy_kwargs=policy_kwargs,
+        verbose=0,
+        **kwargs,
+    )
 
 
 def _yaml_entry(config: TrainConfig) -> dict[str, Any]:

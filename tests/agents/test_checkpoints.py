@@ -1,0 +1,98 @@
+"""Resuming an interrupted training run from its last complete checkpoint."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armbench.agents import TrainConfig, train
+
+TINY_SAC = {"learning_starts": 100, "gradient_steps": 1, "batch_size": 64}
+
+
+def _config(out: Path, timesteps: int, **kw: object) -> TrainConfig:
+    base = TrainConfig(
+        algo="sac",
+        task="marques-stable",
+        timesteps=timesteps,
+        n_envs=4,
+        seed=3,
+        out=str(out),
+        eval_freq=256,
+        n_eval_episodes=2,
+        overrides=TINY_SAC,
+    )
+    return dataclasses.replace(base, **kw)  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def interrupted(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A run of 512 steps: checkpoints at 256 and 512 steps."""
+    return train(_config(tmp_path_factory.mktemp("runs"), 512))
+
+
+def test_a_run_keeps_one_replay_buffer_and_marks_complete_checkpoints(interrupted: Path) -> None:
+    names = sorted(p.name for p in (interrupted / "checkpoints").iterdir())
+    assert "rl_model_256_steps.done" in names and "rl_model_512_steps.done" in names
+    assert [n for n in names if "replay_buffer" in n] == ["rl_model_replay_buffer_512_steps.pkl"]
+    assert json.loads((interrupted / "run-config.json").read_text())["config"]["seed"] == 3
+
+
+def test_resume_continues_the_model_buffer_and_evaluations(
+    interrupted: Path, tmp_path: Path
+) -> None:
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.save_util import load_from_pkl
+
+    out = tmp_path / "runs"
+    shutil.copytree(interrupted, out / interrupted.name)
+    run = train(_config(out, 1024, resume=True))
+    assert run == out / interrupted.name
+    assert SAC.load(run / "model.zip", device="cpu").num_timesteps == 1024
+    # the buffer of the first segment came along: SB3 saves a checkpoint before storing that
+    # step's transitions, so each segment of 512 steps leaves 512 / 4 - 1 rows of 4 envs
+    buffer = load_from_pkl(run / "checkpoints" / "rl_model_replay_buffer_1024_steps.pkl")
+    assert buffer.size() == 2 * (512 // 4 - 1)
+    evaluations = np.load(run / "eval" / "evaluations.npz")
+    assert evaluations["timesteps"].tolist() == [256, 512, 768, 1024]
+    first = np.load(interrupted / "eval" / "evaluations.npz")["results"]
+    np.testing.assert_array_equal(evaluations["results"][:2], first)
+    assert json.loads((run / "config.json").read_text())["resumed_from_timesteps"] == 512
+
+
+def test_resume_skips_a_checkpoint_interrupted_while_written(
+    interrupted: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "runs"
+    run = out / interrupted.name
+    shutil.copytree(interrupted, run)
+    ck = run / "checkpoints"
+    # a checkpoint at 768 steps whose writing was cut: files without the completion marker
+    for kind in ("", "vecnormalize_", "replay_buffer_"):
+        ext = "zip" if not kind else "pkl"
+        shutil.copy(ck / f"rl_model_{kind}512_steps.{ext}", ck / f"rl_model_{kind}768_steps.{ext}")
+    (ck / "rl_model_512_steps.done").unlink()  # and the 512-step one is incomplete too
+    (ck / "rl_model_256_steps.done").unlink()
+    with pytest.raises(FileNotFoundError, match="no complete checkpoint"):
+        train(_config(out, 1024, resume=True))
+    (ck / "rl_model_512_steps.done").write_text("")
+    train(_config(out, 768, resume=True))
+    assert json.loads((run / "config.json").read_text())["resumed_from_timesteps"] == 512
+
+
+def test_resume_refuses_other_options_and_missing_runs(interrupted: Path, tmp_path: Path) -> None:
+    out = tmp_path / "runs"
+    shutil.copytree(interrupted, out / interrupted.name)
+    with pytest.raises(ValueError, match="batch_size"):
+        train(_config(out, 1024, resume=True, overrides={**TINY_SAC, "batch_size": 32}))
+    with pytest.raises(ValueError, match="env_kwargs"):
+        train(_config(out, 1024, resume=True, env_kwargs={"precision_bonus": 2.0}))
+    with pytest.raises(FileNotFoundError, match=r"run-config\.json"):
+        train(_config(tmp_path / "elsewhere", 1024, resume=True))
+    with pytest.raises(TypeError, match="resume"):
+        _config(out, 1024, resume="yes")
