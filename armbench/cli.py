@@ -652,7 +652,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
-    except (ValueError, FileNotFoundError, DependencyNotInstalled) as e:
+    except (ValueError, FileNotFoundError, FileExistsError, DependencyNotInstalled) as e:
         print(f"armbench: error: {e}", file=sys.stderr)
         return 2
     except OSError as e:  # the file system failed us (a full disk, a directory in the way)

@@ -68,6 +68,12 @@ def complete_checkpoints(directory: Path, off_policy: bool) -> Iterator[Checkpoi
             yield ck
 
 
+def holds_a_run(run: Path) -> bool:
+    """Whether ``run`` holds an earlier run: its ``run-config.json`` or any checkpoint file."""
+    ck = run / "checkpoints"
+    return (run / RUN_CONFIG).exists() or (ck.is_dir() and any(ck.glob(f"{PREFIX}_*")))
+
+
 def prune_replay_buffers(directory: Path, keep_steps: int) -> None:
     """Delete the replay buffers of checkpoints older than ``keep_steps`` (call it once the
     checkpoint of ``keep_steps`` is complete, so that one complete buffer always exists)."""
@@ -177,6 +183,7 @@ __all__ = [
     "checkpoint",
     "checkpoint_callback_class",
     "complete_checkpoints",
+    "holds_a_run",
     "prune_replay_buffers",
     "restore_evaluations",
     "run_identity",

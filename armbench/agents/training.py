@@ -17,6 +17,7 @@ from armbench.agents.checkpoints import (
     check_resumable,
     checkpoint_callback_class,
     complete_checkpoints,
+    holds_a_run,
     restore_evaluations,
     run_identity,
 )
@@ -121,6 +122,8 @@ def train(config: TrainConfig) -> Path:
     ------
     FileNotFoundError
         ``resume`` without a run directory or a complete checkpoint to continue.
+    FileExistsError
+        A fresh run (no ``resume``) into a run directory that holds an earlier run.
     ValueError
         ``resume`` with options other than the run's.
     """
@@ -151,6 +154,11 @@ def train(config: TrainConfig) -> Path:
                 f"cannot resume {run}: no complete checkpoint in {run / 'checkpoints'} (one is "
                 "written every --eval-freq env steps); train it afresh without --resume"
             )
+    elif holds_a_run(run):  # its checkpoints would mix with this run's and be resumed
+        raise FileExistsError(
+            f"{run} holds an earlier run (run-config.json or checkpoints); pass --resume to "
+            "continue it, choose another --out or --seed, or delete the directory"
+        )
     else:
         run.mkdir(parents=True, exist_ok=True)
         (run / RUN_CONFIG).write_text(json.dumps(identity, indent=2))

@@ -94,5 +94,7 @@ def test_resume_refuses_other_options_and_missing_runs(interrupted: Path, tmp_pa
         train(_config(out, 1024, resume=True, env_kwargs={"precision_bonus": 2.0}))
     with pytest.raises(FileNotFoundError, match=r"run-config\.json"):
         train(_config(tmp_path / "elsewhere", 1024, resume=True))
+    with pytest.raises(FileExistsError, match="--resume"):  # a fresh run over an earlier one
+        train(_config(out, 1024))
     with pytest.raises(TypeError, match="resume"):
         _config(out, 1024, resume="yes")
