@@ -44,14 +44,30 @@ def make_train_env(config: TrainConfig, n_envs: int, seed: int) -> Any:
     spec = gym.spec(config.env_id)
     base_task = spec.kwargs.get("task")
     steps = kwargs.pop("max_episode_steps", spec.max_episode_steps)
+    widen = kwargs.pop("reference_scale", None)
     # the id's own task options (the -v1 ids' reward="score") under the training kwargs
     id_options = {k: v for k, v in spec.kwargs.items() if k != "task"}
     cfg = get_task(base_task, **{**id_options, **kwargs}) if base_task else None
+    if widen is not None:
+        cfg = _widened(cfg, widen, config.env_id)
     venv = ArmSB3VecEnv(
         n_envs, task=cfg, normalize_actions=True, max_episode_steps=steps, **({} if cfg else kwargs)
     )
     venv.seed(seed)
     return VecMonitor(venv)
+
+
+def _widened(cfg: Any, factor: Any, env_id: str) -> Any:
+    """The training option ``reference_scale``: the task's random setpoints over a range
+    ``factor`` times as wide about its centre (e.g. to cover a plant's document moves)."""
+    from armbench.envs.signals import MultiStep
+
+    if cfg is None or not isinstance(cfg.reference, MultiStep):
+        raise ValueError(
+            f"the training option reference_scale widens a task's random setpoints (MultiStep); "
+            f"{env_id} has {'no task' if cfg is None else type(cfg.reference).__name__}"
+        )
+    return cfg.replace(reference=cfg.reference.widened(factor))
 
 
 def export_model(

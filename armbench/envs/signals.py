@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -153,6 +153,22 @@ class MultiStep(Reference):
             else _finite(per_joint(self.first, n, "MultiStep.first"), "MultiStep.first")
         )
         return _rows(K.REF_MULTISTEP, n, lo, hi, np.full(n, self.interval), first)
+
+    def widened(self, factor: float) -> MultiStep:
+        """The same generator with ``[low, high]`` scaled by ``factor`` about its centre (e.g.
+        training references that also cover larger moves than the task's own)."""
+        if isinstance(factor, bool) or not isinstance(factor, int | float):
+            raise TypeError(f"MultiStep.widened needs a number > 0, got {factor!r}")
+        if not 0.0 < factor < math.inf:
+            raise ValueError(f"MultiStep.widened needs a finite factor > 0, got {factor}")
+        lo, hi = np.asarray(self.low, dtype=float), np.asarray(self.high, dtype=float)
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * factor
+        new_lo, new_hi = mid - half, mid + half
+        return replace(
+            self,
+            low=float(new_lo) if new_lo.ndim == 0 else tuple(new_lo.tolist()),
+            high=float(new_hi) if new_hi.ndim == 0 else tuple(new_hi.tolist()),
+        )
 
 
 @dataclass(frozen=True)

@@ -296,6 +296,39 @@ def test_action_repeat_trains_at_a_multiple_of_the_task_period() -> None:
         TrainConfig(algo="ppo", task="khan-tracking", action_repeat=0)
 
 
+def test_reference_scale_widens_the_training_setpoints() -> None:
+    """``reference_scale``: the task's random setpoints over a range that many times as wide
+    about its centre. marques-inverted at 1.8: within +-1.8 V of the upright output instead of
+    +-1 V (covering the 1.5 and 1.7 V document steps); marques-stable at 2.25: +-4.5 V instead
+    of +-2 V, seen in the setpoints the training env draws (the hanging arm stays up with a
+    zero input, so its episodes run past the first change)."""
+    from armbench.agents.training import make_train_env
+    from armbench.envs.tasks import get_task
+
+    inverted = get_task("marques-inverted").reference
+    centre = 0.5 * (inverted.low + inverted.high)  # type: ignore[attr-defined]
+    cfg = TrainConfig(algo="sac", task="marques-inverted", env_kwargs={"reference_scale": 1.8})
+    ref = make_train_env(cfg, 1, seed=2).venv.venv.task.reference
+    assert (ref.low, ref.high) == pytest.approx((centre - 1.8, centre + 1.8))
+    assert ref.first == inverted.first  # type: ignore[attr-defined]
+    plain = TrainConfig(algo="sac", task="marques-inverted")
+    assert make_train_env(plain, 1, seed=2).venv.venv.task.reference == inverted
+
+    stable = TrainConfig(algo="sac", task="marques-stable", env_kwargs={"reference_scale": 2.25})
+    native = make_train_env(stable, 64, seed=2).venv.venv
+    assert (native.task.reference.low, native.task.reference.high) == (-4.5, 4.5)
+    native.reset(seed=2)
+    r1 = list(native.obs_names).index("r1")
+    setpoints = [native.step(np.zeros((64, 1)))[0][:, r1] for _ in range(320)]  # 3.2 s
+    assert 2.0 < np.abs(np.concatenate(setpoints)).max() <= 4.5
+    with pytest.raises(ValueError, match="reference_scale widens"):
+        make_train_env(
+            TrainConfig(algo="sac", task="khan-tracking", env_kwargs={"reference_scale": 2}), 1, 0
+        )
+    with pytest.raises(ValueError, match="finite factor > 0"):
+        inverted.widened(0.0)  # type: ignore[attr-defined]
+
+
 @pytest.mark.parametrize("algo", ALGOS)
 def test_every_headline_id_has_hyperparameters(algo: str) -> None:
     """Both rewards of every headline task train with every algorithm (-v0 and -v1 entries)."""
