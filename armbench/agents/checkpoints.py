@@ -7,8 +7,10 @@ and, for the off-policy algorithms (SAC, TD3), the replay buffer
 tens of MB). These are SB3's own files (pickles), for resuming one's own run; the agent armbench
 ships and loads is the pickle-free ``agent/`` directory.
 
-A checkpoint is complete when its files are all written: ``rl_model_<N>_steps.done`` is
-written after them, and the older replay buffers are deleted only then. A run killed while
+Each checkpoint also keeps a copy of the evaluation history up to it
+(``rl_model_evaluations_<N>_steps.npz``; SB3 rewrites ``eval/evaluations.npz`` in place). A
+checkpoint is complete when its files are all written: ``rl_model_<N>_steps.done`` is written
+after them, and the older replay buffers are deleted only then. A run killed while
 writing a checkpoint leaves it without its marker, and :func:`complete_checkpoints` offers the
 older, complete one.
 ``run-config.json``, written when a run starts, records what a resumed run must share with it.
@@ -18,12 +20,15 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from armbench.files import write_atomic
 
 PREFIX = "rl_model"
 RUN_CONFIG = "run-config.json"
@@ -32,12 +37,27 @@ _MODEL = re.compile(rf"{PREFIX}_(\d+)_steps\.zip")
 
 @dataclass(frozen=True)
 class Checkpoint:
-    """The files of one checkpoint, after ``steps`` env steps."""
+    """The files of one checkpoint.
+
+    Attributes
+    ----------
+    steps : int
+        Env steps (summed over the parallel envs) when it was written.
+    model, vecnormalize : Path
+        SB3's model zip and the ``VecNormalize`` statistics.
+    replay_buffer : Path or None
+        The replay buffer (SAC, TD3; None for PPO).
+    evaluations : Path
+        The evaluation history up to ``steps`` (``EvalCallback``'s ``evaluations.npz``).
+    done : Path
+        The marker written once the others are complete.
+    """
 
     steps: int
     model: Path
     vecnormalize: Path
     replay_buffer: Path | None
+    evaluations: Path
     done: Path
 
 
@@ -48,6 +68,7 @@ def checkpoint(directory: Path, steps: int, off_policy: bool) -> Checkpoint:
         directory / f"{PREFIX}_{steps}_steps.zip",
         directory / f"{PREFIX}_vecnormalize_{steps}_steps.pkl",
         directory / f"{PREFIX}_replay_buffer_{steps}_steps.pkl" if off_policy else None,
+        directory / f"{PREFIX}_evaluations_{steps}_steps.npz",
         directory / f"{PREFIX}_{steps}_steps.done",
     )
 
@@ -69,9 +90,10 @@ def complete_checkpoints(directory: Path, off_policy: bool) -> Iterator[Checkpoi
 
 
 def holds_a_run(run: Path) -> bool:
-    """Whether ``run`` holds an earlier run: its ``run-config.json`` or any checkpoint file."""
+    """Whether ``run`` holds checkpoint files of an earlier run (a run that stopped before its
+    first checkpoint left nothing to resume, and may be started afresh)."""
     ck = run / "checkpoints"
-    return (run / RUN_CONFIG).exists() or (ck.is_dir() and any(ck.glob(f"{PREFIX}_*")))
+    return ck.is_dir() and any(ck.glob(f"{PREFIX}_*"))
 
 
 def prune_replay_buffers(directory: Path, keep_steps: int) -> None:
@@ -85,12 +107,17 @@ def prune_replay_buffers(directory: Path, keep_steps: int) -> None:
 
 
 def checkpoint_callback_class() -> Any:
-    """SB3's ``CheckpointCallback`` saving everything a resumed run needs, keeping only the
-    newest replay buffer."""
+    """SB3's ``CheckpointCallback`` saving everything a resumed run needs (with a copy of the
+    evaluation history), marking each checkpoint complete and keeping only the newest replay
+    buffer. Constructor: ``(save_freq, save_path, off_policy, evaluations)``, ``evaluations``
+    the path of ``EvalCallback``'s ``evaluations.npz`` (list the ``EvalCallback`` first, so
+    that an evaluation at the same step is in the copy)."""
     from stable_baselines3.common.callbacks import CheckpointCallback
 
     class ResumableCheckpoint(CheckpointCallback):
-        def __init__(self, save_freq: int, save_path: str, off_policy: bool) -> None:
+        def __init__(
+            self, save_freq: int, save_path: str, off_policy: bool, evaluations: Path
+        ) -> None:
             super().__init__(
                 save_freq,
                 save_path,
@@ -98,30 +125,39 @@ def checkpoint_callback_class() -> Any:
                 save_replay_buffer=off_policy,
                 save_vecnormalize=True,
             )
-            self.off_policy = off_policy
+            self.off_policy, self.evaluations = off_policy, evaluations
 
         def _on_step(self) -> bool:
             keep_going: bool = super()._on_step()
-            if self.n_calls % self.save_freq == 0:  # saved: mark it complete, then prune
-                directory = Path(self.save_path)
-                checkpoint(directory, self.num_timesteps, self.off_policy).done.write_text("")
+            if self.n_calls % self.save_freq == 0:  # saved: history, mark complete, prune
+                ck = checkpoint(Path(self.save_path), self.num_timesteps, self.off_policy)
+                if self.evaluations.is_file():
+                    shutil.copyfile(self.evaluations, ck.evaluations)
+                ck.done.write_text("")
                 if self.off_policy:
-                    prune_replay_buffers(directory, self.num_timesteps)
+                    prune_replay_buffers(ck.done.parent, self.num_timesteps)
             return keep_going
 
     return ResumableCheckpoint
 
 
 def run_identity(config: dict[str, Any], hyperparameters: dict[str, Any]) -> dict[str, Any]:
-    """What a resumed run must share with the run it continues: every option except the
-    total steps, the output directory, the progress bar and ``resume`` itself (JSON types)."""
-    options = {
-        k: v for k, v in config.items() if k not in ("timesteps", "out", "progress_bar", "resume")
-    }
+    """What a resumed run must share with the run it continues, in JSON types: every option
+    except the total steps, the output directory, the progress bar and ``resume`` itself, and
+    the parsed hyperparameters (not the YAML file's path: the same values from another
+    checkout or machine are the same run)."""
+    left_out = ("timesteps", "out", "progress_bar", "resume", "hyperparameters")
+    options = {k: v for k, v in config.items() if k not in left_out}
+    values = {k: v for k, v in hyperparameters.items() if k != "source"}
     identity: dict[str, Any] = json.loads(
-        json.dumps({"config": options, "hyperparameters": hyperparameters}, default=str)
+        json.dumps({"config": options, "hyperparameters": values}, default=str)
     )
     return identity
+
+
+def write_run_config(run: Path, identity: dict[str, Any]) -> None:
+    """Record ``identity`` (:func:`run_identity`) as the run's ``run-config.json``."""
+    write_atomic(run / RUN_CONFIG, json.dumps(identity, indent=2) + "\n")
 
 
 def check_resumable(run: Path, identity: dict[str, Any]) -> None:
@@ -142,7 +178,10 @@ def check_resumable(run: Path, identity: dict[str, Any]) -> None:
             "train`, or one trained before runs could be resumed); train it afresh without "
             "--resume"
         )
-    stored = json.loads(path.read_text())
+    try:
+        stored = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"cannot resume {run}: {path} is not valid JSON ({e})") from e
     differing = [
         f"{part}.{k}: {stored.get(part, {}).get(k)!r} -> {identity[part].get(k)!r}"
         for part in ("config", "hyperparameters")
@@ -157,28 +196,43 @@ def check_resumable(run: Path, identity: dict[str, Any]) -> None:
         )
 
 
-def restore_evaluations(callback: Any, log_path: Path, steps: int) -> None:
-    """Give SB3's ``EvalCallback`` the evaluations of the interrupted run up to ``steps`` (its
-    ``evaluations.npz`` is rewritten whole at each evaluation) and their best mean return, so
-    that the best agent exported is the best over the whole run."""
-    path = log_path / "evaluations.npz"
-    if not path.is_file():
+def restore_evaluations(callback: Any, ck: Checkpoint) -> None:
+    """Give SB3's ``EvalCallback`` the evaluation history saved with checkpoint ``ck`` and its
+    best mean return, so that the best agent exported is the best over the whole run.
+
+    Parameters
+    ----------
+    callback : stable_baselines3.common.callbacks.EvalCallback
+    ck : Checkpoint
+        The checkpoint resumed from (no history file: no evaluation before it).
+    """
+    if not ck.evaluations.is_file():
         return
-    with np.load(path) as data:
-        keep = data["timesteps"] <= steps
-        callback.evaluations_timesteps = data["timesteps"][keep].tolist()
-        callback.evaluations_results = data["results"][keep].tolist()
-        callback.evaluations_length = data["ep_lengths"][keep].tolist()
+    with np.load(ck.evaluations) as data:
+        callback.evaluations_timesteps = data["timesteps"].tolist()
+        callback.evaluations_results = data["results"].tolist()
+        callback.evaluations_length = data["ep_lengths"].tolist()
         if "successes" in data.files:
-            callback.evaluations_successes = data["successes"][keep].tolist()
-        if keep.any():
-            callback.best_mean_reward = float(np.max(np.mean(data["results"][keep], axis=1)))
+            callback.evaluations_successes = data["successes"].tolist()
+        if len(data["timesteps"]):
+            callback.best_mean_reward = float(np.max(np.mean(data["results"], axis=1)))
+
+
+def best_evaluated_steps(ck: Checkpoint) -> int | None:
+    """Env steps of the best evaluation up to checkpoint ``ck`` (None: none)."""
+    if not ck.evaluations.is_file():
+        return None
+    with np.load(ck.evaluations) as data:
+        if not len(data["timesteps"]):
+            return None
+        return int(data["timesteps"][int(np.argmax(np.mean(data["results"], axis=1)))])
 
 
 __all__ = [
     "PREFIX",
     "RUN_CONFIG",
     "Checkpoint",
+    "best_evaluated_steps",
     "check_resumable",
     "checkpoint",
     "checkpoint_callback_class",
@@ -187,4 +241,5 @@ __all__ = [
     "prune_replay_buffers",
     "restore_evaluations",
     "run_identity",
+    "write_run_config",
 ]

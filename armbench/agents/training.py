@@ -13,13 +13,16 @@ import numpy as np
 
 from armbench.agents.artifact import write_agent
 from armbench.agents.checkpoints import (
-    RUN_CONFIG,
+    Checkpoint,
+    best_evaluated_steps,
     check_resumable,
+    checkpoint,
     checkpoint_callback_class,
     complete_checkpoints,
     holds_a_run,
     restore_evaluations,
     run_identity,
+    write_run_config,
 )
 from armbench.agents.config import TrainConfig, load_hyperparameters, parse_hyperparameters
 from armbench.agents.importing import actor_layers, obs_normalization
@@ -168,18 +171,17 @@ def train(config: TrainConfig) -> Path:
         if resumed is None:
             raise FileNotFoundError(
                 f"cannot resume {run}: no complete checkpoint in {run / 'checkpoints'} (one is "
-                "written every --eval-freq env steps); train it afresh without --resume"
+                "written every --eval-freq env steps); train it afresh without --resume "
+                "(after deleting its checkpoints/ directory, if it has one)"
             )
     elif holds_a_run(run):  # its checkpoints would mix with this run's and be resumed
         raise FileExistsError(
-            f"{run} holds an earlier run (run-config.json or checkpoints); pass --resume to "
-            "continue it, choose another --out or --seed, or delete the directory"
+            f"{run} holds the checkpoints of an earlier run; pass --resume to continue it, "
+            "choose another --out or --seed, or delete the directory"
         )
-    else:
-        run.mkdir(parents=True, exist_ok=True)
-        (run / RUN_CONFIG).write_text(json.dumps(identity, indent=2))
     start_steps = resumed.steps if resumed else 0
-    seed = config.seed + start_steps  # a resumed run's envs and torch: fresh, seeded streams
+    # a resumed run's envs and torch: fresh streams, seeded by (seed, steps)
+    seed = _segment_seed(config.seed, start_steps)
     train_env = make_train_env(config, n_envs, seed)
     if resumed:
         venv = VecNormalize.load(str(resumed.vecnormalize), train_env)
@@ -197,7 +199,9 @@ def train(config: TrainConfig) -> Path:
         norm_reward=False,
     )
     if resumed:
-        model = algo_cls.load(resumed.model, env=venv, device="cpu")
+        model = algo_cls.load(
+            resumed.model, env=venv, device="cpu", tensorboard_log=str(run / "tb")
+        )
         model.set_random_seed(seed)
         if resumed.replay_buffer is not None:
             model.load_replay_buffer(resumed.replay_buffer)
@@ -217,11 +221,17 @@ def train(config: TrainConfig) -> Path:
         callback_on_new_best=best,
     )
     if resumed:
-        restore_evaluations(evaluation, run / "eval", start_steps)
+        restore_evaluations(evaluation, resumed)
+        _restore_best(run, resumed, train_env, config, hp, algo_cls)
     callbacks = [
         evaluation,
-        checkpoint_callback_class()(freq, str(run / "checkpoints"), off_policy),
+        checkpoint_callback_class()(
+            freq, str(run / "checkpoints"), off_policy, run / "eval" / "evaluations.npz"
+        ),
     ]
+    run.mkdir(parents=True, exist_ok=True)
+    if not resumed:
+        write_run_config(run, identity)
     start = time.perf_counter()
     if timesteps > start_steps:
         model.learn(
@@ -250,13 +260,52 @@ def train(config: TrainConfig) -> Path:
         run / "agent",
         {
             "name": f"{config.algo}-{config.task}",
-            "timesteps": timesteps,
+            "timesteps": int(model.num_timesteps),
             "seed": config.seed,
             "wall_time_s": wall,
             "hyperparameters": dataclasses.asdict(hp),
         },
     )
     return run
+
+
+def _segment_seed(seed: int, steps: int) -> int:
+    """The seed of a run's segment that starts after ``steps`` env steps: ``seed`` itself for a
+    fresh run, else one drawn from ``SeedSequence([seed, steps])`` (never the eval env's
+    ``seed + 10_000`` stream by construction of a sum)."""
+    if steps == 0:
+        return seed
+    return int(np.random.SeedSequence([seed, steps]).generate_state(1)[0])
+
+
+def _restore_best(
+    run: Path, resumed: Checkpoint, train_env: Any, config: TrainConfig, hp: Any, algo_cls: Any
+) -> None:
+    """Make ``agent-best/`` the best evaluated agent up to the checkpoint resumed from: an
+    evaluation after it (in the segment that was cut off) may have exported a newer one."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    best_dir = run / "agent-best"
+    meta_file = best_dir / "agent.json"
+    best = best_evaluated_steps(resumed)
+    if best is None or not meta_file.is_file():
+        return
+    exported = int(json.loads(meta_file.read_text()).get("timesteps", -1))
+    if exported == best:
+        return
+    ck = checkpoint(resumed.model.parent, best, resumed.replay_buffer is not None)
+    model = algo_cls.load(ck.model, device="cpu")
+    vecnorm = VecNormalize.load(str(ck.vecnormalize), train_env)
+    with np.load(resumed.evaluations) as data:
+        best_mean = float(np.max(np.mean(data["results"], axis=1)))
+    extra = {
+        "name": f"{config.algo}-{config.task}",
+        "timesteps": best,
+        "seed": config.seed,
+        "best_mean_reward": best_mean,
+        "hyperparameters": dataclasses.asdict(hp),
+    }
+    export_model(model, vecnorm, config, best_dir, extra)
 
 
 def _new_model(algo_cls: Any, venv: Any, hp: Any, seed: int, run: Path) -> Any:

@@ -13,8 +13,9 @@ from typing import Any
 import numpy as np
 
 from armbench.evaluate.results import CellStats, cell_table, index, wilson
-from armbench.evaluate.runner import Row, die_with_parent, make_executor, write_atomic
+from armbench.evaluate.runner import Row, die_with_parent, make_executor
 from armbench.evaluate.scenarios import SCENARIOS
+from armbench.files import write_atomic
 
 MAX_RESPONSE_FIGURES = 120
 
@@ -33,13 +34,12 @@ def save_png(fig: Any, path: Path, dpi: int) -> None:
     from matplotlib.layout_engine import ConstrainedLayoutEngine
 
     buf = io.BytesIO()
-    if isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine):
-        fig.savefig(buf, format="png", dpi=dpi)  # its layout pass before the draw settles it
-    else:
-        # laid out already (tight_layout): one draw; savefig would first run a second layout
-        # pass of the whole figure (a draw without rendering), a third of a report's time
-        fig.set_dpi(dpi)
-        fig.canvas.print_png(buf)
+    if not isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine):
+        # laid out already (tight_layout leaves a placeholder engine, for which savefig would
+        # first run a second pass over the whole figure, a draw without rendering: a third of
+        # a report's time); constrained layout needs that pass
+        fig.set_layout_engine(None)
+    fig.savefig(buf, format="png", dpi=dpi)
     write_atomic(path, buf.getvalue())
 
 

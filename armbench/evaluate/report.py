@@ -26,7 +26,7 @@ from armbench.evaluate.results import (
     sweep_stats,
     wilson,
 )
-from armbench.evaluate.runner import Row, write_atomic
+from armbench.evaluate.runner import Row
 from armbench.evaluate.scenarios import SCENARIOS
 from armbench.evaluate.stats import (
     MIN_SEEDS_FOR_INTERVALS,
@@ -38,6 +38,7 @@ from armbench.evaluate.stats import (
     rank_intervals,
 )
 from armbench.evaluate.timing import decision_time_markdown, decision_times
+from armbench.files import write_atomic
 
 ALPHA = 0.05  # family-wise error rate of the paired tests (Holm)
 CATEGORIES = ("tracking", "disturbance", "robustness")

@@ -93,7 +93,7 @@ def from_json_list(data: list[dict[str, Any]]) -> list[Row]:
 
 def write_tables(rows: Sequence[Row], out_dir: Path) -> None:
     """``results.csv`` and ``results.json`` in ``out_dir``."""
-    from armbench.evaluate.runner import write_atomic
+    from armbench.files import write_atomic
 
     write_atomic(out_dir / "results.csv", to_csv(rows))
     write_atomic(out_dir / "results.json", json.dumps(to_json_list(rows), indent=0) + "\n")

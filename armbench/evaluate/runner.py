@@ -22,7 +22,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
@@ -53,6 +52,7 @@ from armbench.evaluate.storage import (
     rows_digest,
     validate_rows,
 )
+from armbench.files import write_atomic
 
 Row = dict[str, Any]
 COLUMNS = ("controller", "scenario", "seed", "metric", "joint", "value")
@@ -280,22 +280,6 @@ def validate_unit(unit: Unit, data: dict[str, Any], result: UnitResult) -> str |
         return "its rows do not match their checksum"
     expected = None if unit.scenario.kind == "linear" else set(row_keys(unit))
     return validate_rows(result.rows, unit.controller.name, unit.label, expected)
-
-
-def write_atomic(path: Path, text: str | bytes) -> None:
-    """Write ``text`` (or bytes) to ``path`` via a temporary file in the same directory and a
-    rename, so a reader never sees a partly written file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb" if isinstance(text, bytes) else "w") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are ordinary readable files
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def stored_results(

@@ -40,7 +40,11 @@ def test_a_run_keeps_one_replay_buffer_and_marks_complete_checkpoints(interrupte
     names = sorted(p.name for p in (interrupted / "checkpoints").iterdir())
     assert "rl_model_256_steps.done" in names and "rl_model_512_steps.done" in names
     assert [n for n in names if "replay_buffer" in n] == ["rl_model_replay_buffer_512_steps.pkl"]
-    assert json.loads((interrupted / "run-config.json").read_text())["config"]["seed"] == 3
+    # each checkpoint keeps the evaluation history up to it
+    history = np.load(interrupted / "checkpoints" / "rl_model_evaluations_256_steps.npz")
+    assert history["timesteps"].tolist() == [256]
+    identity = json.loads((interrupted / "run-config.json").read_text())
+    assert identity["config"]["seed"] == 3 and "source" not in identity["hyperparameters"]
 
 
 def test_resume_continues_the_model_buffer_and_evaluations(
@@ -49,10 +53,15 @@ def test_resume_continues_the_model_buffer_and_evaluations(
     from stable_baselines3 import SAC
     from stable_baselines3.common.save_util import load_from_pkl
 
+    def logs(tb: Path) -> dict[str, int]:
+        return {str(p.relative_to(tb)): p.stat().st_size for p in tb.rglob("*") if p.is_file()}
+
     out = tmp_path / "runs"
     shutil.copytree(interrupted, out / interrupted.name)
+    before = logs(interrupted / "tb")
     run = train(_config(out, 1024, resume=True))
     assert run == out / interrupted.name
+    assert logs(interrupted / "tb") == before  # the resumed run logs into its own directory
     assert SAC.load(run / "model.zip", device="cpu").num_timesteps == 1024
     # the buffer of the first segment came along: SB3 saves a checkpoint before storing that
     # step's transitions, so each segment of 512 steps leaves 512 / 4 - 1 rows of 4 envs
@@ -63,6 +72,32 @@ def test_resume_continues_the_model_buffer_and_evaluations(
     first = np.load(interrupted / "eval" / "evaluations.npz")["results"]
     np.testing.assert_array_equal(evaluations["results"][:2], first)
     assert json.loads((run / "config.json").read_text())["resumed_from_timesteps"] == 512
+    assert json.loads((run / "agent" / "agent.json").read_text())["timesteps"] == 1024
+    assert len(logs(run / "tb")) > len(before)
+
+
+def test_resume_restores_the_best_agent_of_the_history_it_keeps(
+    interrupted: Path, tmp_path: Path
+) -> None:
+    """An evaluation in the segment that was cut off (after the last complete checkpoint) may
+    have exported ``agent-best/``; the resumed run's best is the best up to its checkpoint."""
+    out = tmp_path / "runs"
+    run = out / interrupted.name
+    shutil.copytree(interrupted, run)
+    original = np.load(interrupted / "agent-best" / "weights.npz")
+    history = np.load(interrupted / "eval" / "evaluations.npz")
+    best_steps = int(history["timesteps"][np.argmax(history["results"].mean(axis=1))])
+    # the cut-off segment's "best": other weights, exported at 768 steps
+    shutil.rmtree(run / "agent-best")
+    shutil.copytree(run / "agent", run / "agent-best")
+    meta = json.loads((run / "agent-best" / "agent.json").read_text())
+    (run / "agent-best" / "agent.json").write_text(json.dumps({**meta, "timesteps": 768}))
+    (run / "eval" / "evaluations.npz").write_bytes(b"torn")  # cut off while SB3 rewrote it
+    train(_config(out, 512, resume=True))  # nothing left to train: only the restore
+    restored = np.load(run / "agent-best" / "weights.npz")
+    assert json.loads((run / "agent-best" / "agent.json").read_text())["timesteps"] == best_steps
+    for k in original.files:
+        np.testing.assert_allclose(restored[k], original[k], rtol=1e-6)
 
 
 def test_resume_skips_a_checkpoint_interrupted_while_written(
@@ -86,8 +121,14 @@ def test_resume_skips_a_checkpoint_interrupted_while_written(
 
 
 def test_resume_refuses_other_options_and_missing_runs(interrupted: Path, tmp_path: Path) -> None:
+    from armbench.agents.config import hyperparameter_file
+
     out = tmp_path / "runs"
     shutil.copytree(interrupted, out / interrupted.name)
+    # the same values from another copy of the hyperparameter file: the same run
+    elsewhere = tmp_path / "sac.yml"
+    shutil.copy(hyperparameter_file("sac"), elsewhere)
+    train(_config(out, 512, resume=True, hyperparameters=str(elsewhere)))
     with pytest.raises(ValueError, match="batch_size"):
         train(_config(out, 1024, resume=True, overrides={**TINY_SAC, "batch_size": 32}))
     with pytest.raises(ValueError, match="env_kwargs"):

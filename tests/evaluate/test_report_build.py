@@ -136,10 +136,11 @@ def test_a_figure_is_saved_with_the_bytes_of_savefig(tmp_path: Path, layout: str
             fig.tight_layout()
         return fig
 
-    fig = figure()
-    save_png(fig, tmp_path / "fast.png", 80)
-    reference = figure()
-    buf = io.BytesIO()
-    reference.savefig(buf, format="png", dpi=80)
+    with matplotlib.rc_context({"savefig.facecolor": "0.9"}):  # savefig's settings apply
+        fig = figure()
+        save_png(fig, tmp_path / "fast.png", 80)
+        reference = figure()
+        buf = io.BytesIO()
+        reference.savefig(buf, format="png", dpi=80)
     plt.close("all")
     assert (tmp_path / "fast.png").read_bytes() == buf.getvalue()
