@@ -29,16 +29,9 @@ def _plt() -> Any:
     return plt
 
 
-def save_png(fig: Any, path: Path, dpi: int) -> None:
+def _save(fig: Any, path: Path, dpi: int) -> None:
     """Render ``fig`` as PNG and write it atomically (an interrupted report leaves no torn file)."""
-    from matplotlib.layout_engine import ConstrainedLayoutEngine
-
     buf = io.BytesIO()
-    if not isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine):
-        # laid out already (tight_layout leaves a placeholder engine, for which savefig would
-        # first run a second pass over the whole figure, a draw without rendering: a third of
-        # a report's time); constrained layout needs that pass
-        fig.set_layout_engine(None)
     fig.savefig(buf, format="png", dpi=dpi)
     write_atomic(path, buf.getvalue())
 
@@ -71,7 +64,7 @@ def leaderboard_figure(
     ax.set_xlabel("success rate")
     ax.legend(loc="lower right", fontsize="small")
     fig.tight_layout()
-    save_png(fig, path, 90)
+    _save(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -102,7 +95,7 @@ def response_figure(path: Path, label: str, curves: Mapping[str, Mapping[str, An
     axes[0, 0].legend(fontsize="x-small", ncol=2)
     fig.suptitle(f"{label} (first seed)")
     fig.tight_layout()
-    save_png(fig, path, 80)
+    _save(fig, path, 80)
     plt.close(fig)
     return path
 
@@ -154,7 +147,7 @@ def robustness_figure(
     a1.legend(fontsize="x-small")
     fig.suptitle(name)
     fig.tight_layout()
-    save_png(fig, path, 80)
+    _save(fig, path, 80)
     plt.close(fig)
     return path
 
@@ -202,7 +195,7 @@ def cost_heatmap(
     ax.set_yticklabels(labels, fontsize="x-small")
     fig.colorbar(im, ax=ax, label="log10(mean cost / best on the case)")
     ax.set_title("cost relative to the best controller per case; text: successes/episodes")
-    save_png(fig, path, 90)
+    _save(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -287,7 +280,7 @@ def pareto_figure(path: Path, task: str, rows: Sequence[Row]) -> Path | None:
     ax.scatter([], [], marker="^", c="w", edgecolors="k", label="learned")
     ax.legend(loc="upper right", fontsize="small")
     ax.set_title(f"{task}: tracking against input rate (lower left is better)")
-    save_png(fig, path, 90)
+    _save(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -315,7 +308,7 @@ def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
     a1.invert_yaxis()
     fig.suptitle(label)
     fig.tight_layout()
-    save_png(fig, path, 80)
+    _save(fig, path, 80)
     plt.close(fig)
     return path
 

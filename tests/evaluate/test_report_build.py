@@ -111,36 +111,3 @@ def test_units_run_with_one_blas_thread_and_restore_the_callers(tmp_path: Path) 
     assert after == {2}
     errors = [r["value"] for r in read_tables(tmp_path) if r["metric"] == "error"]
     assert errors == [0.0]
-
-
-@pytest.mark.parametrize("layout", ["tight", "constrained"])
-def test_a_figure_is_saved_with_the_bytes_of_savefig(tmp_path: Path, layout: str) -> None:
-    """save_png skips savefig's second layout pass of a tight-laid-out figure: the PNG must
-    still be savefig's, byte for byte, at the requested dpi (constrained: savefig itself)."""
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from armbench.evaluate.figures import save_png
-
-    def figure() -> Any:
-        fig, axes = plt.subplots(1, 2, figsize=(6, 3), layout=None if layout == "tight" else layout)
-        axes[0].semilogy([1, 2, 3], [1, 10, 100], label="a long legend entry")
-        axes[0].legend()
-        axes[1].bar(["pd", "lqr"], [0.5, 1.0])
-        axes[1].set_title("a title", fontsize=9)
-        if layout == "tight":
-            fig.tight_layout()
-        return fig
-
-    with matplotlib.rc_context({"savefig.facecolor": "0.9"}):  # savefig's settings apply
-        fig = figure()
-        save_png(fig, tmp_path / "fast.png", 80)
-        reference = figure()
-        buf = io.BytesIO()
-        reference.savefig(buf, format="png", dpi=80)
-    plt.close("all")
-    assert (tmp_path / "fast.png").read_bytes() == buf.getvalue()
