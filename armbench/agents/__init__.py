@@ -17,7 +17,7 @@ from armbench._names import unknown_name
 from armbench.agents.artifact import AgentFileError, read_agent
 from armbench.agents.config import AGENT_TASKS, TrainConfig, load_hyperparameters
 from armbench.agents.importing import ImportRefusedError, SB3Model
-from armbench.agents.policy import LearnedPolicy
+from armbench.agents.policy import LearnedPolicy, RatePolicy, policy_from_file
 from armbench.agents.zoo import UntrustedFileError, import_agent, is_zoo_experiment
 
 
@@ -66,7 +66,7 @@ def load(name_or_path: str | Path, env: Any | None = None) -> LearnedPolicy:
     if path.is_dir() and (path / "agent").is_dir() and not (path / "agent.json").exists():
         path = path / "agent"  # a training run directory
     meta, layers = read_agent(path)
-    policy = LearnedPolicy(meta, layers)
+    policy = policy_from_file(meta, layers)
     return policy.for_env(env) if env is not None else policy
 
 
@@ -82,6 +82,7 @@ __all__ = [
     "AgentFileError",
     "ImportRefusedError",
     "LearnedPolicy",
+    "RatePolicy",
     "SB3Model",
     "TrainConfig",
     "UntrustedFileError",

@@ -304,6 +304,7 @@ def check_metadata(meta: dict[str, Any], specs: list[dict[str, Any]]) -> None:
         raise AgentFileError(f"'action_repeat' must be an integer >= 1, got {repeat!r}")
     if "name" in meta and not isinstance(meta["name"], str):
         raise AgentFileError(f"'name' must be a str, got {meta['name']!r}")
+    _check_action_mode(meta, names, n_out, repeat)
     norm = meta.get("obs_normalization")
     if norm is None:
         return
@@ -319,6 +320,28 @@ def check_metadata(meta: dict[str, Any], specs: list[dict[str, Any]]) -> None:
             raise AgentFileError(
                 f"'obs_normalization.{key}' must be a finite number > 0, got {value!r}"
             )
+
+
+#: the observation entries a rate agent adds, per joint: its previous input / u_max
+RATE_INPUT_PREFIX = "u_prev"
+
+
+def _check_action_mode(meta: dict[str, Any], names: list[str], n_out: int, repeat: int) -> None:
+    """``action_mode`` ("input", the default, or "rate": :mod:`armbench.agents.rate`)."""
+    mode = meta.get("action_mode", "input")
+    if mode not in ("input", "rate"):
+        raise AgentFileError(f"'action_mode' must be 'input' or 'rate', got {mode!r}")
+    if mode == "input":
+        return
+    _number_list(meta.get("rate_step"), "rate_step", n_out, "> 0", lambda a: bool(np.all(a > 0)))
+    tail = [f"{RATE_INPUT_PREFIX}{j + 1}" for j in range(n_out)]
+    if names[-n_out:] != tail:
+        raise AgentFileError(
+            f"a rate agent's last observation entries must be {tail} (its previous input), "
+            f"got {names[-n_out:]}"
+        )
+    if repeat != 1:
+        raise AgentFileError(f"a rate agent decides every period: 'action_repeat' 1, got {repeat}")
 
 
 def _number_list(

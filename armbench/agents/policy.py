@@ -9,6 +9,7 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench.agents.artifact import Layer
+from armbench.agents.rate import RateAction
 from armbench.envs import loop
 from armbench.predict_adapter import as_batch, recurrent_state, unbatch
 
@@ -165,3 +166,57 @@ class LearnedPolicy:
             next_state = held
         out = a if self.normalized_actions else a * self.u_max
         return unbatch(np.asarray(out, dtype=np.float32), next_state, single)
+
+
+class RatePolicy(LearnedPolicy):
+    """A trained agent with the rate action (:mod:`armbench.agents.rate`): its network sees
+    the env's observation and its previous input ``u_(k-1) / u_max``, and its action moves the
+    input by at most ``rate.step`` (normalised) per period. ``predict``'s state is the
+    normalised previous input (B, n), zero at an episode's start. It runs step by step in the
+    evaluator (the compiled loop has no rate action)."""
+
+    def __init__(self, meta: dict[str, Any], layers: list[Layer]) -> None:
+        super().__init__(meta, layers)
+        self.rate = RateAction(step=np.asarray(meta["rate_step"], dtype=np.float64))
+        #: the env's observation entries (the network's inputs without the previous input)
+        self.env_obs_names = self.obs_names[: -self.n_actions]
+
+    def for_env(self, env: Any) -> RatePolicy:
+        """Check the env's observation layout and adopt its action convention."""
+        base = getattr(env, "unwrapped", env)
+        names = tuple(getattr(base, "obs_names", ()))
+        if names != self.env_obs_names:
+            raise ValueError(
+                f"agent {self.name!r} was trained on observations {list(self.env_obs_names)} "
+                f"({self.meta.get('env_id')}), but this env observes {list(names)}; make the env "
+                "with the agent's task defaults"
+            )
+        self.normalized_actions = bool(getattr(base, "normalize_actions", False))
+        return self
+
+    def predict(
+        self,
+        observation: npt.NDArray[Any],
+        state: Any = None,
+        episode_start: npt.NDArray[Any] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[npt.NDArray[np.float32], FloatArray | None]:
+        """SB3-compatible: actions and the state (the normalised input just commanded)."""
+        batch, single = as_batch(observation)
+        x = np.asarray(batch, dtype=np.float64)
+        if x.ndim != 2 or x.shape[1] != len(self.env_obs_names):
+            raise ValueError(
+                f"observation batch must have shape (n_envs, {len(self.env_obs_names)}), "
+                f"got {x.shape}"
+            )
+        n = self.n_actions
+        u_prev = recurrent_state(state, x.shape[0], n, episode_start, _zeros(n), self.name)
+        a = self.actions(np.concatenate([x, u_prev], axis=1))
+        u = self.rate.apply(u_prev, a)
+        out = u if self.normalized_actions else u * self.u_max
+        return unbatch(np.asarray(out, dtype=np.float32), u, single)
+
+
+def policy_from_file(meta: dict[str, Any], layers: list[Layer]) -> LearnedPolicy:
+    """The policy an agent file describes: a :class:`RatePolicy` for ``action_mode="rate"``."""
+    return (RatePolicy if meta.get("action_mode") == "rate" else LearnedPolicy)(meta, layers)
