@@ -343,6 +343,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         hyperparameters=args.conf_file,
         overrides=parse_kwargs(args.hyperparams),
         resume=args.resume,
+        action_mode=args.action_mode,
     )
     run = train(cfg)
     print(f"trained {cfg.algo} on {cfg.task}: {run} (agent in {run / 'agent'})")
@@ -582,6 +583,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--hyperparams", nargs="*", metavar="KEY=VALUE", help="hyperparameter overrides"
     )
     p_train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_train.add_argument(
+        "--action-mode",
+        choices=("input", "rate"),
+        default="input",
+        help="rate: the action moves the input at up to the actuator's full-scale slew rate, "
+        "the agent observes its previous input (default: the action is the input)",
+    )
     p_train.add_argument(
         "--resume",
         action="store_true",

@@ -289,6 +289,11 @@ class TrainConfig:
         Path of a YAML file to use instead of the shipped one.
     overrides : dict
         Hyperparameters to replace (validated like the YAML entries).
+    action_mode : {"input", "rate"}
+        ``"input"``: the action is the (normalised) input. ``"rate"``: the action moves the
+        input at up to the actuator's full-scale slew rate and the agent observes its previous
+        input (:mod:`armbench.agents.rate`); the agent decides every period
+        (``action_repeat`` 1).
     resume : bool
         Continue the run directory's last complete checkpoint (model, observation statistics,
         the replay buffer of SAC/TD3 and the evaluation history) up to ``timesteps``, instead
@@ -313,6 +318,7 @@ class TrainConfig:
     progress_bar: bool = False
     hyperparameters: str | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
+    action_mode: Literal["input", "rate"] = "input"
     resume: bool = False
 
     def __post_init__(self) -> None:
@@ -324,6 +330,16 @@ class TrainConfig:
             )
         if self.reward not in ("score", "cost"):
             raise ValueError(f"TrainConfig.reward must be 'score' or 'cost', got {self.reward!r}")
+        if self.action_mode not in ("input", "rate"):
+            raise ValueError(
+                f"TrainConfig.action_mode must be 'input' or 'rate', got {self.action_mode!r}"
+            )
+        if self.action_mode == "rate" and self.deploy_action_repeat != 1:
+            raise ValueError(
+                f"a rate agent decides every control period, but {self.task!r} deploys its "
+                f"agents with action_repeat {self.deploy_action_repeat}; pass action_repeat=1 "
+                "(--action-repeat 1)"
+            )
         for flag in ("randomize", "resume"):
             if not isinstance(getattr(self, flag), bool):
                 raise TypeError(f"TrainConfig.{flag} must be a bool, got {getattr(self, flag)!r}")

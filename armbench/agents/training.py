@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from armbench.agents.artifact import write_agent
+from armbench.agents.artifact import RATE_INPUT_PREFIX, write_agent
 from armbench.agents.checkpoints import (
     Checkpoint,
     best_evaluated_steps,
@@ -26,6 +26,7 @@ from armbench.agents.checkpoints import (
 )
 from armbench.agents.config import TrainConfig, load_hyperparameters, parse_hyperparameters
 from armbench.agents.importing import actor_layers, obs_normalization
+from armbench.agents.rate import RateAction, rate_vec_env_class
 
 
 def _algo_class(algo: str) -> Any:
@@ -57,7 +58,26 @@ def make_train_env(config: TrainConfig, n_envs: int, seed: int) -> Any:
         n_envs, task=cfg, normalize_actions=True, max_episode_steps=steps, **({} if cfg else kwargs)
     )
     venv.seed(seed)
+    if config.action_mode == "rate":
+        return VecMonitor(rate_vec_env_class()(venv, _rate_action(venv)))
     return VecMonitor(venv)
+
+
+def _rate_action(venv: Any) -> RateAction:
+    """The rate action on ``venv``'s task: its score's slew rate, limits and period."""
+    native = _native(venv)
+    task = native.task
+    return RateAction.for_task(task.score_scales().rate, native.sim.umax, float(task.dt))
+
+
+def _native(vec: Any) -> Any:
+    """The native vector env under SB3 wrappers (VecNormalize, VecMonitor, the rate action,
+    the SB3 adapter)."""
+    from armbench.envs.vector import ArmVectorEnv
+
+    while not isinstance(vec, ArmVectorEnv):
+        vec = vec.venv
+    return vec
 
 
 def _widened(cfg: Any, factor: Any, env_id: str) -> Any:
@@ -83,7 +103,13 @@ def export_model(
     actuator limits (no silent rescaling).
     """
     layers, squash = actor_layers(model)
-    vec = vecnorm.venv.venv.venv  # VecNormalize -> VecMonitor -> ArmSB3VecEnv -> ArmVectorEnv
+    vec = _native(vecnorm)
+    rate = {}
+    obs_names = list(vec.obs_names)
+    if config.action_mode == "rate":
+        n = len(vec.sim.umax)
+        obs_names += [f"{RATE_INPUT_PREFIX}{j + 1}" for j in range(n)]
+        rate = {"action_mode": "rate", "rate_step": _rate_action(vec).step.tolist()}
     meta = {
         "name": extra.pop("name"),
         "algo": config.algo,
@@ -91,10 +117,11 @@ def export_model(
         "env_id": config.env_id,
         "train_env_kwargs": config.train_env_kwargs,
         "action_repeat": config.deploy_action_repeat,
-        "obs_names": list(vec.obs_names),
+        "obs_names": obs_names,
         "u_max": vec.sim.umax.tolist(),
         "squash": squash,
         "obs_normalization": obs_normalization(vecnorm),
+        **rate,
         **extra,
     }
     return write_agent(out, meta, layers)

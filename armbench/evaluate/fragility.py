@@ -27,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench.agents.artifact import Layer
-from armbench.agents.policy import LearnedPolicy
+from armbench.agents.policy import LearnedPolicy, RatePolicy
 from armbench.baselines.design import PDGains
 from armbench.baselines.policies import (
     ComputedTorquePolicy,
@@ -115,11 +115,16 @@ def _coefficients(policy: Any) -> tuple[str, list[FloatArray], Rebuild] | None:
 
         def agent(arrays: list[FloatArray]) -> Any:
             it = iter(arrays)
-            other = copy.copy(policy)
-            other.layers = [
+            layers = [
                 Layer("linear", next(it), next(it)) if la.kind == "linear" else la
                 for la in policy.layers
             ]
+            if isinstance(policy, RatePolicy):  # analysed through predict: repack the network
+                repacked = RatePolicy(policy.meta, layers)
+                repacked.normalized_actions = policy.normalized_actions
+                return repacked
+            other = copy.copy(policy)  # analysed through its layers (the learned map)
+            other.layers = layers
             return other
 
         return "network weights and biases", [m for la in lin for m in (la.w, la.b)], agent

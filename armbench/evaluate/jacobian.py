@@ -31,7 +31,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from armbench.agents.policy import LearnedPolicy, mlp_forward
+from armbench.agents.policy import LearnedPolicy, RatePolicy, mlp_forward
 from armbench.baselines.protocol import ControllerPolicy, Policy
 
 FloatArray = npt.NDArray[np.float64]
@@ -373,6 +373,8 @@ def policy_map(policy: Any, env: Any) -> PolicyMap:
         The policy was built for another observation layout.
     """
     env_base(env)
+    if isinstance(policy, RatePolicy):  # its previous input is a state: the generic map
+        return _predict_map(policy, env)
     if isinstance(policy, LearnedPolicy):
         return _learned_map(policy, env)
     if isinstance(policy, ControllerPolicy):
