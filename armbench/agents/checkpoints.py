@@ -141,13 +141,18 @@ def checkpoint_callback_class() -> Any:
     return ResumableCheckpoint
 
 
+#: the parts of a run's identity
+PARTS = ("config", "hyperparameters")
+#: options a resumed run may change (or that name a file rather than a value)
+_NOT_IDENTITY = ("timesteps", "out", "progress_bar", "resume", "hyperparameters")
+
+
 def run_identity(config: dict[str, Any], hyperparameters: dict[str, Any]) -> dict[str, Any]:
     """What a resumed run must share with the run it continues, in JSON types: every option
     except the total steps, the output directory, the progress bar and ``resume`` itself, and
     the parsed hyperparameters (not the YAML file's path: the same values from another
     checkout or machine are the same run)."""
-    left_out = ("timesteps", "out", "progress_bar", "resume", "hyperparameters")
-    options = {k: v for k, v in config.items() if k not in left_out}
+    options = {k: v for k, v in config.items() if k not in _NOT_IDENTITY}
     values = {k: v for k, v in hyperparameters.items() if k != "source"}
     identity: dict[str, Any] = json.loads(
         json.dumps({"config": options, "hyperparameters": values}, default=str)
@@ -182,11 +187,14 @@ def check_resumable(run: Path, identity: dict[str, Any]) -> None:
         stored = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"cannot resume {run}: {path} is not valid JSON ({e})") from e
+    if not (isinstance(stored, dict) and all(isinstance(stored.get(k), dict) for k in PARTS)):
+        raise ValueError(f"cannot resume {run}: {path} does not hold a run's options")
+    stored = run_identity(stored["config"], stored["hyperparameters"])  # as recorded now
     differing = [
-        f"{part}.{k}: {stored.get(part, {}).get(k)!r} -> {identity[part].get(k)!r}"
-        for part in ("config", "hyperparameters")
-        for k in sorted(set(stored.get(part, {})) | set(identity[part]))
-        if stored.get(part, {}).get(k) != identity[part].get(k)
+        f"{part}.{k}: {stored[part].get(k)!r} -> {identity[part].get(k)!r}"
+        for part in PARTS
+        for k in sorted(set(stored[part]) | set(identity[part]))
+        if stored[part].get(k) != identity[part].get(k)
     ]
     if differing:
         raise ValueError(

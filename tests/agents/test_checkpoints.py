@@ -129,6 +129,17 @@ def test_resume_refuses_other_options_and_missing_runs(interrupted: Path, tmp_pa
     elsewhere = tmp_path / "sac.yml"
     shutil.copy(hyperparameter_file("sac"), elsewhere)
     train(_config(out, 512, resume=True, hyperparameters=str(elsewhere)))
+    # a run-config.json that also records the file's path (as the first release wrote it)
+    recorded = out / interrupted.name / "run-config.json"
+    identity = json.loads(recorded.read_text())
+    identity["hyperparameters"]["source"] = "/another/checkout/sac.yml"
+    identity["config"]["hyperparameters"] = "/another/checkout/sac.yml"
+    recorded.write_text(json.dumps(identity))
+    train(_config(out, 512, resume=True))
+    recorded.write_text("[]")
+    with pytest.raises(ValueError, match="does not hold a run's options"):
+        train(_config(out, 512, resume=True))
+    recorded.write_text(json.dumps(identity))
     with pytest.raises(ValueError, match="batch_size"):
         train(_config(out, 1024, resume=True, overrides={**TINY_SAC, "batch_size": 32}))
     with pytest.raises(ValueError, match="env_kwargs"):
