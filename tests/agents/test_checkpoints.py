@@ -150,3 +150,28 @@ def test_resume_refuses_other_options_and_missing_runs(interrupted: Path, tmp_pa
         train(_config(out, 1024))
     with pytest.raises(TypeError, match="resume"):
         _config(out, 1024, resume="yes")
+
+
+def test_cli_resumes_a_ppo_run_and_refuses_to_overwrite_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from armbench.cli import main
+
+    def cli(timesteps: int, *extra: str) -> int:
+        return main(
+            ["train", "--algo", "ppo", "--task", "khan-tracking", "--timesteps", str(timesteps),
+             "--n-envs", "2", "--out", str(tmp_path), "--eval-freq", "128", "--no-progress",
+             "--hyperparams", "n_steps=32", "batch_size=64", "n_epochs=1", *extra]
+        )  # fmt: skip
+
+    assert cli(256) == 0
+    run = tmp_path / "ppo-khan-tracking-seed0"
+    assert cli(512, "--resume") == 0
+    resolved = json.loads((run / "config.json").read_text())
+    assert resolved["resumed_from_timesteps"] == 256 and resolved["timesteps"] == 512
+    assert np.load(run / "eval" / "evaluations.npz")["timesteps"].tolist() == [128, 256, 384, 512]
+    capsys.readouterr()
+    assert cli(512) == 2  # a fresh run over it
+    assert "holds the checkpoints of an earlier run" in capsys.readouterr().err
+    assert cli(768, "--resume", "--seed", "1") == 2  # no such run
+    assert "run-config.json" in capsys.readouterr().err
