@@ -120,7 +120,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     elif args.format == "csv":
         print(to_csv(result.rows), end="")
     else:
-        print(leaderboards_by_task(result.rows))
+        print(leaderboards_by_task(result.rows, result.tables))
         print(
             f"\nreport: {result.out_dir / 'report.md'} ({len(result.rows)} rows, "
             f"{result.wall_time_s:.1f} s)"

@@ -8,7 +8,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +51,9 @@ class Evaluation:
     report: str
     wall_time_s: float
     reused: int  # units loaded from an earlier (interrupted or identical) run
+    #: the report's per-task statistics of ``rows`` (for printing leaderboards without
+    #: computing them again)
+    tables: TaskTables | None = field(default=None, repr=False, compare=False)
 
     @property
     def controller_steps(self) -> int:
@@ -275,7 +278,7 @@ def evaluate(
             else None
         )
         text = build_report(out, rows, meta, drawn, finished, tables)
-    return Evaluation(out, rows, results, text, time.perf_counter() - start, reused)
+    return Evaluation(out, rows, results, text, time.perf_counter() - start, reused, tables)
 
 
 def _check_unique(specs: Sequence[ControllerSpec]) -> None:
