@@ -1,6 +1,7 @@
 """The package's layers point one way, read from the source with :mod:`ast` (issue 12).
 
-Layers, bottom up: ``armbench.errors`` and ``armbench._names`` (shared by all); ``analysis``
+Layers, bottom up: ``armbench.errors``, ``armbench._names``, ``armbench.predict_adapter`` and
+``armbench.files`` (shared by all); ``analysis``
 (python-control, numpy, scipy only); ``envs``; ``baselines`` and ``agents`` (independent of
 each other); ``evaluate``; the CLI on top. Imports inside functions count as much as imports at
 module level: a lazy import hides a dependency, it does not remove it.
@@ -26,6 +27,7 @@ RANK = {
     "errors": 0,
     "_names": 0,
     "predict_adapter": 0,
+    "files": 0,
     "analysis": 1,
     "envs": 2,
     "baselines": 3,
