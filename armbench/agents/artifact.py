@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import tokenize
 import zipfile
 import zlib
 from collections.abc import Callable
@@ -382,6 +383,8 @@ def read_weights(path: Path, specs: list[dict[str, Any]]) -> dict[str, npt.NDArr
         raise AgentFileError(f"weights.npz cannot be read ({type(e).__name__}: {e})") from e
     except (ValueError, NotImplementedError) as e:  # bad .npy header, unsupported compression
         raise AgentFileError(f"weights.npz cannot be read ({type(e).__name__}: {e})") from e
+    except (tokenize.TokenError, SyntaxError) as e:  # numpy tokenises and parses the header
+        raise AgentFileError(f"weights.npz has a corrupt array header ({e})") from e
     return arrays
 
 

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from armbench.agents import AgentFileError, load, pretrained_dir
@@ -328,6 +328,8 @@ FILES = ("agent.json", "weights.npz")
     ),
     truncate=st.one_of(st.none(), st.floats(0.0, 1.0)),
 )
+# found by hypothesis in CI: a flipped byte in an .npy header that numpy's parser tokenises
+@example(which="weights.npz", flips=[(0.00390625, 123)], truncate=None)
 def test_random_byte_corruption_is_an_agent_file_error(
     tmp_path_factory: pytest.TempPathFactory,
     which: str,
