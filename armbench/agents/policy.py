@@ -120,14 +120,16 @@ class LearnedPolicy:
         squash = loop.SQUASH_TANH if self.squash == "tanh" else loop.SQUASH_CLIP
         #: the actor, normalisation and squashing in :func:`armbench.envs.loop.mlp_actions`'s form
         self.network = pack_network(layers, squash, stats)
+        #: the env's observation entries the agent reads (all of ``obs_names`` here)
+        self.env_obs_names = self.obs_names
 
     def for_env(self, env: Any) -> LearnedPolicy:
         """Check the env's observation layout and adopt its action convention."""
         base = getattr(env, "unwrapped", env)
         names = tuple(getattr(base, "obs_names", ()))
-        if names != self.obs_names:
+        if names != self.env_obs_names:
             raise ValueError(
-                f"agent {self.name!r} was trained on observations {list(self.obs_names)} "
+                f"agent {self.name!r} was trained on observations {list(self.env_obs_names)} "
                 f"({self.meta.get('env_id')}), but this env observes {list(names)}; make the env "
                 "with the agent's task defaults"
             )
@@ -180,19 +182,6 @@ class RatePolicy(LearnedPolicy):
         self.rate = RateAction(step=np.asarray(meta["rate_step"], dtype=np.float64))
         #: the env's observation entries (the network's inputs without the previous input)
         self.env_obs_names = self.obs_names[: -self.n_actions]
-
-    def for_env(self, env: Any) -> RatePolicy:
-        """Check the env's observation layout and adopt its action convention."""
-        base = getattr(env, "unwrapped", env)
-        names = tuple(getattr(base, "obs_names", ()))
-        if names != self.env_obs_names:
-            raise ValueError(
-                f"agent {self.name!r} was trained on observations {list(self.env_obs_names)} "
-                f"({self.meta.get('env_id')}), but this env observes {list(names)}; make the env "
-                "with the agent's task defaults"
-            )
-        self.normalized_actions = bool(getattr(base, "normalize_actions", False))
-        return self
 
     def predict(
         self,
