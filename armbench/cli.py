@@ -344,10 +344,34 @@ def _cmd_train(args: argparse.Namespace) -> int:
         overrides=parse_kwargs(args.hyperparams),
         resume=args.resume,
         action_mode=args.action_mode,
+        imitation=_imitation(args),
     )
-    run = train(cfg)
+    run = train(cfg, expert=_expert(args.imitate) if args.imitate else None)
     print(f"trained {cfg.algo} on {cfg.task}: {run} (agent in {run / 'agent'})")
     return 0
+
+
+def _imitation(args: argparse.Namespace) -> Any:
+    from armbench.agents.imitation import Imitation
+
+    if not args.imitate:
+        return None
+    return Imitation(
+        expert=args.imitate,
+        steps=args.imitate_steps,
+        noise=args.imitate_noise,
+        epochs=args.imitate_epochs,
+    )
+
+
+def _expert(name: str) -> Any:
+    """``env -> controller`` for ``--imitate NAME`` (a registered controller)."""
+    from armbench.baselines import make
+
+    def build(env: Any) -> Any:
+        return make(name, env)
+
+    return build
 
 
 def _cmd_controllers(args: argparse.Namespace) -> int:
@@ -590,6 +614,23 @@ def build_parser() -> argparse.ArgumentParser:
         help="rate: the action moves the input at up to the actuator's full-scale slew rate, "
         "the agent observes its previous input (default: the action is the input)",
     )
+    p_train.add_argument(
+        "--imitate",
+        metavar="CONTROLLER",
+        help="start from a behaviour clone of this controller (e.g. lqr; DART: the controller "
+        "drives the randomised training envs with perturbed actions, the agent's actor is fitted "
+        "to its actions), then train on the reward",
+    )
+    p_train.add_argument(
+        "--imitate-steps", type=int, default=200_000, help="env steps of demonstrations"
+    )
+    p_train.add_argument(
+        "--imitate-noise",
+        type=float,
+        default=0.1,
+        help="std of the perturbation of the demonstrated actions (normalised units)",
+    )
+    p_train.add_argument("--imitate-epochs", type=int, default=30, help="passes of the fit")
     p_train.add_argument(
         "--resume",
         action="store_true",

@@ -9,6 +9,7 @@ rl_zoo3 experiment into that format.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -70,11 +71,12 @@ def load(name_or_path: str | Path, env: Any | None = None) -> LearnedPolicy:
     return policy.for_env(env) if env is not None else policy
 
 
-def train(config: TrainConfig) -> Path:
-    """Train an agent (see :func:`armbench.agents.training.train`)."""
+def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Path:
+    """Train an agent (see :func:`armbench.agents.training.train`; ``expert`` builds the
+    controller that ``config.imitation`` clones)."""
     from armbench.agents.training import train as _train
 
-    return _train(config)
+    return _train(config, expert)
 
 
 __all__ = [

@@ -18,6 +18,7 @@ from typing import Any, Literal
 import yaml
 
 from armbench._names import suggest, unknown_name
+from armbench.agents.imitation import Imitation
 from armbench.envs.tasks import TASKS
 
 Algo = Literal["ppo", "sac", "td3"]
@@ -294,6 +295,11 @@ class TrainConfig:
         input at up to the actuator's full-scale slew rate and the agent observes its previous
         input (:mod:`armbench.agents.rate`); the agent decides every period
         (``action_repeat`` 1).
+    imitation : Imitation, optional
+        Start the agent from a behaviour clone of a controller (:mod:`armbench.agents.imitation`;
+        ``armbench train --imitate NAME``): :func:`armbench.agents.train` then needs the
+        ``expert`` that builds it. A run is cloned once, at its start (``resume`` does not clone
+        again).
     resume : bool
         Continue the run directory's last complete checkpoint (model, observation statistics,
         the replay buffer of SAC/TD3 and the evaluation history) up to ``timesteps``, instead
@@ -319,6 +325,7 @@ class TrainConfig:
     hyperparameters: str | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
     action_mode: Literal["input", "rate"] = "input"
+    imitation: Imitation | None = None
     resume: bool = False
 
     def __post_init__(self) -> None:
@@ -339,6 +346,11 @@ class TrainConfig:
                 f"a rate agent decides every control period, but {self.task!r} deploys its "
                 f"agents with action_repeat {self.deploy_action_repeat}; pass action_repeat=1 "
                 "(--action-repeat 1)"
+            )
+        if self.imitation is not None and not isinstance(self.imitation, Imitation):
+            raise TypeError(
+                f"TrainConfig.imitation must be an armbench.agents.imitation.Imitation, got "
+                f"{self.imitation!r}"
             )
         for flag in ("randomize", "resume"):
             if not isinstance(getattr(self, flag), bool):

@@ -6,6 +6,7 @@ import dataclasses
 import json
 import platform
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -25,8 +26,10 @@ from armbench.agents.checkpoints import (
     write_run_config,
 )
 from armbench.agents.config import TrainConfig, load_hyperparameters, parse_hyperparameters
+from armbench.agents.imitation import CloneReport, clone
 from armbench.agents.importing import actor_layers, obs_normalization
 from armbench.agents.rate import RateAction, rate_vec_env_class
+from armbench.files import write_atomic
 
 
 def _algo_class(algo: str) -> Any:
@@ -154,8 +157,12 @@ def _export_best_class() -> Any:
     return ExportBest
 
 
-def train(config: TrainConfig) -> Path:
+def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Path:
     """Train an agent; returns the run directory (SB3 files, the safe agent, logs, config).
+
+    With ``config.imitation``, ``expert(env)`` builds the controller to clone (any policy with
+    SB3's ``predict``) on a single env of the training task (nominal plant, physical actions);
+    the clone is written to ``agent-bc/`` and its fit to ``imitation.json`` before RL starts.
 
     The run directory holds ``model.zip`` + ``vecnormalize.pkl`` (SB3's files),
     ``agent/`` (the safe format :func:`armbench.agents.load` reads; ``agent-best/`` is the best
@@ -171,12 +178,13 @@ def train(config: TrainConfig) -> Path:
     FileExistsError
         A fresh run (no ``resume``) into a run directory that holds an earlier run.
     ValueError
-        ``resume`` with options other than the run's.
+        ``resume`` with options other than the run's; ``config.imitation`` without ``expert``.
     """
     import torch
     from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
+    _check_expert(config, expert)
     env_id = config.env_id
     hp = load_hyperparameters(config.algo, env_id, config.hyperparameters)
     if config.overrides:
@@ -234,6 +242,9 @@ def train(config: TrainConfig) -> Path:
             model.load_replay_buffer(resumed.replay_buffer)
     else:
         model = _new_model(algo_cls, venv, hp, config.seed, run)
+    run.mkdir(parents=True, exist_ok=True)
+    fresh_expert = None if resumed else expert
+    cloned = _start_from_clone(model, venv, config, fresh_expert, hp, seed, run) is not None
     freq = max(1, config.eval_freq // n_envs)
     best = _export_best_class()(
         venv, config, run / "agent-best", {"hyperparameters": dataclasses.asdict(hp)}
@@ -250,13 +261,14 @@ def train(config: TrainConfig) -> Path:
     if resumed:
         restore_evaluations(evaluation, resumed)
         _restore_best(run, resumed, train_env, config, hp, algo_cls)
+    if cloned:
+        _evaluate_clone(evaluation, model, venv, eval_env, config, hp, run)
     callbacks = [
         evaluation,
         checkpoint_callback_class()(
             freq, str(run / "checkpoints"), off_policy, run / "eval" / "evaluations.npz"
         ),
     ]
-    run.mkdir(parents=True, exist_ok=True)
     if not resumed:
         write_run_config(run, identity)
     start = time.perf_counter()
@@ -294,6 +306,87 @@ def train(config: TrainConfig) -> Path:
         },
     )
     return run
+
+
+def _check_expert(config: TrainConfig, expert: Callable[[Any], Any] | None) -> None:
+    if config.imitation is not None and expert is None and not config.resume:
+        raise ValueError(
+            f"TrainConfig.imitation clones {config.imitation.expert!r}: pass expert= (a function "
+            "env -> policy, e.g. lambda env: armbench.baselines.make('lqr', env)); armbench train "
+            "--imitate builds it"
+        )
+
+
+def _start_from_clone(
+    model: Any,
+    venv: Any,
+    config: TrainConfig,
+    expert: Callable[[Any], Any] | None,
+    hp: Any,
+    seed: int,
+    run: Path,
+) -> CloneReport | None:
+    """Clone ``expert`` (built on the training task's nominal plant) into ``model`` as
+    ``config.imitation`` says; write ``imitation.json`` and the clone ``agent-bc/``."""
+    from armbench.envs.arm_env import design_env
+
+    if config.imitation is None or expert is None:
+        return None
+    native = _native(venv)
+    policy = expert(design_env(native.task.replace(randomization=None)))
+    rate = _rate_action(native).step if config.action_mode == "rate" else None
+    report = clone(
+        model,
+        venv,
+        policy,
+        len(native.obs_names),
+        np.asarray(native.sim.umax, dtype=np.float64),
+        rate,
+        config.imitation,
+        float(hp.algo_kwargs.get("gamma", 0.99)),
+        seed,
+    )
+    record = {**dataclasses.asdict(config.imitation), **dataclasses.asdict(report)}
+    write_atomic(run / "imitation.json", json.dumps(record, indent=2))
+    extra = {"name": f"{config.algo}-{config.task}", "timesteps": 0, "seed": config.seed}
+    export_model(model, venv, config, run / "agent-bc", extra)
+    return report
+
+
+def _evaluate_clone(
+    evaluation: Any,
+    model: Any,
+    venv: Any,
+    eval_env: Any,
+    config: TrainConfig,
+    hp: Any,
+    run: Path,
+) -> None:
+    """Evaluate the clone as the run's first evaluation (at 0 env steps) and export it as the
+    best agent so far: reinforcement learning must beat the clone to replace it."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
+    sync_envs_normalization(venv, eval_env)
+    returns, lengths = evaluate_policy(
+        model,
+        eval_env,
+        n_eval_episodes=config.n_eval_episodes,
+        deterministic=True,
+        return_episode_rewards=True,
+    )
+    evaluation.evaluations_timesteps = [0]
+    evaluation.evaluations_results = [np.atleast_1d(returns).tolist()]
+    evaluation.evaluations_length = [np.atleast_1d(lengths).tolist()]
+    evaluation.best_mean_reward = float(np.mean(returns))
+    extra = {
+        "name": f"{config.algo}-{config.task}",
+        "timesteps": 0,
+        "seed": config.seed,
+        "best_mean_reward": evaluation.best_mean_reward,
+        "hyperparameters": dataclasses.asdict(hp),
+    }
+    export_model(model, venv, config, run / "agent-best", extra)
 
 
 def _segment_seed(seed: int, steps: int) -> int:

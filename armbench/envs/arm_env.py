@@ -349,3 +349,10 @@ class OneLinkArmEnv(ArmEnv):
     """
 
     family = "single-axis"
+
+
+def design_env(config: Any) -> ArmEnv:
+    """A single env of the task ``config`` (a :class:`~armbench.envs.tasks.TaskConfig`): what
+    controllers are designed on and agents check."""
+    cls = TwoLinkArmEnv if plant_family(config.plant) == "two-link" else OneLinkArmEnv
+    return cls(task=config)

@@ -27,7 +27,7 @@ from gymnasium.vector import AutoresetMode
 from armbench.agents.policy import LearnedPolicy
 from armbench.baselines import ControllerDivergedError
 from armbench.baselines.protocol import AffineLaw, ControllerPolicy, ModelLaw
-from armbench.envs.arm_env import OneLinkArmEnv, TwoLinkArmEnv, plant_family
+from armbench.envs.arm_env import design_env as design_env  # the evaluator's name for it
 from armbench.envs.loop import run_affine_episodes, run_mlp_episodes, run_model_episodes
 from armbench.envs.signals import Disturbance
 from armbench.envs.tasks import TASKS, TaskConfig
@@ -106,12 +106,6 @@ def episode_diagnostics(policy: Any, rows: int) -> FloatArray | None:
             "row of the last predict() batch"
         )
     return counts
-
-
-def design_env(config: TaskConfig) -> Any:
-    """A single env of ``config`` (what controllers are designed on and agents check)."""
-    cls = TwoLinkArmEnv if plant_family(config.plant) == "two-link" else OneLinkArmEnv
-    return cls(task=config)
 
 
 def task_band(task: str) -> float | None:

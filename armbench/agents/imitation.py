@@ -1,0 +1,308 @@
+"""Behaviour cloning of a controller before reinforcement learning.
+
+``armbench train --imitate lqr`` starts the agent from a copy of a controller instead of from
+random weights: the expert drives the training envs (the randomised plants of the task) with a
+Gaussian perturbation of every executed action, and the agent's actor is fitted to the expert's
+*unperturbed* action in each visited state (DART, Laskey et al. 2017, "DART: Noise Injection for
+Robust Imitation Learning": the perturbation shows the student the states its own errors lead
+to, and the expert's correction there). PPO's value function is fitted to the discounted
+(normalised) returns of the same episodes, so that its first advantage estimates are not noise.
+Reinforcement learning then fine-tunes the clone on the task's reward.
+
+With the rate action (:mod:`armbench.agents.rate`) the label is the rate action that moves the
+previous input onto the expert's input, clipped to the slew limit: the clone learns the
+expert's law in velocity form, so an expert's integral action (a memory the agent's observation
+lacks) is expressible, through the previous input the agent observes.
+
+The expert is any policy with SB3's ``predict`` (an armbench baseline, a user's controller),
+built on a single env of the training task with physical (not normalised) actions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Imitation:
+    """How to clone a controller before RL (``TrainConfig.imitation``).
+
+    Attributes
+    ----------
+    expert : str
+        The controller's name (``armbench train --imitate``; e.g. ``"lqr"``), kept with the run.
+    steps : int
+        Env steps of demonstrations, over all training envs.
+    noise : float
+        Standard deviation of the perturbation added to each executed action (normalised
+        action units, the action box being ``[-1, 1]``).
+    epochs : int
+        Passes of Adam over the demonstrations.
+    batch_size : int
+    learning_rate : float
+    """
+
+    expert: str
+    steps: int = 200_000
+    noise: float = 0.1
+    epochs: int = 30
+    batch_size: int = 1024
+    learning_rate: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if not self.expert:
+            raise ValueError("Imitation.expert must name the controller to clone, e.g. 'lqr'")
+        for name in ("steps", "epochs", "batch_size"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"Imitation.{name} must be a positive integer, got {value!r}")
+        if not (np.isfinite(self.noise) and 0.0 <= self.noise <= 1.0):
+            raise ValueError(f"Imitation.noise must lie in [0, 1], got {self.noise!r}")
+        if not (np.isfinite(self.learning_rate) and self.learning_rate > 0.0):
+            raise ValueError(f"Imitation.learning_rate must be > 0, got {self.learning_rate!r}")
+
+
+@dataclass(frozen=True)
+class Demonstrations:
+    """What the expert did (one row per env step and env).
+
+    Attributes
+    ----------
+    obs : ndarray, shape (N, d)
+        Unnormalised agent observations (with the previous input for a rate agent).
+    actions : ndarray, shape (N, m)
+        The expert's unperturbed action in the agent's action space, in ``[-1, 1]``.
+    returns : ndarray, shape (N,)
+        Discounted sum of the (normalised) training rewards from each step to its episode's
+        end; NaN where the episode did not end within the demonstrations.
+    """
+
+    obs: FloatArray
+    actions: FloatArray
+    returns: FloatArray
+
+
+@dataclass(frozen=True)
+class CloneReport:
+    """The fit of the clone (recorded in the run's ``imitation.json``).
+
+    Attributes
+    ----------
+    samples : int
+    action_rmse : float
+        Root mean squared error of the clone's deterministic action against the labels
+        (normalised action units), after the fit.
+    initial_action_rmse : float
+        The same before the fit.
+    expert_return : float
+        Mean undiscounted training return of the expert's finished episodes (perturbed).
+    episodes : int
+        Finished episodes in the demonstrations.
+    """
+
+    samples: int
+    action_rmse: float
+    initial_action_rmse: float
+    expert_return: float
+    episodes: int
+
+
+def expert_labels(
+    expert_u: FloatArray, u_max: FloatArray, u_prev: FloatArray | None, rate_step: FloatArray | None
+) -> FloatArray:
+    """The agent's action that reproduces the expert's physical input ``expert_u`` (B, n).
+
+    Without a rate action, the normalised input ``u / u_max``; with one, the rate action that
+    moves the normalised previous input ``u_prev`` onto it, ``(u / u_max - u_prev) / step``;
+    both clipped to ``[-1, 1]``.
+    """
+    target = np.clip(expert_u / u_max, -1.0, 1.0)
+    if rate_step is None or u_prev is None:
+        return target
+    return np.clip((target - u_prev) / rate_step, -1.0, 1.0)
+
+
+def discounted_returns(
+    rewards: FloatArray, dones: npt.NDArray[np.bool_], gamma: float
+) -> FloatArray:
+    """Discounted return of every step (T, B) to its episode's end; NaN after the last end.
+
+    ``dones[t, b]`` marks that env ``b``'s episode ended with step ``t``.
+    """
+    out = np.full(rewards.shape, np.nan)
+    acc = np.full(rewards.shape[1], np.nan)
+    for t in range(rewards.shape[0] - 1, -1, -1):
+        acc = np.where(dones[t], rewards[t], rewards[t] + gamma * acc)
+        out[t] = acc
+    return out
+
+
+def demonstrate(
+    venv: Any,
+    expert: Any,
+    n_native_obs: int,
+    u_max: FloatArray,
+    rate_step: FloatArray | None,
+    imitation: Imitation,
+    gamma: float,
+    seed: int,
+) -> tuple[Demonstrations, float, int]:
+    """Run ``expert`` on the training vector env ``venv`` (SB3 ``VecNormalize``, which updates
+    its statistics) with perturbed actions.
+
+    Returns the demonstrations, the mean undiscounted return of the finished episodes and
+    their number.
+
+    Raises
+    ------
+    ValueError
+        The expert's input is not finite (it diverged).
+    """
+    rng = np.random.default_rng(seed)
+    n_envs = venv.num_envs
+    steps = max(1, imitation.steps // n_envs)
+    venv.reset()
+    raw = np.asarray(venv.get_original_obs(), dtype=np.float64)
+    state: Any = None
+    starts = np.ones(n_envs, dtype=bool)
+    obs, labels, rewards, dones = [], [], [], []
+    ep_return, finished = np.zeros(n_envs), []
+    for _ in range(steps):
+        u, state = expert.predict(raw[:, :n_native_obs], state, starts, deterministic=True)
+        u = np.asarray(u, dtype=np.float64).reshape(n_envs, -1)
+        if not np.all(np.isfinite(u)):
+            raise ValueError(
+                f"the expert {imitation.expert!r} returned a non-finite input on the training "
+                "envs; it cannot be cloned on this task"
+            )
+        u_prev = raw[:, n_native_obs:] if rate_step is not None else None
+        label = expert_labels(u, u_max, u_prev, rate_step)
+        act = np.clip(label + imitation.noise * rng.standard_normal(label.shape), -1.0, 1.0)
+        obs.append(raw)
+        labels.append(label)
+        _, reward, done, _ = venv.step(act.astype(np.float32))
+        raw_reward = np.asarray(venv.get_original_reward(), dtype=np.float64)
+        ep_return += raw_reward
+        finished += list(ep_return[done])
+        ep_return[done] = 0.0
+        rewards.append(np.asarray(reward, dtype=np.float64))
+        dones.append(np.asarray(done, dtype=bool))
+        raw = np.asarray(venv.get_original_obs(), dtype=np.float64)
+        starts = np.asarray(done, dtype=bool)
+    returns = discounted_returns(np.stack(rewards), np.stack(dones), gamma)
+    demos = Demonstrations(
+        obs=np.concatenate(obs), actions=np.concatenate(labels), returns=returns.reshape(-1)
+    )
+    mean_return = float(np.mean(finished)) if finished else float("nan")
+    return demos, mean_return, len(finished)
+
+
+def _actor_output(model: Any, obs: Any) -> Any:
+    """The deterministic action of an SB3 PPO, SAC or TD3 model (differentiable)."""
+    name = type(model).__name__
+    if name == "PPO":
+        return model.policy.get_distribution(obs).mode()
+    if name == "SAC":
+        return model.actor(obs, deterministic=True)
+    if name == "TD3":
+        return model.actor(obs)
+    raise ValueError(f"cannot clone into a {name} model; use PPO, SAC or TD3")
+
+
+def fit_clone(
+    model: Any,
+    normalize_obs: Callable[[FloatArray], FloatArray],
+    demos: Demonstrations,
+    imitation: Imitation,
+    seed: int,
+) -> tuple[float, float]:
+    """Fit the model's actor to the labels (and PPO's value function to the returns) by Adam on
+    the mean squared error; returns the action RMSE before and after."""
+    import torch
+
+    gen = torch.Generator().manual_seed(seed)
+    obs = torch.as_tensor(normalize_obs(demos.obs), dtype=torch.float32)
+    target = torch.as_tensor(demos.actions, dtype=torch.float32)
+    returns = torch.as_tensor(demos.returns, dtype=torch.float32)
+    has_value = type(model).__name__ == "PPO"
+    policy = model.policy
+    params = list(policy.parameters())
+    optimizer = torch.optim.Adam(params, lr=imitation.learning_rate)
+
+    def rmse() -> float:
+        with torch.no_grad():
+            chunks = zip(obs.split(8192), target.split(8192), strict=True)
+            err = torch.cat([_actor_output(model, o) - t for o, t in chunks])
+        return float(torch.sqrt(torch.mean(err**2)))
+
+    before = rmse()
+    policy.set_training_mode(True)
+    n = obs.shape[0]
+    for _ in range(imitation.epochs):
+        order = torch.randperm(n, generator=gen)
+        for idx in order.split(imitation.batch_size):
+            loss = torch.mean((_actor_output(model, obs[idx]) - target[idx]) ** 2)
+            if has_value:
+                ret = returns[idx]
+                known = ~torch.isnan(ret)
+                if bool(known.any()):
+                    value = policy.predict_values(obs[idx][known]).squeeze(-1)
+                    loss = loss + torch.mean((value - ret[known]) ** 2)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    policy.set_training_mode(False)
+    if type(model).__name__ in ("SAC", "TD3"):
+        _sync_targets(model)
+    return before, rmse()
+
+
+def _sync_targets(model: Any) -> None:
+    """Copy the fitted actor into TD3's target actor (SAC has none)."""
+    target = getattr(model, "actor_target", None)
+    if target is not None:
+        target.load_state_dict(model.actor.state_dict())
+
+
+def clone(
+    model: Any,
+    venv: Any,
+    expert: Any,
+    n_native_obs: int,
+    u_max: FloatArray,
+    rate_step: FloatArray | None,
+    imitation: Imitation,
+    gamma: float,
+    seed: int,
+) -> CloneReport:
+    """Demonstrate (:func:`demonstrate`) and fit (:func:`fit_clone`) in one call."""
+    demos, mean_return, episodes = demonstrate(
+        venv, expert, n_native_obs, u_max, rate_step, imitation, gamma, seed
+    )
+    before, after = fit_clone(model, venv.normalize_obs, demos, imitation, seed)
+    return CloneReport(
+        samples=int(demos.obs.shape[0]),
+        action_rmse=after,
+        initial_action_rmse=before,
+        expert_return=mean_return,
+        episodes=episodes,
+    )
+
+
+__all__ = [
+    "CloneReport",
+    "Demonstrations",
+    "Imitation",
+    "clone",
+    "demonstrate",
+    "discounted_returns",
+    "expert_labels",
+    "fit_clone",
+]

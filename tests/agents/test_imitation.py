@@ -1,0 +1,104 @@
+"""Behaviour cloning of a controller before RL (``armbench train --imitate``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import armbench  # noqa: F401
+from armbench.agents import TrainConfig, load, train
+from armbench.agents.imitation import Imitation, discounted_returns, expert_labels
+from armbench.baselines import make
+from armbench.evaluate.verdicts import agent_verdicts
+
+
+def test_labels_are_the_normalised_input_or_the_rate_that_reaches_it() -> None:
+    u = np.array([[100.0, -300.0]])  # N m; limits 200 N m
+    u_max = np.array([200.0, 200.0])
+    np.testing.assert_allclose(expert_labels(u, u_max, None, None), [[0.5, -1.0]])
+    # rate steps 0.1 and 0.5 of u_max per decision, previous inputs 0.45 and -0.2 of u_max:
+    # (0.5 - 0.45) / 0.1 = 0.5; (-1 - (-0.2)) / 0.5 = -1.6, clipped at the slew limit -1
+    prev = np.array([[0.45, -0.2]])
+    np.testing.assert_allclose(
+        expert_labels(u, u_max, prev, np.array([0.1, 0.5])), [[0.5, -1.0]]
+    )
+
+
+def test_discounted_returns_stop_at_each_episode_end() -> None:
+    rewards = np.ones((4, 2))
+    dones = np.zeros((4, 2), dtype=bool)
+    dones[1, 0] = True  # env 0: an episode of steps 0-1, then one that does not end
+    dones[3, 1] = True  # env 1: one episode of four steps
+    out = discounted_returns(rewards, dones, gamma=0.5)
+    np.testing.assert_allclose(out[:, 0], [1.5, 1.0, np.nan, np.nan])
+    np.testing.assert_allclose(out[:, 1], [1.875, 1.75, 1.5, 1.0])
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [("steps", 0, "positive"), ("noise", -0.1, r"\[0, 1\]"), ("expert", "", "name")],
+)
+def test_a_bad_imitation_option_names_itself(field: str, value: object, match: str) -> None:
+    kwargs: dict[str, object] = {"expert": "lqr", field: value}
+    with pytest.raises(ValueError, match=match):
+        Imitation(**kwargs)  # type: ignore[arg-type]
+
+
+def test_imitation_needs_the_expert(tmp_path: Path) -> None:
+    cfg = TrainConfig(
+        algo="ppo", task="khan-tracking", imitation=Imitation("lqr"), out=str(tmp_path)
+    )
+    with pytest.raises(ValueError, match="pass expert="):
+        train(cfg)
+
+
+def test_a_rate_clone_of_lqr_matches_lqr_on_its_task(tmp_path: Path) -> None:
+    """The clone alone (no RL step) meets the shipping bars the way LQR does: every episode
+    succeeds, its score and input variation are LQR's within a few percent, and its tangent
+    loop is stable. An untrained agent (or a label of the wrong sign) fails all three."""
+    cfg = TrainConfig(
+        algo="ppo",
+        task="khan-tracking",
+        action_mode="rate",
+        timesteps=1,
+        eval_freq=10**9,
+        n_envs=16,
+        imitation=Imitation("lqr", steps=40_000, noise=0.1, epochs=20),
+        out=str(tmp_path),
+    )
+    run = train(cfg, expert=lambda env: make("lqr", env))
+    v = agent_verdicts(lambda env: load(run / "agent-bc", env=env), "khan-tracking", seeds=[0, 1])
+    assert v.passes, v
+    for case in v.cases:
+        assert case.score == pytest.approx(case.lqr_score, rel=0.05)
+        assert case.input_variation_ratio == pytest.approx(1.0, abs=0.1)
+
+
+def test_cli_clones_then_trains_and_the_clone_is_the_first_evaluation(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    from armbench.cli import main
+
+    def cli(*extra: str) -> int:
+        return main(
+            ["train", "--algo", "ppo", "--task", "khan-tracking", "--timesteps", "256",
+             "--n-envs", "2", "--out", str(tmp_path), "--eval-freq", "128", "--no-progress",
+             "--hyperparams", "n_steps=32", "batch_size=64", "n_epochs=1",
+             "--imitate-steps", "256", "--imitate-epochs", "2", *extra]
+        )  # fmt: skip
+
+    assert cli("--imitate", "lqr") == 0
+    run = tmp_path / "ppo-khan-tracking-seed0"
+    record = json.loads((run / "imitation.json").read_text())
+    assert record["expert"] == "lqr" and record["samples"] == 256 and record["epochs"] == 2
+    assert record["action_rmse"] < record["initial_action_rmse"]
+    assert (run / "agent-bc" / "agent.json").is_file()
+    evaluations = np.load(run / "eval" / "evaluations.npz")["timesteps"].tolist()
+    assert evaluations == [0, 128, 256]  # the clone, then RL's evaluations
+    capsys.readouterr()
+    assert cli("--imitate", "lqq", "--seed", "1") == 2
+    assert "lqr" in capsys.readouterr().err  # the unknown controller, with a suggestion
