@@ -49,6 +49,8 @@ def train_command(cfg: dict[str, Any]) -> str:
         + (" --reward cost" if headline and c.get("reward") == "cost" else "")
         + (" --no-randomize" if headline and c.get("randomize") is False else "")
         + (f" --action-repeat {c['action_repeat']}" if c.get("action_repeat") else "")
+        + (" --action-mode rate" if c.get("action_mode") == "rate" else "")
+        + _imitate_flags(c.get("imitation"))
         + f" --seed {c['seed']} --timesteps {cfg['timesteps']} --eval-freq {c['eval_freq']}"
         + (f" --n-envs {c['n_envs']}" if c.get("n_envs") else "")
         + (
@@ -63,6 +65,18 @@ def train_command(cfg: dict[str, Any]) -> str:
             else ""
         )
     )
+
+
+def _imitate_flags(imitation: dict[str, Any] | None) -> str:
+    """``--imitate`` and its options (the non-default ones) of a run's ``imitation`` config."""
+    if not imitation:
+        return ""
+    defaults = {"steps": 200_000, "noise": 0.1, "epochs": 30}
+    flags = f" --imitate {imitation['expert']}"
+    for key, default in defaults.items():
+        if imitation.get(key, default) != default:
+            flags += f" --imitate-{key} {imitation[key]}"
+    return flags
 
 
 def plot_curve(run: Path, out: Path, title: str) -> None:
@@ -115,12 +129,18 @@ def _seed_result(run: Path) -> tuple[SeedResult, Path, dict[str, Any]]:
     source = run / "agent-best" if (run / "agent-best").is_dir() else run / "agent"
     meta = json.loads((source / "agent.json").read_text())
     verdicts = agent_verdicts(lambda env: load(source, env=env), str(meta["task"]))
+    clone = run / "agent-bc"
+    clone_score = None
+    if clone.is_dir():  # what reinforcement learning started from
+        cv = agent_verdicts(lambda env: load(clone, env=env), str(meta["task"]))
+        clone_score = float(np.mean([c.score for c in cv.cases]))
     result = SeedResult(
         int(cfg["config"]["seed"]),
         int(meta["timesteps"]),
         int(cfg["timesteps"]),
         float(cfg["wall_time_s"]),
         verdicts,
+        clone_score,
     )
     return result, source, cfg
 

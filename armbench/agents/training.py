@@ -99,7 +99,8 @@ def _widened(cfg: Any, factor: Any, env_id: str) -> Any:
 def export_model(
     model: Any, vecnorm: Any, config: TrainConfig, out: Path, extra: dict[str, Any]
 ) -> Path:
-    """Write the trained actor and frozen observation statistics in the safe format.
+    """Write the trained actor and frozen observation statistics in the safe format (with the
+    run's :func:`_imitation_record`).
 
     The actor is exported as :func:`armbench.agents.importing.actor_layers` does for imported
     models: a model acting in a box other than ``[-1, 1]`` gets its box mapped onto the
@@ -125,9 +126,17 @@ def export_model(
         "squash": squash,
         "obs_normalization": obs_normalization(vecnorm),
         **rate,
+        **_imitation_record(out.parent),
         **extra,
     }
     return write_agent(out, meta, layers)
+
+
+def _imitation_record(run: Path) -> dict[str, Any]:
+    """``{"imitation": ...}``: the clone the run started from (its ``imitation.json``), kept in
+    every agent file the run exports; empty for a run that started from random weights."""
+    record = run / "imitation.json"
+    return {"imitation": json.loads(record.read_text())} if record.is_file() else {}
 
 
 def _export_best_class() -> Any:

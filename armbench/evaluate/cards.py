@@ -156,6 +156,9 @@ class SeedResult:
     wall_time_s : float
         Training wall time [s] on the 2-core machine.
     verdicts : AgentVerdicts
+    clone_mean_score : float, optional
+        For a run started from a behaviour clone (``armbench train --imitate``): the clone's
+        mean score on the same cases, before reinforcement learning.
     """
 
     seed: int
@@ -163,6 +166,7 @@ class SeedResult:
     run_timesteps: int
     wall_time_s: float
     verdicts: AgentVerdicts
+    clone_mean_score: float | None = None
 
     @property
     def mean_score(self) -> float:
@@ -178,6 +182,34 @@ def median_seed(results: Sequence[SeedResult]) -> SeedResult:
 
 def _yes(ok: bool) -> str:
     return "yes" if ok else "**no**"
+
+
+def _recipe_lines(meta: dict[str, Any]) -> list[str]:
+    """The card's lines on the action (rate or input) and the clone the run started from."""
+    lines = []
+    if meta.get("action_mode") == "rate":
+        lines.append(
+            "- action: the rate of the input (`armbench train --action-mode rate`): each decision "
+            f"moves the normalised input by at most {_fmt_steps(meta.get('rate_step', []))} "
+            "(the actuator's full-scale slew rate times the period); the agent observes its "
+            "previous input"
+        )
+    imitation = meta.get("imitation")
+    if imitation:
+        lines.append(
+            f"- started from a behaviour clone of `{imitation['expert']}` (`--imitate`): "
+            f"{imitation['samples']} demonstrated steps on the randomised training plants, the "
+            f"executed actions perturbed by N(0, {imitation['noise']:g}^2) (DART), the actor "
+            f"fitted "
+            f"to the controller's actions over {imitation['epochs']} epochs (action RMSE "
+            f"{imitation['initial_action_rmse']:.3g} -> {imitation['action_rmse']:.3g}, "
+            "normalised units); then reinforcement learning on the reward"
+        )
+    return lines
+
+
+def _fmt_steps(steps: Sequence[float]) -> str:
+    return ", ".join(f"{x:.3g}" for x in steps) or "?"
 
 
 def model_card_v2(
@@ -217,6 +249,7 @@ def model_card_v2(
         f"- algorithm: {meta['algo'].upper()} (Stable-Baselines3), MLP actor "
         f"{[layer['shape'] for layer in meta['layers'] if layer['kind'] == 'linear']}",
         f"- hyperparameters: `{params}`",
+        *_recipe_lines(meta),
         f"- shipped: seed {shipped.seed}. {reason}",
         "",
         "## Training seeds",
@@ -226,15 +259,30 @@ def model_card_v2(
         f"most {INPUT_VARIATION_BAR:g}x LQR's on every move; a stable tangent loop (spectral "
         f"radius < 1 on `{v.task}-linear`).",
         "",
-        "| seed | steps (best / run) | wall time | lowest success | mean score | "
-        "max input variation / LQR | spectral radius | all bars |",
-        "|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    cloned = any(r.clone_mean_score is not None for r in results)
+    if cloned:
+        lines[-2] += (
+            " Steps of the best evaluated agent 0: the clone itself, which reinforcement "
+            "learning did not beat in its evaluations."
+        )
+    clone_head = " clone's mean score |" if cloned else ""
+    lines += [
+        "| seed | steps (best / run) | wall time | lowest success | mean score |"
+        + clone_head
+        + " max input variation / LQR | spectral radius | all bars |",
+        "|---:|---:|---:|---:|---:|" + ("---:|" if cloned else "") + "---:|---:|---|",
     ]
     for r in results:
         lowest = min(c.success for c in r.verdicts.cases)
+        clone_cell = ""
+        if cloned:
+            clone_cell = "" if r.clone_mean_score is None else f"{r.clone_mean_score:.4g}"
+            clone_cell = f" {clone_cell} |"
         lines.append(
             f"| {r.seed} | {r.timesteps} / {r.run_timesteps} | {r.wall_time_s / 60:.0f} min | "
-            f"{lowest:.0%} | {r.mean_score:.4g} | {r.verdicts.max_input_variation_ratio:.3g} | "
+            f"{lowest:.0%} | {r.mean_score:.4g} |{clone_cell} "
+            f"{r.verdicts.max_input_variation_ratio:.3g} | "
             f"{r.verdicts.spectral_radius:.4f} | {_yes(r.verdicts.passes)} |"
         )
     lines += [

@@ -21,9 +21,7 @@ def test_labels_are_the_normalised_input_or_the_rate_that_reaches_it() -> None:
     # rate steps 0.1 and 0.5 of u_max per decision, previous inputs 0.45 and -0.2 of u_max:
     # (0.5 - 0.45) / 0.1 = 0.5; (-1 - (-0.2)) / 0.5 = -1.6, clipped at the slew limit -1
     prev = np.array([[0.45, -0.2]])
-    np.testing.assert_allclose(
-        expert_labels(u, u_max, prev, np.array([0.1, 0.5])), [[0.5, -1.0]]
-    )
+    np.testing.assert_allclose(expert_labels(u, u_max, prev, np.array([0.1, 0.5])), [[0.5, -1.0]])
 
 
 def test_discounted_returns_stop_at_each_episode_end() -> None:
@@ -99,6 +97,9 @@ def test_cli_clones_then_trains_and_the_clone_is_the_first_evaluation(
     assert (run / "agent-bc" / "agent.json").is_file()
     evaluations = np.load(run / "eval" / "evaluations.npz")["timesteps"].tolist()
     assert evaluations == [0, 128, 256]  # the clone, then RL's evaluations
+    for agent in ("agent-bc", "agent-best", "agent"):  # every agent file says where it started
+        meta = json.loads((run / agent / "agent.json").read_text())
+        assert meta["imitation"]["expert"] == "lqr", agent
     capsys.readouterr()
     assert cli("--imitate", "lqq", "--seed", "1") == 2
     assert "lqr" in capsys.readouterr().err  # the unknown controller, with a suggestion

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -80,3 +81,31 @@ def test_a_nan_ratio_fails_the_bar() -> None:
     v = AgentVerdicts("khan-tracking", cases, 0.5, 20)
     assert math.isnan(v.max_input_variation_ratio) and not v.smooth
     assert AgentVerdicts("khan-tracking", cases[:2], np.nan, 20).stable is False
+
+
+def test_a_cloned_rate_agents_card_says_how_it_was_trained() -> None:
+    from armbench.evaluate.cards import model_card_v2
+
+    imitation = {
+        "expert": "lqr", "samples": 200_000, "noise": 0.1, "epochs": 30,
+        "initial_action_rmse": 0.25, "action_rmse": 0.0047,
+    }  # fmt: skip
+    meta = {
+        "name": "ppo-khan-tracking-v2", "task": "khan-tracking",
+        "env_id": "armbench/KhanTracking-v1",
+        "algo": "ppo", "layers": [{"kind": "linear", "shape": [64, 8]}],
+        "action_mode": "rate", "rate_step": [0.1, 0.1], "imitation": imitation,
+    }  # fmt: skip
+    seeds = [_seed(0, (1.0, 1.0)), dataclasses.replace(_seed(1, (2.0, 2.0)), clone_mean_score=2.5)]
+    card = model_card_v2(meta, seeds, seeds[1], ["cmd0", "cmd1"], "median")
+    assert "moves the normalised input by at most 0.1, 0.1" in card
+    assert "behaviour clone of `lqr`" in card and "action RMSE 0.25 -> 0.0047" in card
+    rows = [
+        line for line in card.splitlines() if line.startswith("| 0 |") or line.startswith("| 1 |")
+    ]
+    # the clone's mean score column: empty for a seed without a clone, 2.5 for seed 1
+    assert rows[0].split("|")[6].strip() == "" and rows[1].split("|")[6].strip() == "2.5"
+    plain = model_card_v2(
+        {**meta, "action_mode": "input", "imitation": None}, seeds[:1], seeds[0], ["c"], "m"
+    )
+    assert "clone" not in plain.split("## Training seeds")[1].split("## The shipped")[0].lower()
