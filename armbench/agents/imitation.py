@@ -7,7 +7,8 @@ Gaussian perturbation of every executed action, and the agent's actor is fitted 
 Robust Imitation Learning": the perturbation shows the student the states its own errors lead
 to, and the expert's correction there). PPO's value function is fitted to the discounted
 (normalised) returns of the same episodes, so that its first advantage estimates are not noise.
-Reinforcement learning then fine-tunes the clone on the task's reward.
+Reinforcement learning then fine-tunes the clone on the task's reward; SAC and TD3 start
+with the demonstrated transitions in their replay buffer (:func:`store`).
 
 With the rate action (:mod:`armbench.agents.rate`) the label is the rate action that moves the
 previous input onto the expert's input, clipped to the slew limit: the clone learns the
@@ -153,12 +154,15 @@ def demonstrate(
     imitation: Imitation,
     gamma: float,
     seed: int,
+    replay_buffer: Any = None,
 ) -> tuple[Demonstrations, float, int]:
     """Run ``expert`` on the training vector env ``venv`` (SB3 ``VecNormalize``, which updates
     its statistics) with perturbed actions.
 
     Returns the demonstrations, the mean undiscounted return of the finished episodes and
-    their number.
+    their number. With ``replay_buffer`` (an off-policy model's), every executed transition is
+    also stored there as SB3 stores its own (unnormalised observations and rewards, the
+    terminal observation of a finished episode), so that the critic learns from them.
 
     Raises
     ------
@@ -187,8 +191,10 @@ def demonstrate(
         act = np.clip(label + imitation.noise * rng.standard_normal(label.shape), -1.0, 1.0)
         obs.append(raw)
         labels.append(label)
-        _, reward, done, _ = venv.step(act.astype(np.float32))
+        _, reward, done, infos = venv.step(act.astype(np.float32))
         raw_reward = np.asarray(venv.get_original_reward(), dtype=np.float64)
+        if replay_buffer is not None:
+            store(replay_buffer, venv, raw, act, raw_reward, done, infos)
         ep_return += raw_reward
         finished += list(ep_return[done])
         ep_return[done] = 0.0
@@ -202,6 +208,24 @@ def demonstrate(
     )
     mean_return = float(np.mean(finished)) if finished else float("nan")
     return demos, mean_return, len(finished)
+
+
+def store(
+    buffer: Any,
+    venv: Any,
+    obs: FloatArray,
+    action: FloatArray,
+    reward: FloatArray,
+    done: npt.NDArray[np.bool_],
+    infos: list[dict[str, Any]],
+) -> None:
+    """Add one step of every env to an SB3 replay buffer (after ``venv.step``)."""
+    next_obs = np.array(venv.get_original_obs(), dtype=np.float64)
+    for i in np.flatnonzero(done):
+        last = infos[i].get("terminal_observation")
+        if last is not None:  # VecNormalize normalised it
+            next_obs[i] = venv.unnormalize_obs(last)
+    buffer.add(obs, next_obs, action, reward, done, infos)
 
 
 def _actor_output(model: Any, obs: Any) -> Any:
@@ -282,9 +306,11 @@ def clone(
     gamma: float,
     seed: int,
 ) -> CloneReport:
-    """Demonstrate (:func:`demonstrate`) and fit (:func:`fit_clone`) in one call."""
+    """Demonstrate (:func:`demonstrate`) and fit (:func:`fit_clone`) in one call; an off-policy
+    model's replay buffer receives the demonstrated transitions."""
+    buffer = getattr(model, "replay_buffer", None)
     demos, mean_return, episodes = demonstrate(
-        venv, expert, n_native_obs, u_max, rate_step, imitation, gamma, seed
+        venv, expert, n_native_obs, u_max, rate_step, imitation, gamma, seed, buffer
     )
     before, after = fit_clone(model, venv.normalize_obs, demos, imitation, seed)
     return CloneReport(
@@ -305,4 +331,5 @@ __all__ = [
     "discounted_returns",
     "expert_labels",
     "fit_clone",
+    "store",
 ]

@@ -103,3 +103,39 @@ def test_cli_clones_then_trains_and_the_clone_is_the_first_evaluation(
     capsys.readouterr()
     assert cli("--imitate", "lqq", "--seed", "1") == 2
     assert "lqr" in capsys.readouterr().err  # the unknown controller, with a suggestion
+
+
+def test_an_off_policy_clone_starts_with_the_demonstrations_in_its_replay_buffer() -> None:
+    """Every demonstrated step is in SAC's buffer as SB3 stores its own: unnormalised
+    observations, the next observation of a step within an episode is the one after it, and
+    of an episode's last step its terminal observation (not the next episode's first)."""
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from armbench.agents.imitation import clone
+    from armbench.agents.training import make_train_env
+    from armbench.envs.arm_env import design_env
+
+    cfg = TrainConfig(
+        algo="sac", task="khan-tracking", action_mode="rate", env_kwargs={"max_episode_steps": 20}
+    )
+    venv = VecNormalize(make_train_env(cfg, 2, 0))
+    model = SAC("MlpPolicy", venv, buffer_size=1000, seed=0, device="cpu")
+    native = venv.venv.venv.venv.venv  # VecNormalize > monitor > rate > SB3 adapter > native
+    expert = make("lqr", design_env(native.task.replace(randomization=None)))
+    imitation = Imitation("lqr", steps=100, epochs=1)
+    report = clone(
+        model, venv, expert, len(native.obs_names), native.sim.umax,
+        np.array([0.1, 0.1]), imitation, 0.99, 0,
+    )  # fmt: skip
+    buf = model.replay_buffer
+    assert report.samples == 100 and buf.size() == 50 and report.episodes == 4
+    obs, nxt, done = buf.observations[:50], buf.next_observations[:50], buf.dones[:50]
+    assert np.all(np.abs(obs[:, :, -2:]) <= 1.0)  # the previous input, unnormalised
+    within = done[:-1] == 0
+    np.testing.assert_array_equal(nxt[:-1][within], obs[1:][within])
+    ends = np.argwhere(done[:-1] == 1)
+    assert len(ends) == 4  # steps 19 and 39 of both envs
+    for t, e in ends:
+        assert not np.allclose(nxt[t, e], obs[t + 1, e])  # the terminal observation
+        np.testing.assert_allclose(nxt[t, e, -2:], nxt[t - 1, e, -2:], atol=0.11)
