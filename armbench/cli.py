@@ -361,6 +361,7 @@ def _imitation(args: argparse.Namespace) -> Any:
         steps=args.imitate_steps,
         noise=args.imitate_noise,
         epochs=args.imitate_epochs,
+        critic_warmup=args.critic_warmup,
     )
 
 
@@ -631,6 +632,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="std of the perturbation of the demonstrated actions (normalised units)",
     )
     p_train.add_argument("--imitate-epochs", type=int, default=30, help="passes of the fit")
+    p_train.add_argument(
+        "--critic-warmup",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="with --imitate: env steps of RL during which the clone's actor is frozen and only "
+        "the critic / value function learns",
+    )
     p_train.add_argument(
         "--resume",
         action="store_true",

@@ -48,6 +48,10 @@ class Imitation:
         Passes of Adam over the demonstrations.
     batch_size : int
     learning_rate : float
+    critic_warmup : int
+        Env steps of reinforcement learning during which the clone's actor is frozen and only
+        the critic (value function) learns, so that the first actor updates follow a critic
+        that has seen the clone act (0: none).
     """
 
     expert: str
@@ -56,6 +60,7 @@ class Imitation:
     epochs: int = 30
     batch_size: int = 1024
     learning_rate: float = 1e-3
+    critic_warmup: int = 0
 
     def __post_init__(self) -> None:
         if not self.expert:
@@ -64,6 +69,10 @@ class Imitation:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"Imitation.{name} must be a positive integer, got {value!r}")
+        if not isinstance(self.critic_warmup, int) or self.critic_warmup < 0:
+            raise ValueError(
+                f"Imitation.critic_warmup must be an integer >= 0, got {self.critic_warmup!r}"
+            )
         if not (np.isfinite(self.noise) and 0.0 <= self.noise <= 1.0):
             raise ValueError(f"Imitation.noise must lie in [0, 1], got {self.noise!r}")
         if not (np.isfinite(self.learning_rate) and self.learning_rate > 0.0):
@@ -288,6 +297,42 @@ def fit_clone(
     return before, rmse()
 
 
+def actor_parameters(model: Any) -> list[Any]:
+    """The parameters of an SB3 PPO, SAC or TD3 model's actor (PPO: its policy network, action
+    head and exploration log-std; not the value network)."""
+    name = type(model).__name__
+    if name == "PPO":
+        policy = model.policy
+        params = [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters()]
+        log_std = getattr(policy, "log_std", None)
+        return params + ([log_std] if log_std is not None else [])
+    if name in ("SAC", "TD3"):
+        return list(model.actor.parameters())
+    raise ValueError(f"no actor to freeze in a {name} model; use PPO, SAC or TD3")
+
+
+def critic_warmup_callback(steps: int) -> Any:
+    """An SB3 callback that freezes the actor for the first ``steps`` env steps of learning
+    (``requires_grad`` off: its optimiser skips it) and then releases it."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class CriticWarmup(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.frozen = actor_parameters(self.model)
+            self._freeze(self.model.num_timesteps < steps)
+
+        def _freeze(self, frozen: bool) -> None:
+            for p in self.frozen:
+                p.requires_grad_(not frozen)
+
+        def _on_step(self) -> bool:
+            if self.model.num_timesteps >= steps:
+                self._freeze(False)
+            return True
+
+    return CriticWarmup()
+
+
 def _sync_targets(model: Any) -> None:
     """Copy the fitted actor into TD3's target actor (SAC has none)."""
     target = getattr(model, "actor_target", None)
@@ -326,7 +371,9 @@ __all__ = [
     "CloneReport",
     "Demonstrations",
     "Imitation",
+    "actor_parameters",
     "clone",
+    "critic_warmup_callback",
     "demonstrate",
     "discounted_returns",
     "expert_labels",

@@ -26,7 +26,7 @@ from armbench.agents.checkpoints import (
     write_run_config,
 )
 from armbench.agents.config import TrainConfig, load_hyperparameters, parse_hyperparameters
-from armbench.agents.imitation import CloneReport, clone
+from armbench.agents.imitation import CloneReport, clone, critic_warmup_callback
 from armbench.agents.importing import actor_layers, obs_normalization
 from armbench.agents.rate import RateAction, rate_vec_env_class
 from armbench.files import write_atomic
@@ -272,7 +272,9 @@ def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Pa
         _restore_best(run, resumed, train_env, config, hp, algo_cls)
     if cloned:
         _evaluate_clone(evaluation, model, venv, eval_env, config, hp, run)
+    warmup = config.imitation.critic_warmup if config.imitation else 0
     callbacks = [
+        *([critic_warmup_callback(warmup)] if warmup else []),
         evaluation,
         checkpoint_callback_class()(
             freq, str(run / "checkpoints"), off_policy, run / "eval" / "evaluations.npz"

@@ -139,3 +139,35 @@ def test_an_off_policy_clone_starts_with_the_demonstrations_in_its_replay_buffer
     for t, e in ends:
         assert not np.allclose(nxt[t, e], obs[t + 1, e])  # the terminal observation
         np.testing.assert_allclose(nxt[t, e, -2:], nxt[t - 1, e, -2:], atol=0.11)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_the_critic_warmup_freezes_the_actor_then_releases_it(algo: str) -> None:
+    """During the warm-up only the critic (PPO: the value network) learns: the actor's weights
+    stay bit-identical while the critic's move; after it the actor learns again."""
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from armbench.agents.imitation import actor_parameters, critic_warmup_callback
+    from armbench.agents.training import make_train_env
+
+    venv = VecNormalize(make_train_env(TrainConfig(algo=algo, task="khan-tracking"), 2, 0))
+    if algo == "ppo":
+        model = PPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=1, seed=0)
+        critic = list(model.policy.mlp_extractor.value_net.parameters())
+    else:
+        model = SAC("MlpPolicy", venv, learning_starts=0, batch_size=32, seed=0)
+        critic = list(model.critic.parameters())
+
+    def snapshot(params: list[torch.nn.Parameter]) -> list[torch.Tensor]:
+        return [p.detach().clone() for p in params]
+
+    actor0, critic0 = snapshot(actor_parameters(model)), snapshot(critic)
+    model.learn(128, callback=critic_warmup_callback(10**6))
+    actor1, critic1 = snapshot(actor_parameters(model)), snapshot(critic)
+    assert all(torch.equal(a, b) for a, b in zip(actor0, actor1, strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(critic0, critic1, strict=True))
+    model.learn(128, callback=critic_warmup_callback(0), reset_num_timesteps=False)
+    actor2 = snapshot(actor_parameters(model))
+    assert not all(torch.equal(a, b) for a, b in zip(actor1, actor2, strict=True))
