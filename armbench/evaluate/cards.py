@@ -19,9 +19,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from armbench.envs.registration import env_entries
 from armbench.envs.tasks import TASKS
+from armbench.evaluate.stats import iqm_interval
 from armbench.evaluate.verdicts import (
     DOCUMENT_MOVES,
     INPUT_VARIATION_BAR,
@@ -31,6 +33,9 @@ from armbench.evaluate.verdicts import (
 
 #: the tasks with shipped agents (``TaskConfig.agent``)
 _HEADLINE_TASKS = tuple(name for name, cfg in TASKS.items() if cfg.agent is not None)
+
+
+FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -311,5 +316,41 @@ def model_card_v2(
         lines.append(
             f"- standard-suite success: {suite['v2']:.0%} (the v0 agent: {suite['v0']:.0%})"
         )
+    lines += _across_seeds_lines(results)
     lines += ["", "## Reproduce", "", "```bash", *commands, "```", ""]
     return "\n".join(lines)
+
+
+def relative_scores(results: Sequence[SeedResult]) -> tuple[FloatArray, FloatArray] | None:
+    """Every episode's score over LQR's mean score on its case: a ``(seeds x episodes,
+    cases)`` matrix of the agent's training seeds and a ``(episodes, cases)`` one of LQR
+    (None when the verdicts carry no episode scores). 1 is LQR's mean; lower is better."""
+    cases = results[0].verdicts.cases
+    if not all(c.scores and c.lqr_scores for r in results for c in r.verdicts.cases):
+        return None
+    base = np.array([np.mean(c.lqr_scores) for c in cases])
+    agent = np.vstack([np.column_stack([c.scores for c in r.verdicts.cases]) for r in results])
+    lqr = np.column_stack([c.lqr_scores for c in cases])
+    return agent / base, lqr / base
+
+
+def _across_seeds_lines(results: Sequence[SeedResult]) -> list[str]:
+    """The card's interquartile mean over training seeds and episodes (Agarwal et al. 2021)."""
+    matrices = relative_scores(results)
+    if matrices is None:
+        return []
+    agent, lqr = (iqm_interval(m) for m in matrices)
+    episodes, n_cases = matrices[1].shape
+    return [
+        "",
+        "## Across training seeds",
+        "",
+        f"Interquartile mean of the score relative to LQR's mean on each case (1 = LQR, lower is "
+        f"better) over {len(results)} training seeds x {episodes} episodes of each of the "
+        f"{n_cases} cases, with its 95 % stratified-bootstrap interval (Agarwal et al. 2021, "
+        "resampling runs within each case):",
+        "",
+        f"- this agent's {len(results)} training seeds: **{agent[0]:.3g}** "
+        f"[{agent[1]:.3g}, {agent[2]:.3g}]",
+        f"- LQR (the same episodes): {lqr[0]:.3g} [{lqr[1]:.3g}, {lqr[2]:.3g}]",
+    ]

@@ -58,6 +58,9 @@ class CaseVerdict:
         Mean benchmark score (lower is better; ``inf`` if an episode diverged).
     input_variation, lqr_input_variation : float
         Mean ``input_variation_per_s`` over seeds and joints (N m/s or V/s).
+    scores, lqr_scores : tuple of float
+        Every episode's score, in seed order (for the interquartile means over training seeds
+        and episodes of the cards).
     """
 
     case: str
@@ -67,6 +70,8 @@ class CaseVerdict:
     lqr_score: float
     input_variation: float
     lqr_input_variation: float
+    scores: tuple[float, ...] = ()
+    lqr_scores: tuple[float, ...] = ()
 
     @property
     def input_variation_ratio(self) -> float:
@@ -146,6 +151,10 @@ def _summary(rows: Sequence[tuple[int, str, int | None, float]]) -> tuple[float,
     return float(np.mean(values("success"))), float(np.mean(values("score"))), mean_variation
 
 
+def _episode_scores(rows: Sequence[tuple[int, str, int | None, float]]) -> tuple[float, ...]:
+    return tuple(float(v) for _, v in sorted((s, v) for s, m, _, v in rows if m == "score"))
+
+
 def agent_verdicts(
     build: Callable[[Any], Any],
     task: str,
@@ -183,11 +192,20 @@ def agent_verdicts(
     verdicts = []
     for scenario, case in cases:
         env = design_env(scenario.design_config(case))
-        agent = _summary(run_case(build(env), scenario, case, seeds)[0])
-        base = _summary(run_case(reference(env), scenario, case, seeds)[0])
+        agent_rows = run_case(build(env), scenario, case, seeds)[0]
+        base_rows = run_case(reference(env), scenario, case, seeds)[0]
+        agent, base = _summary(agent_rows), _summary(base_rows)
         verdicts.append(
             CaseVerdict(
-                scenario.label(case), agent[0], base[0], agent[1], base[1], agent[2], base[2]
+                scenario.label(case),
+                agent[0],
+                base[0],
+                agent[1],
+                base[1],
+                agent[2],
+                base[2],
+                _episode_scores(agent_rows),
+                _episode_scores(base_rows),
             )
         )
     linear = get_scenario(f"{task}-linear")

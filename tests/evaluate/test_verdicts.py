@@ -109,3 +109,32 @@ def test_a_cloned_rate_agents_card_says_how_it_was_trained() -> None:
         {**meta, "action_mode": "input", "imitation": None}, seeds[:1], seeds[0], ["c"], "m"
     )
     assert "clone" not in plain.split("## Training seeds")[1].split("## The shipped")[0].lower()
+
+
+def test_the_card_takes_the_iqm_over_training_seeds_and_episodes_relative_to_lqr() -> None:
+    from scipy import stats
+
+    from armbench.evaluate.cards import model_card_v2, relative_scores
+
+    def seed(n: int, task: tuple[float, ...], move: tuple[float, ...]) -> SeedResult:
+        cases = (
+            CaseVerdict("task", 1.0, 1.0, 0.0, 2.0, 1.0, 1.0, task, (1.0, 3.0)),  # LQR mean 2
+            CaseVerdict("move", 1.0, 1.0, 0.0, 10.0, 1.0, 1.0, move, (10.0, 10.0)),  # LQR 10
+        )
+        return SeedResult(n, 10, 20, 60.0, AgentVerdicts("khan-tracking", cases, 0.5, 2))
+
+    seeds = [seed(0, (1.0, 2.0), (5.0, 20.0)), seed(1, (4.0, 2.0), (10.0, 10.0))]
+    agent, lqr = relative_scores(seeds)  # type: ignore[misc]
+    # rows: (seed 0, episode 0), (seed 0, episode 1), (seed 1, ...); columns: task, move
+    np.testing.assert_allclose(agent, [[0.5, 0.5], [1.0, 2.0], [2.0, 1.0], [1.0, 1.0]])
+    np.testing.assert_allclose(lqr, [[0.5, 1.0], [1.5, 1.0]])
+    meta = {"name": "x-v2", "task": "khan-tracking", "env_id": "e", "algo": "ppo", "layers": []}
+    card = model_card_v2(meta, seeds, seeds[0], ["c0", "c1"], "median")
+    iqm = stats.trim_mean(agent, 0.25, axis=None)  # the middle 4 of the 8 values: all 1s
+    assert iqm == 1.0
+    assert "2 training seeds x 2 episodes of each of the 2 cases" in card
+    assert f"- this agent's 2 training seeds: **{iqm:.3g}** [" in card
+    assert f"- LQR (the same episodes): {stats.trim_mean(lqr, 0.25, axis=None):.3g} [" in card
+    without = [dataclasses.replace(s, verdicts=AgentVerdicts("khan-tracking", (
+        CaseVerdict("task", 1.0, 1.0, 0.0, 2.0, 1.0, 1.0),), 0.5, 2)) for s in seeds]  # fmt: skip
+    assert relative_scores(without) is None
