@@ -21,6 +21,7 @@ built on a single env of the training task with physical (not normalised) action
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -256,8 +257,9 @@ def fit_clone(
     imitation: Imitation,
     seed: int,
 ) -> tuple[float, float]:
-    """Fit the model's actor to the labels (and PPO's value function to the returns) by Adam on
-    the mean squared error; returns the action RMSE before and after."""
+    """Fit the model's actor to the labels (PPO's value function to the returns, SAC's log-std
+    to the log of the demonstrations' perturbation) by Adam on the mean squared error; returns
+    the action RMSE before and after."""
     import torch
 
     gen = torch.Generator().manual_seed(seed)
@@ -265,6 +267,9 @@ def fit_clone(
     target = torch.as_tensor(demos.actions, dtype=torch.float32)
     returns = torch.as_tensor(demos.returns, dtype=torch.float32)
     has_value = type(model).__name__ == "PPO"
+    # SAC's exploration is its actor's state-dependent log-std: fitted to the demonstrations'
+    # perturbation (pre-squash), so that it first explores around the clone
+    log_noise = math.log(max(imitation.noise, 1e-3)) if type(model).__name__ == "SAC" else None
     policy = model.policy
     params = list(policy.parameters())
     optimizer = torch.optim.Adam(params, lr=imitation.learning_rate)
@@ -282,6 +287,9 @@ def fit_clone(
         order = torch.randperm(n, generator=gen)
         for idx in order.split(imitation.batch_size):
             loss = torch.mean((_actor_output(model, obs[idx]) - target[idx]) ** 2)
+            if log_noise is not None:  # SAC explores as the demonstrations did
+                _, log_std, _ = model.actor.get_action_dist_params(obs[idx])
+                loss = loss + torch.mean((log_std - log_noise) ** 2)
             if has_value:
                 ret = returns[idx]
                 known = ~torch.isnan(ret)

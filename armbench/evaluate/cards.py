@@ -268,8 +268,8 @@ def model_card_v2(
     cloned = any(r.clone_mean_score is not None for r in results)
     if cloned:
         lines[-2] += (
-            " Steps of the best evaluated agent 0: the clone itself, which reinforcement "
-            "learning did not beat in its evaluations."
+            " A best evaluated agent at 0 steps is the clone itself: reinforcement learning "
+            "did not beat it in the run's evaluations."
         )
     clone_head = " clone's mean score |" if cloned else ""
     lines += [
