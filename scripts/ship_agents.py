@@ -124,23 +124,30 @@ def ship(run: Path, final: bool = False) -> Path:
     return dest
 
 
-def _seed_result(run: Path) -> tuple[SeedResult, Path, dict[str, Any]]:
+def _seed_result(run: Path, candidate: str = "rl") -> tuple[SeedResult, Path, dict[str, Any]]:
+    """Measure one seed's run: its best evaluated agent (``agent-best/``, else ``agent/``) and,
+    for a run started from a clone, the clone (``agent-bc/``); ``candidate`` says which one
+    would ship (``"rl"`` or ``"clone"``)."""
     cfg = json.loads((run / "config.json").read_text())
-    source = run / "agent-best" if (run / "agent-best").is_dir() else run / "agent"
+    best = run / "agent-best" if (run / "agent-best").is_dir() else run / "agent"
+    clone_dir = run / "agent-bc"
+    if candidate == "clone" and not clone_dir.is_dir():
+        raise SystemExit(f"--candidate clone: {run} has no agent-bc/ (it was not --imitate'd)")
+    task = str(json.loads((best / "agent.json").read_text())["task"])
+    rl = agent_verdicts(lambda env: load(best, env=env), task)
+    clone = None
+    if clone_dir.is_dir():  # what reinforcement learning started from
+        clone = agent_verdicts(lambda env: load(clone_dir, env=env), task)
+    source = clone_dir if candidate == "clone" else best
     meta = json.loads((source / "agent.json").read_text())
-    verdicts = agent_verdicts(lambda env: load(source, env=env), str(meta["task"]))
-    clone = run / "agent-bc"
-    clone_score = None
-    if clone.is_dir():  # what reinforcement learning started from
-        cv = agent_verdicts(lambda env: load(clone, env=env), str(meta["task"]))
-        clone_score = float(np.mean([c.score for c in cv.cases]))
     result = SeedResult(
         int(cfg["config"]["seed"]),
         int(meta["timesteps"]),
         int(cfg["timesteps"]),
         float(cfg["wall_time_s"]),
-        verdicts,
-        clone_score,
+        clone if candidate == "clone" and clone is not None else rl,
+        clone,
+        rl if clone is not None else None,
     )
     return result, source, cfg
 
@@ -161,9 +168,14 @@ def _suite_success(agents: list[str]) -> list[float]:
     return rates
 
 
-def ship_v2(runs: list[Path], ship: int | None, reason: str | None, suite: bool) -> Path:
-    """Measure every seed of one algorithm and task, ship the median (or ``ship``) seed."""
-    measured = [_seed_result(run) for run in runs]
+def ship_v2(
+    runs: list[Path], ship: int | None, reason: str | None, suite: bool, candidate: str = "rl"
+) -> Path:
+    """Measure every seed of one algorithm and task, ship the median (or ``ship``) seed's
+    candidate (its best evaluated agent, or with ``candidate="clone"`` its clone)."""
+    if candidate == "clone" and not reason:
+        raise SystemExit("--candidate clone needs --reason TEXT: the card argues the choice")
+    measured = [_seed_result(run, candidate) for run in runs]
     results = [m[0] for m in measured]
     for r in results:
         v = r.verdicts
@@ -175,6 +187,8 @@ def ship_v2(runs: list[Path], ship: int | None, reason: str | None, suite: bool)
     if ship is None:
         chosen = median_seed(results)
         why = "The median of the training seeds by mean score (not the best)."
+        if candidate == "clone":
+            why = f"{why} {reason}"
     else:
         chosen = next(r for r in results if r.seed == ship)
         if not reason:
@@ -210,9 +224,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ship", type=int, help="v2: ship this seed instead of the median")
     parser.add_argument("--reason", help="v2: why --ship's seed ships (goes on the card)")
     parser.add_argument("--suite", action="store_true", help="v2: standard-suite success vs v0")
+    parser.add_argument(
+        "--candidate",
+        choices=("rl", "clone"),
+        default="rl",
+        help="v2: ship each seed's best evaluated agent (rl) or its behaviour clone (clone; "
+        "needs --reason)",
+    )
     args = parser.parse_args(argv)
     if args.v2:
-        ship_v2(args.runs, args.ship, args.reason, args.suite)
+        ship_v2(args.runs, args.ship, args.reason, args.suite, args.candidate)
         return 0
     for run in args.runs:
         ship(run, final=args.final)

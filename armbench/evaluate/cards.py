@@ -161,9 +161,11 @@ class SeedResult:
     wall_time_s : float
         Training wall time [s] on the 2-core machine.
     verdicts : AgentVerdicts
-    clone_mean_score : float, optional
-        For a run started from a behaviour clone (``armbench train --imitate``): the clone's
-        mean score on the same cases, before reinforcement learning.
+        The bars of the seed's candidate (the agent that ships if this seed does).
+    clone, rl : AgentVerdicts, optional
+        For a run started from a behaviour clone (``armbench train --imitate``): the bars of
+        the clone (before reinforcement learning) and of the best evaluated agent after it; the
+        candidate is one of them.
     """
 
     seed: int
@@ -171,12 +173,13 @@ class SeedResult:
     run_timesteps: int
     wall_time_s: float
     verdicts: AgentVerdicts
-    clone_mean_score: float | None = None
+    clone: AgentVerdicts | None = None
+    rl: AgentVerdicts | None = None
 
     @property
     def mean_score(self) -> float:
         """Mean benchmark score over the task and its document moves (lower is better)."""
-        return float(np.mean([c.score for c in self.verdicts.cases]))
+        return _mean_score(self.verdicts)
 
 
 def median_seed(results: Sequence[SeedResult]) -> SeedResult:
@@ -187,6 +190,48 @@ def median_seed(results: Sequence[SeedResult]) -> SeedResult:
 
 def _yes(ok: bool) -> str:
     return "yes" if ok else "**no**"
+
+
+def _mean_score(v: AgentVerdicts) -> float:
+    return float(np.mean([c.score for c in v.cases]))
+
+
+def _bars_cells(v: AgentVerdicts) -> str:
+    """Lowest success, mean score, largest input-variation ratio, radius, all bars."""
+    lowest = min(c.success for c in v.cases)
+    return (
+        f"{lowest:.0%} | {_mean_score(v):.4g} | {v.max_input_variation_ratio:.3g} | "
+        f"{v.spectral_radius:.4f} | {_yes(v.passes)}"
+    )
+
+
+def _which(shipped: SeedResult) -> str:
+    if shipped.clone is not None and shipped.verdicts is shipped.clone:
+        return " (its behaviour clone, before reinforcement learning)"
+    return ""
+
+
+def _before_after_lines(results: Sequence[SeedResult]) -> list[str]:
+    """The card's table of each seed's clone and its agent after reinforcement learning."""
+    pairs = [(r.seed, r.clone, r.rl) for r in results if r.clone is not None and r.rl is not None]
+    if not pairs:
+        return []
+    lines = [
+        "",
+        "## Before and after reinforcement learning",
+        "",
+        "Each seed's behaviour clone (before the first RL step) and its best evaluated agent "
+        "after RL (the same bars; an agent at 0 steps is the clone: RL did not beat it in the "
+        "run's evaluations).",
+        "",
+        "| seed | agent | lowest success | mean score | max input variation / LQR | "
+        "spectral radius | all bars |",
+        "|---:|---|---:|---:|---:|---:|---|",
+    ]
+    for seed, clone, rl in pairs:
+        lines.append(f"| {seed} | clone | {_bars_cells(clone)} |")
+        lines.append(f"| {seed} | after RL | {_bars_cells(rl)} |")
+    return lines
 
 
 def _recipe_lines(meta: dict[str, Any]) -> list[str]:
@@ -255,7 +300,7 @@ def model_card_v2(
         f"{[layer['shape'] for layer in meta['layers'] if layer['kind'] == 'linear']}",
         f"- hyperparameters: `{params}`",
         *_recipe_lines(meta),
-        f"- shipped: seed {shipped.seed}. {reason}",
+        f"- shipped: seed {shipped.seed}{_which(shipped)}. {reason}",
         "",
         "## Training seeds",
         "",
@@ -265,31 +310,17 @@ def model_card_v2(
         f"radius < 1 on `{v.task}-linear`).",
         "",
     ]
-    cloned = any(r.clone_mean_score is not None for r in results)
-    if cloned:
-        lines[-2] += (
-            " A best evaluated agent at 0 steps is the clone itself: reinforcement learning "
-            "did not beat it in the run's evaluations."
-        )
-    clone_head = " clone's mean score |" if cloned else ""
     lines += [
-        "| seed | steps (best / run) | wall time | lowest success | mean score |"
-        + clone_head
-        + " max input variation / LQR | spectral radius | all bars |",
-        "|---:|---:|---:|---:|---:|" + ("---:|" if cloned else "") + "---:|---:|---|",
+        "| seed | steps (best / run) | wall time | lowest success | mean score | "
+        "max input variation / LQR | spectral radius | all bars |",
+        "|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in results:
-        lowest = min(c.success for c in r.verdicts.cases)
-        clone_cell = ""
-        if cloned:
-            clone_cell = "" if r.clone_mean_score is None else f"{r.clone_mean_score:.4g}"
-            clone_cell = f" {clone_cell} |"
         lines.append(
             f"| {r.seed} | {r.timesteps} / {r.run_timesteps} | {r.wall_time_s / 60:.0f} min | "
-            f"{lowest:.0%} | {r.mean_score:.4g} |{clone_cell} "
-            f"{r.verdicts.max_input_variation_ratio:.3g} | "
-            f"{r.verdicts.spectral_radius:.4f} | {_yes(r.verdicts.passes)} |"
+            f"{_bars_cells(r.verdicts)} |"
         )
+    lines += _before_after_lines(results)
     lines += [
         "",
         f"## The shipped agent (seed {shipped.seed}) against LQR",

@@ -96,15 +96,24 @@ def test_a_cloned_rate_agents_card_says_how_it_was_trained() -> None:
         "algo": "ppo", "layers": [{"kind": "linear", "shape": [64, 8]}],
         "action_mode": "rate", "rate_step": [0.1, 0.1], "imitation": imitation,
     }  # fmt: skip
-    seeds = [_seed(0, (1.0, 1.0)), dataclasses.replace(_seed(1, (2.0, 2.0)), clone_mean_score=2.5)]
+    clone = _seed(1, (2.0, 2.0)).verdicts
+    rl = _seed(1, (1.0, 1.0)).verdicts
+    seeds = [_seed(0, (1.0, 1.0)), dataclasses.replace(_seed(1, (1.0, 1.0)), clone=clone, rl=rl)]
     card = model_card_v2(meta, seeds, seeds[1], ["cmd0", "cmd1"], "median")
     assert "moves the normalised input by at most 0.1, 0.1" in card
     assert "behaviour clone of `lqr`" in card and "action RMSE 0.25 -> 0.0047" in card
-    rows = [
-        line for line in card.splitlines() if line.startswith("| 0 |") or line.startswith("| 1 |")
+    assert "- shipped: seed 1. median" in card
+    table = card.split("## Before and after reinforcement learning")[1]
+    rows = [line.split("|")[1:-1] for line in table.splitlines() if line.startswith("| 1 |")]
+    # seed 1 only (seed 0 has no clone): its clone (mean score 2) and its agent after RL (1)
+    assert [[c.strip() for c in row[1:3]] for row in rows] == [
+        ["clone", "100%"],
+        ["after RL", "100%"],
     ]
-    # the clone's mean score column: empty for a seed without a clone, 2.5 for seed 1
-    assert rows[0].split("|")[6].strip() == "" and rows[1].split("|")[6].strip() == "2.5"
+    assert [row[3].strip() for row in rows] == ["2", "1"]
+    shipped_clone = dataclasses.replace(seeds[1], verdicts=clone)
+    card = model_card_v2(meta, seeds, shipped_clone, ["cmd0", "cmd1"], "the clone")
+    assert "- shipped: seed 1 (its behaviour clone, before reinforcement learning)." in card
     plain = model_card_v2(
         {**meta, "action_mode": "input", "imitation": None}, seeds[:1], seeds[0], ["c"], "m"
     )
