@@ -139,6 +139,26 @@ def _imitation_record(run: Path) -> dict[str, Any]:
     return {"imitation": json.loads(record.read_text())} if record.is_file() else {}
 
 
+def fixed_episodes_eval_class() -> Any:
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    class FixedEpisodesEval(EvalCallback):
+        """SB3's ``EvalCallback`` on the same episodes at every evaluation (the eval env is
+        reseeded with ``eval_seed`` before each), so that the best evaluated agent is chosen on
+        a fixed set of plants and references, not on each evaluation's fresh draw."""
+
+        def __init__(self, eval_seed: int, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            self.eval_seed = eval_seed
+
+        def _on_step(self) -> bool:
+            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                self.eval_env.seed(self.eval_seed)
+            return bool(super()._on_step())
+
+    return FixedEpisodesEval
+
+
 def _export_best_class() -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -190,7 +210,6 @@ def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Pa
         ``resume`` with options other than the run's; ``config.imitation`` without ``expert``.
     """
     import torch
-    from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
     _check_expert(config, expert)
@@ -258,7 +277,8 @@ def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Pa
     best = _export_best_class()(
         venv, config, run / "agent-best", {"hyperparameters": dataclasses.asdict(hp)}
     )
-    evaluation = EvalCallback(
+    evaluation = fixed_episodes_eval_class()(
+        config.seed + 10_000,
         eval_env,
         n_eval_episodes=config.n_eval_episodes,
         eval_freq=freq,
@@ -379,6 +399,7 @@ def _evaluate_clone(
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
     sync_envs_normalization(venv, eval_env)
+    eval_env.seed(evaluation.eval_seed)  # the episodes of every later evaluation
     returns, lengths = evaluate_policy(
         model,
         eval_env,

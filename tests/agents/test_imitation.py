@@ -171,3 +171,23 @@ def test_the_critic_warmup_freezes_the_actor_then_releases_it(algo: str) -> None
     model.learn(128, callback=critic_warmup_callback(0), reset_num_timesteps=False)
     actor2 = snapshot(actor_parameters(model))
     assert not all(torch.equal(a, b) for a, b in zip(actor1, actor2, strict=True))
+
+
+def test_every_evaluation_runs_the_same_episodes(tmp_path: Path) -> None:
+    """A policy that does not change gets the same evaluation return every time (the eval
+    env is reseeded before each evaluation: the best agent is chosen on fixed episodes)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from armbench.agents.training import fixed_episodes_eval_class, make_train_env
+
+    cfg = TrainConfig(algo="ppo", task="khan-tracking", env_kwargs={"max_episode_steps": 30})
+    venv = VecNormalize(make_train_env(cfg, 2, 0), norm_obs=False, norm_reward=False)
+    evals = VecNormalize(make_train_env(cfg, 2, 1), norm_obs=False, norm_reward=False)
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, learning_rate=0.0, seed=0)
+    callback = fixed_episodes_eval_class()(
+        7, evals, n_eval_episodes=4, eval_freq=16, log_path=str(tmp_path), verbose=0
+    )
+    model.learn(96, callback=callback)
+    returns = np.mean(callback.evaluations_results, axis=1)
+    assert len(returns) == 3 and np.ptp(returns) == 0.0, returns
