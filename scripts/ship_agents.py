@@ -76,6 +76,8 @@ def _imitate_flags(imitation: dict[str, Any] | None) -> str:
     for key, default in defaults.items():
         if imitation.get(key, default) != default:
             flags += f" --imitate-{key} {imitation[key]}"
+    if imitation.get("critic_warmup"):
+        flags += f" --critic-warmup {imitation['critic_warmup']}"
     return flags
 
 
@@ -187,7 +189,7 @@ def ship_v2(
     if ship is None:
         chosen = median_seed(results)
         why = "The median of the training seeds by mean score (not the best)."
-        if candidate == "clone":
+        if reason:  # what the card adds to the rule
             why = f"{why} {reason}"
     else:
         chosen = next(r for r in results if r.seed == ship)
@@ -222,7 +224,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--final", action="store_true", help="v0: ship the last agent")
     parser.add_argument("--v2", action="store_true", help="the seeds of one v2 agent")
     parser.add_argument("--ship", type=int, help="v2: ship this seed instead of the median")
-    parser.add_argument("--reason", help="v2: why --ship's seed ships (goes on the card)")
+    parser.add_argument(
+        "--reason",
+        help="v2: why --ship's seed ships, or what the card adds to the median rule",
+    )
     parser.add_argument("--suite", action="store_true", help="v2: standard-suite success vs v0")
     parser.add_argument(
         "--candidate",

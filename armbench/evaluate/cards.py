@@ -255,6 +255,13 @@ def _recipe_lines(meta: dict[str, Any]) -> list[str]:
             f"{imitation['initial_action_rmse']:.3g} -> {imitation['action_rmse']:.3g}, "
             "normalised units); then reinforcement learning on the reward"
         )
+        warmup = int(imitation.get("critic_warmup", 0))
+        if warmup:
+            lines.append(
+                f"- critic warm-up (`--critic-warmup {warmup}`): the actor was frozen for the "
+                f"first {warmup} env steps of reinforcement learning; an agent evaluated within "
+                "them has the clone's actor, with the observation statistics of that moment"
+            )
     return lines
 
 
@@ -345,7 +352,8 @@ def model_card_v2(
     ]
     if suite is not None:
         lines.append(
-            f"- standard-suite success: {suite['v2']:.0%} (the v0 agent: {suite['v0']:.0%})"
+            f"- standard-suite success: {suite['v2']:.0%} (the v0 agent: {suite['v0']:.0%}; "
+            f"raised: {_yes(suite['v2'] > suite['v0'])})"
         )
     lines += _across_seeds_lines(results)
     lines += ["", "## Reproduce", "", "```bash", *commands, "```", ""]

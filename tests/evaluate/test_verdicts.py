@@ -102,7 +102,15 @@ def test_a_cloned_rate_agents_card_says_how_it_was_trained() -> None:
     card = model_card_v2(meta, seeds, seeds[1], ["cmd0", "cmd1"], "median")
     assert "moves the normalised input by at most 0.1, 0.1" in card
     assert "behaviour clone of `lqr`" in card and "action RMSE 0.25 -> 0.0047" in card
-    assert "- shipped: seed 1. median" in card
+    assert "- shipped: seed 1. median" in card and "critic warm-up" not in card
+    warm = model_card_v2(
+        {**meta, "imitation": {**imitation, "critic_warmup": 20000}}, seeds, seeds[1], ["c"], "m"
+    )
+    assert "the actor was frozen for the first 20000 env steps" in warm
+    same = model_card_v2(meta, seeds, seeds[1], ["c"], "m", {"v2": 0.76, "v0": 0.76})
+    assert "- standard-suite success: 76% (the v0 agent: 76%; raised: **no**)" in same
+    up = model_card_v2(meta, seeds, seeds[1], ["c"], "m", {"v2": 0.81, "v0": 0.68})
+    assert "- standard-suite success: 81% (the v0 agent: 68%; raised: yes)" in up
     table = card.split("## Before and after reinforcement learning")[1]
     rows = [line.split("|")[1:-1] for line in table.splitlines() if line.startswith("| 1 |")]
     # seed 1 only (seed 0 has no clone): its clone (mean score 2) and its agent after RL (1)
