@@ -67,7 +67,8 @@ def controller(name: str, env_id: str, **kw: str) -> object:
 
 
 def agent_env(name: str, quiet: bool = False) -> gym.Env:
-    return env_of(AGENT_TASKS[name.split("-", 1)[1]].env_id, quiet)
+    """The env of a shipped agent's task (``-v2`` agents: the same task as v0's)."""
+    return env_of(AGENT_TASKS[name.split("-", 1)[1].removesuffix("-v2")].env_id, quiet)
 
 
 # ----------------------------------------------------------------------------- analytic loops
@@ -207,7 +208,13 @@ def test_multivariable_margins_and_peaks_equal_analytic() -> None:
 
 
 # ----------------------------------------------------------------------------- Jacobians
-@pytest.mark.parametrize("name", shipped_agents())
+#: the shipped agents whose map is their network alone (a rate agent's previous input is a
+#: state: its map is the generic one, finite differences only; its loop is checked by the
+#: v2 cards' tests)
+NETWORK_AGENTS = [n for n in shipped_agents() if load(n).meta.get("action_mode") != "rate"]
+
+
+@pytest.mark.parametrize("name", NETWORK_AGENTS)
 def test_autograd_equals_finite_differences(name: str) -> None:
     env = agent_env(name)
     agent = load(name, env)
