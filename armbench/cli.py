@@ -352,17 +352,24 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _imitation(args: argparse.Namespace) -> Any:
+    """The ``Imitation`` of ``--imitate`` and its options (the dataclass's defaults for those
+    not given); an option without ``--imitate`` is an error."""
     from armbench.agents.imitation import Imitation
 
+    options = {
+        "steps": args.imitate_steps,
+        "noise": args.imitate_noise,
+        "epochs": args.imitate_epochs,
+        "critic_warmup": args.critic_warmup,
+    }
+    given = {k: v for k, v in options.items() if v is not None}
     if not args.imitate:
+        if given:
+            flags = ", ".join(f"--{'critic-warmup' if k == 'critic_warmup' else 'imitate-' + k}"
+                              for k in given)  # fmt: skip
+            raise ValueError(f"{flags} need(s) --imitate CONTROLLER (the controller to clone)")
         return None
-    return Imitation(
-        expert=args.imitate,
-        steps=args.imitate_steps,
-        noise=args.imitate_noise,
-        epochs=args.imitate_epochs,
-        critic_warmup=args.critic_warmup,
-    )
+    return Imitation(expert=args.imitate, **given)
 
 
 def _expert(name: str) -> Any:
@@ -623,19 +630,17 @@ def build_parser() -> argparse.ArgumentParser:
         "to its actions), then train on the reward",
     )
     p_train.add_argument(
-        "--imitate-steps", type=int, default=200_000, help="env steps of demonstrations"
+        "--imitate-steps", type=int, help="env steps of demonstrations (default 200000)"
     )
     p_train.add_argument(
         "--imitate-noise",
         type=float,
-        default=0.1,
-        help="std of the perturbation of the demonstrated actions (normalised units)",
+        help="std of the perturbation of the demonstrated actions (normalised units; default 0.1)",
     )
-    p_train.add_argument("--imitate-epochs", type=int, default=30, help="passes of the fit")
+    p_train.add_argument("--imitate-epochs", type=int, help="passes of the fit (default 30)")
     p_train.add_argument(
         "--critic-warmup",
         type=int,
-        default=0,
         metavar="STEPS",
         help="with --imitate: env steps of RL during which the clone's actor is frozen and only "
         "the critic / value function learns",

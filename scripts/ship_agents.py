@@ -203,6 +203,7 @@ def ship_v2(
     if dest.exists():
         shutil.rmtree(dest)
     meta = {**meta, "name": name, "wall_time_s": chosen.wall_time_s}
+    meta.setdefault("hyperparameters", measured[results.index(chosen)][2]["hyperparameters"])
     meta["run_timesteps"] = chosen.run_timesteps
     write_agent(dest, {k: v for k, v in meta.items() if k != "layers"}, layers)
     rates = None

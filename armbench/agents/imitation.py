@@ -53,6 +53,12 @@ class Imitation:
         Env steps of reinforcement learning during which the clone's actor is frozen and only
         the critic (value function) learns, so that the first actor updates follow a critic
         that has seen the clone act (0: none).
+
+    Notes
+    -----
+    ``steps`` is rounded down to a multiple of the number of training envs. An off-policy
+    model (SAC, TD3) learns from the first step after cloning (``learning_starts`` is set to
+    0: SB3's random-action phase would replace the clone's actions).
     """
 
     expert: str
@@ -112,8 +118,10 @@ class CloneReport:
         (normalised action units), after the fit.
     initial_action_rmse : float
         The same before the fit.
-    expert_return : float
-        Mean undiscounted training return of the expert's finished episodes (perturbed).
+    expert_return : float or None
+        Mean undiscounted training return (the training reward's units per episode) of the
+        expert's finished, perturbed episodes; None when no episode finished within the
+        demonstrations (then PPO's value function is not fitted either).
     episodes : int
         Finished episodes in the demonstrations.
     """
@@ -121,7 +129,7 @@ class CloneReport:
     samples: int
     action_rmse: float
     initial_action_rmse: float
-    expert_return: float
+    expert_return: float | None
     episodes: int
 
 
@@ -165,14 +173,15 @@ def demonstrate(
     gamma: float,
     seed: int,
     replay_buffer: Any = None,
-) -> tuple[Demonstrations, float, int]:
+) -> tuple[Demonstrations, float | None, int]:
     """Run ``expert`` on the training vector env ``venv`` (SB3 ``VecNormalize``, which updates
     its statistics) with perturbed actions.
 
-    Returns the demonstrations, the mean undiscounted return of the finished episodes and
-    their number. With ``replay_buffer`` (an off-policy model's), every executed transition is
-    also stored there as SB3 stores its own (unnormalised observations and rewards, the
-    terminal observation of a finished episode), so that the critic learns from them.
+    Returns the demonstrations, the mean undiscounted return of the finished episodes (None
+    if none finished) and their number. With ``replay_buffer`` (an off-policy model's), every
+    executed transition is also stored there as SB3 stores its own (unnormalised observations
+    and rewards, the terminal observation of a finished episode), so that the critic learns
+    from them.
 
     Raises
     ------
@@ -189,7 +198,14 @@ def demonstrate(
     obs, labels, rewards, dones = [], [], [], []
     ep_return, finished = np.zeros(n_envs), []
     for _ in range(steps):
-        u, state = expert.predict(raw[:, :n_native_obs], state, starts, deterministic=True)
+        try:
+            u, state = expert.predict(raw[:, :n_native_obs], state, starts, deterministic=True)
+        except ArithmeticError as e:  # a baseline's ControllerDivergedError
+            raise ValueError(
+                f"the expert {imitation.expert!r} diverged on the randomised training envs "
+                f"({e}); it cannot be cloned there: lower --imitate-noise or clone another "
+                "controller"
+            ) from e
         u = np.asarray(u, dtype=np.float64).reshape(n_envs, -1)
         if not np.all(np.isfinite(u)):
             raise ValueError(
@@ -216,7 +232,7 @@ def demonstrate(
     demos = Demonstrations(
         obs=np.concatenate(obs), actions=np.concatenate(labels), returns=returns.reshape(-1)
     )
-    mean_return = float(np.mean(finished)) if finished else float("nan")
+    mean_return = float(np.mean(finished)) if finished else None
     return demos, mean_return, len(finished)
 
 

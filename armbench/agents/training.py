@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from armbench.agents.artifact import RATE_INPUT_PREFIX, write_agent
+from armbench.agents.artifact import RATE_INPUT_PREFIX, read_agent, write_agent
 from armbench.agents.checkpoints import (
     Checkpoint,
     best_evaluated_steps,
@@ -221,7 +221,7 @@ def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Pa
     n_envs = config.n_envs or hp.n_envs
     timesteps = config.timesteps or hp.n_timesteps
     torch.set_num_threads(1)  # reproducible curves on CPU
-    run = Path(config.out) / f"{config.algo}-{config.task.replace('/', '_')}-seed{config.seed}"
+    run = run_directory(config)
     algo_cls = _algo_class(config.algo)
     off_policy = config.algo in ("sac", "td3")
     identity = run_identity(
@@ -339,7 +339,20 @@ def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Pa
     return run
 
 
+def run_directory(config: TrainConfig) -> Path:
+    """The run directory of ``config``: ``<out>/<algo>-<task>-seed<seed>``."""
+    return Path(config.out) / f"{config.algo}-{config.task.replace('/', '_')}-seed{config.seed}"
+
+
 def _check_expert(config: TrainConfig, expert: Callable[[Any], Any] | None) -> None:
+    """Refuse an imitation without its expert, and a fresh run over an earlier run's clone
+    (its record would go into this run's agent files)."""
+    run = run_directory(config)
+    if not config.resume and ((run / "imitation.json").exists() or (run / "agent-bc").exists()):
+        raise FileExistsError(
+            f"{run} holds the clone of an earlier run (imitation.json, agent-bc/); pass "
+            "--resume to continue it, choose another --out or --seed, or delete the directory"
+        )
     if config.imitation is not None and expert is None and not config.resume:
         raise ValueError(
             f"TrainConfig.imitation clones {config.imitation.expert!r}: pass expert= (a function "
@@ -379,8 +392,15 @@ def _start_from_clone(
     )
     record = {**dataclasses.asdict(config.imitation), **dataclasses.asdict(report)}
     write_atomic(run / "imitation.json", json.dumps(record, indent=2))
-    extra = {"name": f"{config.algo}-{config.task}", "timesteps": 0, "seed": config.seed}
+    extra = {
+        "name": f"{config.algo}-{config.task}",
+        "timesteps": 0,
+        "seed": config.seed,
+        "hyperparameters": dataclasses.asdict(hp),
+    }
     export_model(model, venv, config, run / "agent-bc", extra)
+    if hasattr(model, "learning_starts"):  # off-policy: no random-action phase after the clone
+        model.learning_starts = 0
     return report
 
 
@@ -445,11 +465,15 @@ def _restore_best(
     exported = int(json.loads(meta_file.read_text()).get("timesteps", -1))
     if exported == best:
         return
+    with np.load(resumed.evaluations) as data:
+        best_mean = float(np.max(np.mean(data["results"], axis=1)))
+    if best == 0 and (run / "agent-bc" / "agent.json").is_file():  # the clone, at step 0
+        meta, layers = read_agent(run / "agent-bc")
+        write_agent(best_dir, {**meta, "best_mean_reward": best_mean}, layers)
+        return
     ck = checkpoint(resumed.model.parent, best, resumed.replay_buffer is not None)
     model = algo_cls.load(ck.model, device="cpu")
     vecnorm = VecNormalize.load(str(ck.vecnormalize), train_env)
-    with np.load(resumed.evaluations) as data:
-        best_mean = float(np.max(np.mean(data["results"], axis=1)))
     extra = {
         "name": f"{config.algo}-{config.task}",
         "timesteps": best,

@@ -206,8 +206,12 @@ def _bars_cells(v: AgentVerdicts) -> str:
 
 
 def _which(shipped: SeedResult) -> str:
+    """What the shipped seed's agent is, when it is its clone (shipped as the clone, or the
+    best evaluated agent at 0 steps: RL never beat it)."""
     if shipped.clone is not None and shipped.verdicts is shipped.clone:
         return " (its behaviour clone, before reinforcement learning)"
+    if shipped.clone is not None and shipped.timesteps == 0:
+        return " (its best evaluated agent is the clone at 0 steps: RL never beat it)"
     return ""
 
 
@@ -363,11 +367,14 @@ def model_card_v2(
 def relative_scores(results: Sequence[SeedResult]) -> tuple[FloatArray, FloatArray] | None:
     """Every episode's score over LQR's mean score on its case: a ``(seeds x episodes,
     cases)`` matrix of the agent's training seeds and a ``(episodes, cases)`` one of LQR
-    (None when the verdicts carry no episode scores). 1 is LQR's mean; lower is better."""
+    (None when the verdicts carry no episode scores, or LQR's mean on a case is not finite and
+    positive). 1 is LQR's mean; lower is better."""
     cases = results[0].verdicts.cases
     if not all(c.scores and c.lqr_scores for r in results for c in r.verdicts.cases):
         return None
     base = np.array([np.mean(c.lqr_scores) for c in cases])
+    if not np.all(np.isfinite(base) & (base > 0)):  # LQR lost an episode: no scale
+        return None
     agent = np.vstack([np.column_stack([c.scores for c in r.verdicts.cases]) for r in results])
     lqr = np.column_stack([c.lqr_scores for c in cases])
     return agent / base, lqr / base

@@ -168,7 +168,8 @@ def test_the_critic_warmup_freezes_the_actor_then_releases_it(algo: str) -> None
     actor1, critic1 = snapshot(actor_parameters(model)), snapshot(critic)
     assert all(torch.equal(a, b) for a, b in zip(actor0, actor1, strict=True))
     assert not all(torch.equal(a, b) for a, b in zip(critic0, critic1, strict=True))
-    model.learn(128, callback=critic_warmup_callback(0), reset_num_timesteps=False)
+    # frozen at the start of this segment (128 < 200 steps), released during it at 200
+    model.learn(256, callback=critic_warmup_callback(200), reset_num_timesteps=False)
     actor2 = snapshot(actor_parameters(model))
     assert not all(torch.equal(a, b) for a, b in zip(actor1, actor2, strict=True))
 
@@ -191,3 +192,48 @@ def test_every_evaluation_runs_the_same_episodes(tmp_path: Path) -> None:
     model.learn(96, callback=callback)
     returns = np.mean(callback.evaluations_results, axis=1)
     assert len(returns) == 3 and np.ptp(returns) == 0.0, returns
+
+
+def test_a_resumed_clone_keeps_the_clone_as_best_and_a_fresh_run_over_it_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Resuming a cloned run whose best evaluation is the clone (step 0) restores the clone
+    as ``agent-best/`` (no checkpoint exists at step 0); a fresh run into the directory of a
+    cloned run is refused (its clone record would go into the new run's agent files); an
+    imitation option without ``--imitate`` is an error."""
+    import json
+
+    from armbench.cli import main
+
+    def cli(timesteps: int, *extra: str) -> int:
+        return main(
+            ["train", "--algo", "ppo", "--task", "khan-tracking", "--timesteps", str(timesteps),
+             "--n-envs", "2", "--out", str(tmp_path), "--eval-freq", "128", "--no-progress",
+             "--hyperparams", "n_steps=32", "batch_size=64", "n_epochs=1", "learning_rate=0.1",
+             "--imitate", "lqr", "--imitate-steps", "1024", "--imitate-epochs", "20", *extra]
+        )  # fmt: skip
+
+    assert cli(256) == 0  # lr 0.1 wrecks the clone: RL's evaluations are worse than step 0's
+    run = tmp_path / "ppo-khan-tracking-seed0"
+    history = np.load(run / "eval" / "evaluations.npz")
+    assert int(np.argmax(history["results"].mean(axis=1))) == 0, history["results"].mean(axis=1)
+    # the cut-off segment exported something else as best; resuming must put the clone back
+    from armbench.agents.artifact import read_agent, write_agent
+
+    best_meta, layers = read_agent(run / "agent-best")
+    write_agent(run / "agent-best", {**best_meta, "timesteps": 256}, layers)
+    assert cli(384, "--resume") == 0
+    restored = json.loads((run / "agent-best" / "agent.json").read_text())
+    assert restored["timesteps"] == 0 and restored["imitation"]["expert"] == "lqr"
+    bc_layers = read_agent(run / "agent-bc")[1]
+    for a, b in zip(read_agent(run / "agent-best")[1], bc_layers, strict=True):
+        np.testing.assert_array_equal(a.w, b.w)  # the clone's weights, bit for bit
+        np.testing.assert_array_equal(a.b, b.b)
+    capsys.readouterr()
+    import shutil
+
+    shutil.rmtree(run / "checkpoints")
+    assert cli(256) == 2  # a fresh run over the clone's files
+    assert "holds the clone of an earlier run" in capsys.readouterr().err
+    assert main(["train", "--algo", "ppo", "--task", "khan-tracking", "--critic-warmup", "5"]) == 2
+    assert "--critic-warmup need(s) --imitate CONTROLLER" in capsys.readouterr().err
