@@ -148,6 +148,37 @@ def expert_labels(
     return np.clip((target - u_prev) / rate_step, -1.0, 1.0)
 
 
+@dataclass(frozen=True)
+class ActionLayout:
+    """Where the agent's observation and action differ from the expert's.
+
+    Attributes
+    ----------
+    n_native_obs : int
+        The env's own observation entries (what the expert sees); a rate agent's observation
+        has its previous normalised input after them.
+    u_max : ndarray, shape (n,)
+        Actuator limits (input units).
+    rate_step : ndarray, shape (n,), optional
+        A rate agent's largest move of the normalised input per decision (None: the action
+        is the input).
+    """
+
+    n_native_obs: int
+    u_max: FloatArray
+    rate_step: FloatArray | None = None
+
+    def expert_obs(self, obs: FloatArray) -> FloatArray:
+        """The expert's part (B, n_native_obs) of a batch of agent observations."""
+        return obs[:, : self.n_native_obs]
+
+    def labels(self, expert_u: FloatArray, obs: FloatArray) -> FloatArray:
+        """The agent's actions (:func:`expert_labels`) for the expert's inputs (B, n) in the
+        agent observations ``obs`` (B, d)."""
+        u_prev = obs[:, self.n_native_obs :] if self.rate_step is not None else None
+        return expert_labels(expert_u, self.u_max, u_prev, self.rate_step)
+
+
 def discounted_returns(
     rewards: FloatArray, dones: npt.NDArray[np.bool_], gamma: float
 ) -> FloatArray:
@@ -166,9 +197,7 @@ def discounted_returns(
 def demonstrate(
     venv: Any,
     expert: Any,
-    n_native_obs: int,
-    u_max: FloatArray,
-    rate_step: FloatArray | None,
+    layout: ActionLayout,
     imitation: Imitation,
     gamma: float,
     seed: int,
@@ -199,7 +228,7 @@ def demonstrate(
     ep_return, finished = np.zeros(n_envs), []
     for _ in range(steps):
         try:
-            u, state = expert.predict(raw[:, :n_native_obs], state, starts, deterministic=True)
+            u, state = expert.predict(layout.expert_obs(raw), state, starts, deterministic=True)
         except ArithmeticError as e:  # a baseline's ControllerDivergedError
             raise ValueError(
                 f"the expert {imitation.expert!r} diverged on the randomised training envs "
@@ -212,8 +241,7 @@ def demonstrate(
                 f"the expert {imitation.expert!r} returned a non-finite input on the training "
                 "envs; it cannot be cloned on this task"
             )
-        u_prev = raw[:, n_native_obs:] if rate_step is not None else None
-        label = expert_labels(u, u_max, u_prev, rate_step)
+        label = layout.labels(u, raw)
         act = np.clip(label + imitation.noise * rng.standard_normal(label.shape), -1.0, 1.0)
         obs.append(raw)
         labels.append(label)
@@ -368,9 +396,7 @@ def clone(
     model: Any,
     venv: Any,
     expert: Any,
-    n_native_obs: int,
-    u_max: FloatArray,
-    rate_step: FloatArray | None,
+    layout: ActionLayout,
     imitation: Imitation,
     gamma: float,
     seed: int,
@@ -378,9 +404,7 @@ def clone(
     """Demonstrate (:func:`demonstrate`) and fit (:func:`fit_clone`) in one call; an off-policy
     model's replay buffer receives the demonstrated transitions."""
     buffer = getattr(model, "replay_buffer", None)
-    demos, mean_return, episodes = demonstrate(
-        venv, expert, n_native_obs, u_max, rate_step, imitation, gamma, seed, buffer
-    )
+    demos, mean_return, episodes = demonstrate(venv, expert, layout, imitation, gamma, seed, buffer)
     before, after = fit_clone(model, venv.normalize_obs, demos, imitation, seed)
     return CloneReport(
         samples=int(demos.obs.shape[0]),
@@ -392,6 +416,7 @@ def clone(
 
 
 __all__ = [
+    "ActionLayout",
     "CloneReport",
     "Demonstrations",
     "Imitation",

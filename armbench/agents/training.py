@@ -26,7 +26,12 @@ from armbench.agents.checkpoints import (
     write_run_config,
 )
 from armbench.agents.config import TrainConfig, load_hyperparameters, parse_hyperparameters
-from armbench.agents.imitation import CloneReport, clone, critic_warmup_callback
+from armbench.agents.imitation import (
+    ActionLayout,
+    CloneReport,
+    clone,
+    critic_warmup_callback,
+)
 from armbench.agents.importing import actor_layers, obs_normalization
 from armbench.agents.rate import RateAction, rate_vec_env_class
 from armbench.files import write_atomic
@@ -378,14 +383,16 @@ def _start_from_clone(
         return None
     native = _native(venv)
     policy = expert(design_env(native.task.replace(randomization=None)))
-    rate = _rate_action(native).step if config.action_mode == "rate" else None
+    layout = ActionLayout(
+        len(native.obs_names),
+        np.asarray(native.sim.umax, dtype=np.float64),
+        _rate_action(native).step if config.action_mode == "rate" else None,
+    )
     report = clone(
         model,
         venv,
         policy,
-        len(native.obs_names),
-        np.asarray(native.sim.umax, dtype=np.float64),
-        rate,
+        layout,
         config.imitation,
         float(hp.algo_kwargs.get("gamma", 0.99)),
         seed,

@@ -112,7 +112,7 @@ def test_an_off_policy_clone_starts_with_the_demonstrations_in_its_replay_buffer
     from stable_baselines3 import SAC
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from armbench.agents.imitation import clone
+    from armbench.agents.imitation import ActionLayout, clone
     from armbench.agents.training import make_train_env
     from armbench.envs.arm_env import design_env
 
@@ -124,10 +124,8 @@ def test_an_off_policy_clone_starts_with_the_demonstrations_in_its_replay_buffer
     native = venv.venv.venv.venv.venv  # VecNormalize > monitor > rate > SB3 adapter > native
     expert = make("lqr", design_env(native.task.replace(randomization=None)))
     imitation = Imitation("lqr", steps=100, epochs=1)
-    report = clone(
-        model, venv, expert, len(native.obs_names), native.sim.umax,
-        np.array([0.1, 0.1]), imitation, 0.99, 0,
-    )  # fmt: skip
+    layout = ActionLayout(len(native.obs_names), native.sim.umax, np.array([0.1, 0.1]))
+    report = clone(model, venv, expert, layout, imitation, 0.99, 0)
     buf = model.replay_buffer
     assert report.samples == 100 and buf.size() == 50 and report.episodes == 4
     obs, nxt, done = buf.observations[:50], buf.next_observations[:50], buf.dones[:50]
