@@ -36,6 +36,25 @@ def _save(fig: Any, path: Path, dpi: int) -> None:
     write_atomic(path, buf.getvalue())
 
 
+def _margins(
+    fig: Any, *, left: float, right: float, bottom: float, top: float, wspace: float, hspace: float
+) -> None:
+    """Fixed subplot margins and gaps [inch] (``tight_layout``'s job, without its layout
+    passes: a figure with a layout engine is laid out twice more before it is drawn)."""
+    w, h = fig.get_size_inches()
+    rows, cols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry()
+    ax_w = (w - left - right - wspace * (cols - 1)) / cols
+    ax_h = (h - bottom - top - hspace * (rows - 1)) / rows
+    fig.subplots_adjust(
+        left=left / w,
+        right=1 - right / w,
+        bottom=bottom / h,
+        top=1 - top / h,
+        wspace=wspace / ax_w,
+        hspace=hspace / ax_h,
+    )
+
+
 def _safe(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
 
@@ -94,7 +113,7 @@ def response_figure(path: Path, label: str, curves: Mapping[str, Mapping[str, An
                 axes[1, j].axhline(sgn * umax, color="grey", lw=0.6, ls=":")
     axes[0, 0].legend(fontsize="x-small", ncol=2)
     fig.suptitle(f"{label} (first seed)")
-    fig.tight_layout()
+    _margins(fig, left=0.9, right=0.15, bottom=0.5, top=0.45, wspace=0.95, hspace=0.15)
     _save(fig, path, 80)
     plt.close(fig)
     return path

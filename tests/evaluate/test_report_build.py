@@ -54,6 +54,40 @@ def test_figures_drawn_by_workers_are_the_serial_figures(run: Path) -> None:
     assert {"leaderboard", "pareto", "margins", "response", "robustness"} <= kinds
 
 
+@pytest.mark.parametrize("n_joints", [1, 2])
+def test_response_figure_keeps_every_label_inside_its_canvas(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, n_joints: int
+) -> None:
+    """Fixed margins (no tight_layout): long tick labels, axis labels, the legend and the
+    title all lie inside the figure, and no axes' labels reach into other axes."""
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from armbench.evaluate import figures
+
+    t = np.linspace(0.0, 5.0, 200)
+    y = 1.5708 + 2.5e-4 * np.sin(np.outer(t, np.arange(1, n_joints + 1)))  # long tick labels
+    u = -2000.0 * np.cos(np.outer(t, np.ones(n_joints)))
+    trace = {"t": t, "y": y, "u": u, "r": y, "u_max": [2000.0] * n_joints}
+    curves = {f"controller-with-a-long-name-{k}": trace for k in range(12)}
+    drawn: list[Any] = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path, dpi: drawn.append(fig))
+    figures.response_figure(tmp_path / "r.png", "bhadra-step-q1", curves)
+    fig = drawn[0]
+    canvas_agg = FigureCanvasAgg(fig)  # closed by response_figure: draw it again
+    canvas_agg.draw()
+    renderer = canvas_agg.get_renderer()
+    canvas = fig.bbox
+    boxes = [ax.get_tightbbox(renderer) for ax in fig.axes]
+    for box in [*boxes, fig._suptitle.get_window_extent(renderer)]:
+        assert canvas.x0 <= box.x0 and box.x1 <= canvas.x1, (box, canvas)
+        assert canvas.y0 <= box.y0 and box.y1 <= canvas.y1, (box, canvas)
+    for a in fig.axes:  # no axes' labels reach into another one's frame
+        for b, box in zip(fig.axes, boxes, strict=True):
+            if b is not a:
+                assert not a.get_window_extent(renderer).overlaps(box), (a, b)
+
+
 def test_a_report_from_shared_tables_is_the_report_computed_alone(run: Path) -> None:
     rows, units, meta = _stored(run)
     alone = build_report(run, rows, meta, None)
