@@ -87,7 +87,12 @@ class Unit:
     def fingerprint(self) -> str:
         """Hash of everything the unit's numbers depend on: the scenario's definition and the
         task configurations it runs and designs on, the success band, delay and seeds, the
-        controller (agent weights included) and the source code of the package."""
+        controller (agent weights included) and the source code of the package (computed
+        once per unit: a run asks for it about eight times)."""
+        return self._fingerprint
+
+    @functools.cached_property
+    def _fingerprint(self) -> str:
         sc, case = self.scenario, self.case
         text = "|".join(
             (
