@@ -361,12 +361,13 @@ def _imitation(args: argparse.Namespace) -> Any:
         "noise": args.imitate_noise,
         "epochs": args.imitate_epochs,
         "critic_warmup": args.critic_warmup,
+        "bc_weight": args.bc_weight,
     }
+    flag = {"critic_warmup": "--critic-warmup", "bc_weight": "--bc-weight"}
     given = {k: v for k, v in options.items() if v is not None}
     if not args.imitate:
         if given:
-            flags = ", ".join(f"--{'critic-warmup' if k == 'critic_warmup' else 'imitate-' + k}"
-                              for k in given)  # fmt: skip
+            flags = ", ".join(flag.get(k, f"--imitate-{k}") for k in given)
             raise ValueError(f"{flags} need(s) --imitate CONTROLLER (the controller to clone)")
         return None
     return Imitation(expert=args.imitate, **given)
@@ -644,6 +645,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="STEPS",
         help="with --imitate: env steps of RL during which the clone's actor is frozen and only "
         "the critic / value function learns",
+    )
+    p_train.add_argument(
+        "--bc-weight",
+        type=float,
+        metavar="W",
+        help="with --imitate, SAC/TD3: keep a behaviour-cloning term on the demonstrations in "
+        "every actor update, W x mean|Q| x squared action error (TD3+BC; 0.4 is its alpha=2.5)",
     )
     p_train.add_argument(
         "--resume",

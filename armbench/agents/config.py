@@ -352,6 +352,11 @@ class TrainConfig:
                 f"TrainConfig.imitation must be an armbench.agents.imitation.Imitation, got "
                 f"{self.imitation!r}"
             )
+        if self.imitation is not None and self.imitation.bc_weight > 0 and self.algo == "ppo":
+            raise ValueError(
+                "Imitation.bc_weight (--bc-weight) regularises an off-policy actor against its "
+                "critic; it applies to SAC and TD3, not to PPO"
+            )
         for flag in ("randomize", "resume"):
             if not isinstance(getattr(self, flag), bool):
                 raise TypeError(f"TrainConfig.{flag} must be a bool, got {getattr(self, flag)!r}")

@@ -53,6 +53,12 @@ class Imitation:
         Env steps of reinforcement learning during which the clone's actor is frozen and only
         the critic (value function) learns, so that the first actor updates follow a critic
         that has seen the clone act (0: none).
+    bc_weight : float
+        SAC/TD3 only: weight of a behaviour-cloning term kept in every actor update of
+        reinforcement learning (TD3+BC, Fujimoto & Gu 2021): the actor's loss becomes
+        ``loss + bc_weight * mean|Q| * mean((pi(s) - a_expert)^2)`` on a batch of the
+        demonstrations (0: none; TD3+BC's ``alpha = 2.5`` is ``bc_weight = 0.4``). It keeps
+        the actor near the clone where the critic's action gradient is not yet trustworthy.
 
     Notes
     -----
@@ -68,6 +74,7 @@ class Imitation:
     batch_size: int = 1024
     learning_rate: float = 1e-3
     critic_warmup: int = 0
+    bc_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.expert:
@@ -84,6 +91,10 @@ class Imitation:
             raise ValueError(f"Imitation.noise must lie in [0, 1], got {self.noise!r}")
         if not (np.isfinite(self.learning_rate) and self.learning_rate > 0.0):
             raise ValueError(f"Imitation.learning_rate must be > 0, got {self.learning_rate!r}")
+        if not (isinstance(self.bc_weight, int | float) and np.isfinite(self.bc_weight)):
+            raise ValueError(f"Imitation.bc_weight must be a finite number, got {self.bc_weight!r}")
+        if self.bc_weight < 0.0:
+            raise ValueError(f"Imitation.bc_weight must be >= 0, got {self.bc_weight!r}")
 
 
 @dataclass(frozen=True)
@@ -385,6 +396,104 @@ def critic_warmup_callback(steps: int) -> Any:
     return CriticWarmup()
 
 
+class BehaviourRegularizedOptimizer:
+    """The actor optimiser of an SB3 SAC or TD3 model with a behaviour-cloning term (TD3+BC).
+
+    SB3 updates the actor by ``zero_grad(); actor_loss.backward(); step()``. Before the
+    wrapped optimiser's ``step``, this adds the gradient of ``weight * mean|Q| * mean((pi(s)
+    - a)^2)`` over a random batch of the demonstrations (``mean|Q|``: the critic's value of
+    the actor's own actions on that batch, held constant, so that the term's weight does not
+    depend on the reward's scale). So one Adam step follows the gradient of the sum of SB3's
+    actor loss and the term, as TD3+BC's does. While the actor is frozen (a critic warm-up)
+    nothing is added. Everything else is the wrapped optimiser's (its state is what is saved).
+    """
+
+    def __init__(
+        self,
+        inner: Any,
+        model: Any,
+        demos: Demonstrations,
+        normalize_obs: Callable[[FloatArray], FloatArray],
+        weight: float,
+        batch_size: int,
+        seed: int,
+    ) -> None:
+        import torch
+
+        self.inner = inner
+        self.model = model
+        self.demos = demos
+        self.normalize_obs = normalize_obs
+        self.weight = float(weight)
+        self.batch_size = int(batch_size)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.targets = torch.as_tensor(demos.actions, dtype=torch.float32)
+
+    def __getattr__(self, name: str) -> Any:  # param_groups, state, ...: the wrapped one's
+        return getattr(self.inner, name)
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        self.inner.zero_grad(set_to_none=set_to_none)
+
+    def state_dict(self) -> dict[str, Any]:
+        return dict(self.inner.state_dict())
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.inner.load_state_dict(state)
+
+    def bc_loss(self) -> Any:
+        """The behaviour-cloning term on a fresh batch of demonstrations (differentiable)."""
+        import torch
+
+        n = self.demos.obs.shape[0]
+        idx = torch.randint(n, (min(self.batch_size, n),), generator=self.generator)
+        obs = torch.as_tensor(self.normalize_obs(self.demos.obs[idx.numpy()]), dtype=torch.float32)
+        act = _actor_output(self.model, obs)
+        with torch.no_grad():
+            q = torch.cat(self.model.critic(obs, act), dim=1).min(dim=1).values
+            scale = q.abs().mean()
+        return self.weight * scale * torch.mean((act - self.targets[idx]) ** 2)
+
+    def step(self, closure: Any = None) -> Any:
+        trainable = any(
+            p.requires_grad for group in self.inner.param_groups for p in group["params"]
+        )
+        if trainable and self.weight > 0.0:
+            self.bc_loss().backward()
+        return self.inner.step(closure)
+
+
+def regularize_actor(
+    model: Any,
+    demos: Demonstrations,
+    normalize_obs: Callable[[FloatArray], FloatArray],
+    weight: float,
+    batch_size: int,
+    seed: int,
+) -> BehaviourRegularizedOptimizer:
+    """Give an SB3 SAC or TD3 model's actor a behaviour-cloning term on ``demos`` in every
+    update from now on (:class:`BehaviourRegularizedOptimizer`); returns the wrapper.
+
+    Raises
+    ------
+    ValueError
+        The model is not SAC or TD3 (PPO has no critic of actions to regularise against).
+    """
+    if type(model).__name__ not in ("SAC", "TD3"):
+        raise ValueError(
+            f"a behaviour-cloning term needs an off-policy actor-critic (SAC or TD3), not a "
+            f"{type(model).__name__}; drop bc_weight (--bc-weight) for it"
+        )
+    inner = model.actor.optimizer
+    if isinstance(inner, BehaviourRegularizedOptimizer):
+        inner = inner.inner
+    wrapped = BehaviourRegularizedOptimizer(
+        inner, model, demos, normalize_obs, weight, batch_size, seed
+    )
+    model.actor.optimizer = wrapped
+    return wrapped
+
+
 def _sync_targets(model: Any) -> None:
     """Copy the fitted actor into TD3's target actor (SAC has none)."""
     target = getattr(model, "actor_target", None)
@@ -400,23 +509,26 @@ def clone(
     imitation: Imitation,
     gamma: float,
     seed: int,
-) -> CloneReport:
+) -> tuple[CloneReport, Demonstrations]:
     """Demonstrate (:func:`demonstrate`) and fit (:func:`fit_clone`) in one call; an off-policy
-    model's replay buffer receives the demonstrated transitions."""
+    model's replay buffer receives the demonstrated transitions. Returns the fit's report and
+    the demonstrations."""
     buffer = getattr(model, "replay_buffer", None)
     demos, mean_return, episodes = demonstrate(venv, expert, layout, imitation, gamma, seed, buffer)
     before, after = fit_clone(model, venv.normalize_obs, demos, imitation, seed)
-    return CloneReport(
+    report = CloneReport(
         samples=int(demos.obs.shape[0]),
         action_rmse=after,
         initial_action_rmse=before,
         expert_return=mean_return,
         episodes=episodes,
     )
+    return report, demos
 
 
 __all__ = [
     "ActionLayout",
+    "BehaviourRegularizedOptimizer",
     "CloneReport",
     "Demonstrations",
     "Imitation",
@@ -427,5 +539,6 @@ __all__ = [
     "discounted_returns",
     "expert_labels",
     "fit_clone",
+    "regularize_actor",
     "store",
 ]

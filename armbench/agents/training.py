@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import platform
 import time
@@ -29,8 +30,11 @@ from armbench.agents.config import TrainConfig, load_hyperparameters, parse_hype
 from armbench.agents.imitation import (
     ActionLayout,
     CloneReport,
+    Demonstrations,
+    Imitation,
     clone,
     critic_warmup_callback,
+    regularize_actor,
 )
 from armbench.agents.importing import actor_layers, obs_normalization
 from armbench.agents.rate import RateAction, rate_vec_env_class
@@ -276,8 +280,7 @@ def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Pa
     else:
         model = _new_model(algo_cls, venv, hp, config.seed, run)
     run.mkdir(parents=True, exist_ok=True)
-    fresh_expert = None if resumed else expert
-    cloned = _start_from_clone(model, venv, config, fresh_expert, hp, seed, run) is not None
+    cloned = _imitation_start(model, venv, config, expert, hp, seed, run, resumed is not None)
     freq = max(1, config.eval_freq // n_envs)
     best = _export_best_class()(
         venv, config, run / "agent-best", {"hyperparameters": dataclasses.asdict(hp)}
@@ -388,7 +391,7 @@ def _start_from_clone(
         np.asarray(native.sim.umax, dtype=np.float64),
         _rate_action(native).step if config.action_mode == "rate" else None,
     )
-    report = clone(
+    report, demos = clone(
         model,
         venv,
         policy,
@@ -399,6 +402,11 @@ def _start_from_clone(
     )
     record = {**dataclasses.asdict(config.imitation), **dataclasses.asdict(report)}
     write_atomic(run / "imitation.json", json.dumps(record, indent=2))
+    if config.imitation.bc_weight > 0.0:  # kept for the term, and for a resumed run's
+        buf = io.BytesIO()
+        np.savez(buf, obs=demos.obs, actions=demos.actions)
+        write_atomic(run / DEMONSTRATIONS, buf.getvalue())
+        _regularize(model, venv, config.imitation, demos, seed)
     extra = {
         "name": f"{config.algo}-{config.task}",
         "timesteps": 0,
@@ -409,6 +417,60 @@ def _start_from_clone(
     if hasattr(model, "learning_starts"):  # off-policy: no random-action phase after the clone
         model.learning_starts = 0
     return report
+
+
+#: The demonstrations a run with a behaviour-cloning term keeps (``obs``, ``actions``).
+DEMONSTRATIONS = "demonstrations.npz"
+
+
+def _regularize(
+    model: Any, venv: Any, imitation: Imitation, demos: Demonstrations, seed: int
+) -> None:
+    """Install the behaviour-cloning term of ``imitation.bc_weight`` on the model's actor."""
+    regularize_actor(
+        model, demos, venv.normalize_obs, imitation.bc_weight, imitation.batch_size, seed
+    )
+
+
+def _imitation_start(
+    model: Any,
+    venv: Any,
+    config: TrainConfig,
+    expert: Callable[[Any], Any] | None,
+    hp: Any,
+    seed: int,
+    run: Path,
+    resumed: bool,
+) -> bool:
+    """Clone the expert into a fresh run's model (True if it did); a resumed run's clone is
+    its past, its behaviour-cloning term is installed again."""
+    if resumed:
+        return _resume_regularized(model, venv, config, run, seed)
+    return _start_from_clone(model, venv, config, expert, hp, seed, run) is not None
+
+
+def _resume_regularized(model: Any, venv: Any, config: TrainConfig, run: Path, seed: int) -> bool:
+    """A resumed run with a behaviour-cloning term: the term again, on the run's own
+    demonstrations (``demonstrations.npz``). Returns False (nothing was cloned).
+
+    Raises
+    ------
+    FileNotFoundError
+        The run has no ``demonstrations.npz``.
+    """
+    if config.imitation is None or config.imitation.bc_weight <= 0.0:
+        return False
+    path = run / DEMONSTRATIONS
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"cannot resume {run} with a behaviour-cloning term: {path} is missing (it is "
+            "written when the run clones its expert); train it afresh"
+        )
+    with np.load(path) as data:
+        obs, actions = np.asarray(data["obs"]), np.asarray(data["actions"])
+    demos = Demonstrations(obs, actions, np.full(obs.shape[0], np.nan))
+    _regularize(model, venv, config.imitation, demos, seed)
+    return False
 
 
 def _evaluate_clone(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -36,7 +37,13 @@ def test_discounted_returns_stop_at_each_episode_end() -> None:
 
 @pytest.mark.parametrize(
     ("field", "value", "match"),
-    [("steps", 0, "positive"), ("noise", -0.1, r"\[0, 1\]"), ("expert", "", "name")],
+    [
+        ("steps", 0, "positive"),
+        ("noise", -0.1, r"\[0, 1\]"),
+        ("expert", "", "name"),
+        ("bc_weight", -0.4, ">= 0"),
+        ("bc_weight", float("nan"), "finite"),
+    ],
 )
 def test_a_bad_imitation_option_names_itself(field: str, value: object, match: str) -> None:
     kwargs: dict[str, object] = {"expert": "lqr", field: value}
@@ -125,7 +132,8 @@ def test_an_off_policy_clone_starts_with_the_demonstrations_in_its_replay_buffer
     expert = make("lqr", design_env(native.task.replace(randomization=None)))
     imitation = Imitation("lqr", steps=100, epochs=1)
     layout = ActionLayout(len(native.obs_names), native.sim.umax, np.array([0.1, 0.1]))
-    report = clone(model, venv, expert, layout, imitation, 0.99, 0)
+    report, demos = clone(model, venv, expert, layout, imitation, 0.99, 0)
+    assert demos.obs.shape == (100, len(native.obs_names) + 2) and demos.actions.shape == (100, 2)
     buf = model.replay_buffer
     assert report.samples == 100 and buf.size() == 50 and report.episodes == 4
     obs, nxt, done = buf.observations[:50], buf.next_observations[:50], buf.dones[:50]
@@ -235,3 +243,150 @@ def test_a_resumed_clone_keeps_the_clone_as_best_and_a_fresh_run_over_it_is_refu
     assert "holds the clone of an earlier run" in capsys.readouterr().err
     assert main(["train", "--algo", "ppo", "--task", "khan-tracking", "--critic-warmup", "5"]) == 2
     assert "--critic-warmup need(s) --imitate CONTROLLER" in capsys.readouterr().err
+
+
+class _Recorder:
+    """An optimiser that records the gradients it is asked to step with."""
+
+    def __init__(self, params: list[Any]) -> None:
+        self.param_groups = [{"params": params, "lr": 1e-3}]
+        self.grads: list[list[Any]] = []
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        for p in self.param_groups[0]["params"]:
+            p.grad = None
+
+    def step(self, closure: Any = None) -> None:
+        self.grads.append(
+            [None if p.grad is None else p.grad.clone() for p in self.param_groups[0]["params"]]
+        )
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"recorder": True}
+
+
+def _small_sac() -> Any:
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from armbench.agents.training import make_train_env
+
+    venv = VecNormalize(make_train_env(TrainConfig(algo="sac", task="khan-tracking"), 2, 0))
+    return SAC("MlpPolicy", venv, learning_starts=0, batch_size=32, seed=0, device="cpu")
+
+
+def test_the_bc_term_adds_its_gradient_to_each_actor_step() -> None:
+    """TD3+BC's term: the actor's step gets the gradient of ``w mean|Q| mean((pi(s) - a)^2)``
+    over a seeded batch of demonstrations (``mean|Q|`` held constant), on top of the loss
+    SB3 backpropagated; nothing while the actor is frozen; the wrapped optimiser's state is
+    what is saved; PPO is refused."""
+    import torch
+
+    from armbench.agents.imitation import Demonstrations, regularize_actor
+
+    model = _small_sac()
+    params = list(model.actor.parameters())
+    recorder = _Recorder(params)
+    model.actor.optimizer = recorder
+    rng = np.random.default_rng(0)
+    n, d = 50, model.observation_space.shape[0]
+    demos = Demonstrations(rng.normal(size=(n, d)), rng.uniform(-1, 1, (n, 2)), np.zeros(n))
+    wrapped = regularize_actor(model, demos, lambda o: o, 0.7, 16, seed=3)
+    assert model.actor.optimizer is wrapped and wrapped.state_dict() == {"recorder": True}
+    assert wrapped.param_groups is recorder.param_groups  # SB3 sets the lr through these
+    obs0 = torch.as_tensor(demos.obs[:4], dtype=torch.float32)
+    wrapped.zero_grad()
+    model.actor(obs0, deterministic=True).sum().backward()  # SB3's actor loss, a stand-in
+    wrapped.step()
+    # by hand: the same batch (the term's generator, seeded 3), autograd of the formula
+    idx = torch.randint(n, (16,), generator=torch.Generator().manual_seed(3))
+    obs = torch.as_tensor(demos.obs[idx.numpy()], dtype=torch.float32)
+    target = torch.as_tensor(demos.actions, dtype=torch.float32)[idx]
+    act = model.actor(obs, deterministic=True)
+    q = torch.cat(model.critic(obs, act), dim=1).min(dim=1).values.abs().mean().detach()
+    expected = model.actor(obs0, deterministic=True).sum() + 0.7 * q * ((act - target) ** 2).mean()
+    grads = torch.autograd.grad(expected, params, allow_unused=True)  # log-std: unused
+    assert sum(g is not None for g in grads) >= 6
+    for got, want in zip(recorder.grads[0], grads, strict=True):
+        if want is None:
+            assert got is None
+        else:
+            torch.testing.assert_close(got, want)
+    for p in params:  # a critic warm-up: the term is not added
+        p.requires_grad_(False)
+    wrapped.zero_grad()
+    wrapped.step()
+    assert all(g is None for g in recorder.grads[1])
+    with pytest.raises(ValueError, match="SAC and TD3, not to PPO"):
+        TrainConfig(algo="ppo", task="khan-tracking", imitation=Imitation("lqr", bc_weight=0.4))
+
+
+def test_the_bc_term_keeps_sac_near_its_clone() -> None:
+    """A fast-learning SAC (lr 3e-3) drifts away from its clone's actions; with a strong
+    behaviour-cloning term the same run stays several times closer to them."""
+    import torch
+
+    from armbench.agents.imitation import ActionLayout, clone, regularize_actor
+    from armbench.envs.arm_env import design_env
+
+    def drift(weight: float) -> float:
+        model = _small_sac()
+        venv = model.get_env()
+        native = venv.venv.venv.venv  # VecNormalize > monitor > SB3 adapter > native
+        expert = make("lqr", design_env(native.task.replace(randomization=None)))
+        layout = ActionLayout(len(native.obs_names), native.sim.umax, None)
+        _, demos = clone(
+            model, venv, expert, layout, Imitation("lqr", steps=400, epochs=20), 0.99, 0
+        )
+        for group in model.actor.optimizer.param_groups:
+            group["lr"] = 3e-3
+        model.lr_schedule = lambda _: 3e-3
+        if weight:
+            regularize_actor(model, demos, venv.normalize_obs, weight, 64, seed=0)
+        model.learn(300)
+        obs = torch.as_tensor(venv.normalize_obs(demos.obs), dtype=torch.float32)
+        with torch.no_grad():
+            act = model.actor(obs, deterministic=True).numpy()
+        return float(np.sqrt(np.mean((act - demos.actions) ** 2)))
+
+    free, held = drift(0.0), drift(50.0)
+    assert held < 0.5 * free, (held, free)
+
+
+def test_a_resumed_run_keeps_its_bc_term_on_its_own_demonstrations(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--bc-weight``: the run keeps its demonstrations; a resumed run installs the term on
+    them again, and cannot resume without them; the option needs ``--imitate``."""
+    from armbench.agents import training
+    from armbench.cli import main
+
+    def cli(timesteps: int, *extra: str) -> int:
+        return main(
+            ["train", "--algo", "sac", "--task", "khan-tracking", "--timesteps", str(timesteps),
+             "--n-envs", "2", "--out", str(tmp_path), "--eval-freq", "64", "--no-progress",
+             "--hyperparams", "batch_size=32", "buffer_size=2000",
+             "--imitate", "lqr", "--imitate-steps", "128", "--imitate-epochs", "2",
+             "--bc-weight", "0.4", *extra]
+        )  # fmt: skip
+
+    installed: list[float] = []
+    real = training.regularize_actor
+
+    def spy(model: Any, demos: Any, *args: Any, **kwargs: Any) -> Any:
+        installed.append(float(demos.obs.shape[0]))
+        return real(model, demos, *args, **kwargs)
+
+    monkeypatch.setattr(training, "regularize_actor", spy)
+    assert cli(64) == 0
+    run = tmp_path / "sac-khan-tracking-seed0"
+    with np.load(run / "demonstrations.npz") as data:
+        assert data["obs"].shape[0] == 128 and data["actions"].shape == (128, 2)
+    assert cli(128, "--resume") == 0
+    assert installed == [128.0, 128.0]  # fresh, then resumed: the same demonstrations
+    (run / "demonstrations.npz").unlink()
+    capsys.readouterr()
+    assert cli(192, "--resume") == 2
+    assert "demonstrations.npz is missing" in capsys.readouterr().err
+    assert main(["train", "--algo", "sac", "--task", "khan-tracking", "--bc-weight", "1"]) == 2
+    assert "--bc-weight need(s) --imitate CONTROLLER" in capsys.readouterr().err
