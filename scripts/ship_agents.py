@@ -78,6 +78,8 @@ def _imitate_flags(imitation: dict[str, Any] | None) -> str:
             flags += f" --imitate-{key} {imitation[key]}"
     if imitation.get("critic_warmup"):
         flags += f" --critic-warmup {imitation['critic_warmup']}"
+    if imitation.get("bc_weight"):
+        flags += f" --bc-weight {imitation['bc_weight']:g}"
     return flags
 
 

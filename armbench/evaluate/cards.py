@@ -266,6 +266,14 @@ def _recipe_lines(meta: dict[str, Any]) -> list[str]:
                 f"first {warmup} env steps of reinforcement learning; an agent evaluated within "
                 "them has the clone's actor, with the observation statistics of that moment"
             )
+        bc = float(imitation.get("bc_weight", 0.0))
+        if bc:
+            lines.append(
+                f"- behaviour-cloning term (`--bc-weight {bc:g}`, TD3+BC, Fujimoto & Gu 2021): "
+                f"every actor update of reinforcement learning also minimised {bc:g} x mean|Q| "
+                "x the squared error to the controller's actions on a batch of the "
+                "demonstrations"
+            )
     return lines
 
 

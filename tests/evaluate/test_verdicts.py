@@ -107,6 +107,11 @@ def test_a_cloned_rate_agents_card_says_how_it_was_trained() -> None:
         {**meta, "imitation": {**imitation, "critic_warmup": 20000}}, seeds, seeds[1], ["c"], "m"
     )
     assert "the actor was frozen for the first 20000 env steps" in warm
+    assert "behaviour-cloning term" not in warm
+    bc = model_card_v2(
+        {**meta, "imitation": {**imitation, "bc_weight": 0.4}}, seeds, seeds[1], ["c"], "m"
+    )
+    assert "behaviour-cloning term (`--bc-weight 0.4`, TD3+BC" in bc
     same = model_card_v2(meta, seeds, seeds[1], ["c"], "m", {"v2": 0.76, "v0": 0.76})
     assert "- standard-suite success: 76% (the v0 agent: 76%; raised: **no**)" in same
     up = model_card_v2(meta, seeds, seeds[1], ["c"], "m", {"v2": 0.81, "v0": 0.68})
