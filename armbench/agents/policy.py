@@ -174,8 +174,8 @@ class RatePolicy(LearnedPolicy):
     """A trained agent with the rate action (:mod:`armbench.agents.rate`): its network sees
     the env's observation and its previous input ``u_(k-1) / u_max``, and its action moves the
     input by at most ``rate.step`` (normalised) per period. ``predict``'s state is the
-    normalised previous input (B, n), zero at an episode's start. It runs step by step in the
-    evaluator (the compiled loop has no rate action)."""
+    normalised previous input (B, n), zero at an episode's start. The evaluator's compiled
+    loop runs the same law (:func:`armbench.envs.loop.run_mlp_episodes`)."""
 
     def __init__(self, meta: dict[str, Any], layers: list[Layer]) -> None:
         super().__init__(meta, layers)

@@ -172,6 +172,7 @@ def run_mlp_episodes(
     net,
     out_scale,
     repeat,
+    rate_step,
     delay,
     horizon,
     ys,
@@ -187,12 +188,22 @@ def run_mlp_episodes(
     ended keep their last one, as in the Python loop), decides every ``repeat``-th step and
     holds its action in between; the action sent is ``float32(a * out_scale)``
     (``out_scale``: ones for an env with normalised actions, else ``u_max``).
+
+    With a non-empty ``rate_step`` (n,) the actor has the rate action
+    (:class:`armbench.agents.rate.RateAction`, ``repeat`` 1): it reads the observation followed
+    by its previous normalised input ``u`` (zero at the start), and ``a`` becomes the input
+    ``clip(u + clip(a, -1, 1) * rate_step, -1, 1)``, as ``RatePolicy.predict`` computes it.
     """
     u_cmd = sim_arrays[2]
     obs = sim_arrays[16]
     rows, n = u_cmd.shape
+    d = obs.shape[1]
+    rate = rate_step.size > 0
     hist = _history(obs, delay)
-    seen = obs.astype(np.float64)
+    seen = np.zeros((rows, d + n if rate else d))
+    for i in range(rows):
+        for j in range(d):
+            seen[i, j] = np.float64(obs[i, j])
     held = np.zeros((rows, n))
     alive = np.ones(rows, dtype=np.bool_)
     total = 0
@@ -200,13 +211,17 @@ def run_mlp_episodes(
         slot = k % (delay + 1)
         for i in range(rows):
             if alive[i]:
-                for j in range(obs.shape[1]):
+                for j in range(d):
                     seen[i, j] = np.float64(hist[slot, i, j])
         a = mlp_actions(seen, net)
         decide = k % repeat == 0
         for i in range(rows):
             for q in range(n):
-                if decide:
+                if rate:  # every row's input moves, as predict's state does
+                    move = min(max(a[i, q], -1.0), 1.0) * rate_step[q]
+                    held[i, q] = min(max(seen[i, d + q] + move, -1.0), 1.0)
+                    seen[i, d + q] = held[i, q]
+                elif decide:
                     held[i, q] = a[i, q]
                 act = np.float32(held[i, q] * out_scale[q])
                 u_cmd[i, q] = np.float64(act) * act_scale[q] if alive[i] else 0.0

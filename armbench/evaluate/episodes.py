@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium.vector import AutoresetMode
 
-from armbench.agents.policy import LearnedPolicy
+from armbench.agents.policy import LearnedPolicy, RatePolicy
 from armbench.baselines import ControllerDivergedError
 from armbench.baselines.protocol import AffineLaw, ControllerPolicy, ModelLaw
 from armbench.envs.arm_env import design_env as design_env  # the evaluator's name for it
@@ -132,8 +132,9 @@ def compiled_law(policy: Any) -> AffineLaw | ModelLaw | None:
 
 def compiled_agent(policy: Any) -> bool:
     """True for a learned agent whose episodes can run in the compiled loop: armbench's own
-    :class:`~armbench.agents.LearnedPolicy` (a subclass may change ``predict``)."""
-    return type(policy) is LearnedPolicy
+    :class:`~armbench.agents.LearnedPolicy` or its rate-action
+    :class:`~armbench.agents.policy.RatePolicy` (another subclass may change ``predict``)."""
+    return type(policy) in (LearnedPolicy, RatePolicy)
 
 
 def simulate(
@@ -351,10 +352,11 @@ def _simulate_compiled(
         )  # fmt: skip
     else:
         out_scale = np.ones(n) if policy.normalized_actions else policy.u_max
+        rate_step = policy.rate.step if isinstance(policy, RatePolicy) else np.zeros(0)
         steps = run_mlp_episodes(
             arrays, float(dt), int(config.substeps), scale, policy.network,
-            np.asarray(out_scale, dtype=np.float64), policy.action_repeat, delay_steps, horizon,
-            *records, cost,
+            np.asarray(out_scale, dtype=np.float64), policy.action_repeat,
+            np.asarray(rate_step, dtype=np.float64), delay_steps, horizon, *records, cost,
         )  # fmt: skip
     trajectories = _trajectories(ys, rs, us, length, lost | ctrl_div, y0, sim.umax, dt)
     return Episodes(seeds, trajectories, cost, ctrl_div, int(steps), decision_s, np.zeros(b))

@@ -178,6 +178,9 @@ def test_each_compiled_law_is_its_controllers_python_law(
         ("khan-delay", -1, "ppo-khan-tracking"),
         ("bhadra-step-q1", 0, "ppo-bhadra-upright"),
         ("marques-steps-inverted", 0, "sac-marques-inverted"),  # decides every 10 periods
+        ("khan-quintic", 0, "ppo-khan-tracking-v2"),  # the rate action
+        ("khan-delay", -1, "sac-khan-tracking-v2"),
+        ("bhadra-saturation", 0, "ppo-bhadra-upright-v2"),
     ],
 )
 def test_agents_in_the_compiled_loop_match_the_step_by_step_loop_bit_for_bit(
