@@ -500,6 +500,16 @@ def _evaluate_clone(
     evaluation.evaluations_results = [np.atleast_1d(returns).tolist()]
     evaluation.evaluations_length = [np.atleast_1d(lengths).tolist()]
     evaluation.best_mean_reward = float(np.mean(returns))
+    # written now, as EvalCallback writes it: a run stopped before RL's first evaluation
+    # still records its clone's
+    if evaluation.log_path is not None:
+        Path(evaluation.log_path).parent.mkdir(parents=True, exist_ok=True)
+        np.savez(
+            evaluation.log_path,
+            timesteps=evaluation.evaluations_timesteps,
+            results=evaluation.evaluations_results,
+            ep_lengths=evaluation.evaluations_length,
+        )
     extra = {
         "name": f"{config.algo}-{config.task}",
         "timesteps": 0,

@@ -107,6 +107,10 @@ def test_cli_clones_then_trains_and_the_clone_is_the_first_evaluation(
     for agent in ("agent-bc", "agent-best", "agent"):  # every agent file says where it started
         meta = json.loads((run / agent / "agent.json").read_text())
         assert meta["imitation"]["expert"] == "lqr", agent
+    # a run shorter than its evaluation period still records its clone's evaluation
+    assert cli("--imitate", "lqr", "--seed", "2", "--timesteps", "64", "--eval-freq", "1000") == 0
+    short = np.load(tmp_path / "ppo-khan-tracking-seed2" / "eval" / "evaluations.npz")
+    assert short["timesteps"].tolist() == [0] and short["results"].shape[0] == 1
     capsys.readouterr()
     assert cli("--imitate", "lqq", "--seed", "1") == 2
     assert "lqr" in capsys.readouterr().err  # the unknown controller, with a suggestion
