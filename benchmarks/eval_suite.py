@@ -6,6 +6,9 @@ Anchors:
 - SB3's ``evaluate_policy`` on a single env with a classical baseline (what a user would write
   by hand; 10 episodes, the best of ``max(5, --repeats)`` timed repeats after a warm-up), in
   this process;
+- the same anchor over 50 episodes, timed in the same rounds as the suite (anchor, then
+  suite, ``--repeats`` times): on a machine whose speed drifts (a shared host) both see the
+  same load, and each round gives its own ratio;
 - with ``--against REF``: the same suite run by the code of git revision ``REF`` (a temporary
   ``git worktree``, the same virtual environment), so that a change of the evaluator is
   measured as a speed-up on the same machine under the same load.
@@ -38,6 +41,8 @@ import armbench
 
 BUDGET_S = {"quick": 60.0, "standard": 600.0}
 ANCHOR = "SB3 evaluate_policy (LQR, one env)"
+INTERLEAVED = "SB3 evaluate_policy (LQR, one env), in the suite's rounds"
+INTERLEAVED_EPISODES = 50  # about 2 s per sample
 EVALUATOR = "evaluator"
 ANCHOR_TARGET = 50.0  # evaluator / evaluate_policy (issue 12)
 AGAINST_TARGET = 4.0  # evaluator / the same suite on the code of --against (issue 12)
@@ -151,8 +156,10 @@ def main(argv: list[str] | None = None) -> int:
     here = Path(armbench.__file__).resolve().parents[1]
     counts: list[dict[str, int]] = []
     against: list[dict[str, int]] = []
+    interleaved = harness.evaluate_policy_call("armbench/KhanTracking-v0", INTERLEAVED_EPISODES)
+    interleaved()  # its warm-up
     with worktree(args.against) if args.against else _nothing() as ref_root:
-        calls = {EVALUATOR: suite_call(here, kwargs, counts)}
+        calls = {INTERLEAVED: interleaved, EVALUATOR: suite_call(here, kwargs, counts)}
         if ref_root is not None:
             calls[f"evaluator at {args.against}"] = suite_call(ref_root, kwargs, against)
         measured = run.add(harness.measure(calls, "steps/s", args.repeats, warmup=0))
@@ -165,8 +172,20 @@ def main(argv: list[str] | None = None) -> int:
     print(f"anchor, {ANCHOR}: {anchor.best:,.0f} steps/s")
     to_anchor = run.ratio(EVALUATOR, ANCHOR)
     print(f"ratio evaluator / anchor: {to_anchor:.1f}x")
+    same_rounds = run.ratio(EVALUATOR, INTERLEAVED)
+    rounds = [e / a for e, a in zip(evaluator.samples, measured[INTERLEAVED].samples, strict=True)]
+    print(
+        f"ratio evaluator / anchor in the same rounds: {same_rounds:.1f}x (per round: "
+        + ", ".join(f"{r:.1f}x" for r in rounds)
+        + ")"
+    )
     run.targets.append(  # the issue's targets are for the standard suite: informational here
         harness.Target("evaluator / evaluate_policy", to_anchor, ANCHOR_TARGET, stretch=True)
+    )
+    run.targets.append(
+        harness.Target(
+            "evaluator / evaluate_policy, same rounds", same_rounds, ANCHOR_TARGET, stretch=True
+        )
     )
     if args.against:
         name = f"evaluator at {args.against}"

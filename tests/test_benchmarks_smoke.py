@@ -244,6 +244,7 @@ def test_eval_suite_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
     assert rc == (1 if "OVER BUDGET" in out else 0)
     assert "suite quick:" in out and "wall time" in out and "(budget 60 s)" in out
     assert "controller-steps/s" in out and "ratio evaluator / anchor" in out
+    assert "in the same rounds:" in out and "(per round: " in out
 
 
 def test_eval_suite_checks_out_the_revision_it_is_compared_against() -> None:
