@@ -18,6 +18,7 @@ older, complete one.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import shutil
@@ -28,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from armbench.agents.imitation import Imitation
 from armbench.files import write_atomic
 
 PREFIX = "rl_model"
@@ -160,6 +162,19 @@ def run_identity(config: dict[str, Any], hyperparameters: dict[str, Any]) -> dic
     return identity
 
 
+def _with_new_defaults(config: dict[str, Any]) -> None:
+    """Give a stored run's ``imitation`` the options added since it was recorded, at their
+    defaults (a run started before ``bc_weight`` existed ran without the term: it resumes)."""
+    imitation = config.get("imitation")
+    if isinstance(imitation, dict):
+        defaults = {
+            f.name: f.default
+            for f in dataclasses.fields(Imitation)
+            if f.default is not dataclasses.MISSING
+        }
+        config["imitation"] = {**defaults, **imitation}
+
+
 def write_run_config(run: Path, identity: dict[str, Any]) -> None:
     """Record ``identity`` (:func:`run_identity`) as the run's ``run-config.json``."""
     write_atomic(run / RUN_CONFIG, json.dumps(identity, indent=2) + "\n")
@@ -190,6 +205,7 @@ def check_resumable(run: Path, identity: dict[str, Any]) -> None:
     if not (isinstance(stored, dict) and all(isinstance(stored.get(k), dict) for k in PARTS)):
         raise ValueError(f"cannot resume {run}: {path} does not hold a run's options")
     stored = run_identity(stored["config"], stored["hyperparameters"])  # as recorded now
+    _with_new_defaults(stored["config"])
     differing = [
         f"{part}.{k}: {stored[part].get(k)!r} -> {identity[part].get(k)!r}"
         for part in PARTS

@@ -175,3 +175,19 @@ def test_cli_resumes_a_ppo_run_and_refuses_to_overwrite_it(
     assert "holds the checkpoints of an earlier run" in capsys.readouterr().err
     assert cli(768, "--resume", "--seed", "1") == 2  # no such run
     assert "run-config.json" in capsys.readouterr().err
+
+
+def test_a_run_recorded_before_an_imitation_option_existed_resumes(tmp_path: Path) -> None:
+    """A run-config.json written before ``Imitation.bc_weight`` existed lacks the key: the run
+    ran without the term, so it resumes with the default; another value is refused."""
+    from armbench.agents.checkpoints import check_resumable, run_identity
+    from armbench.agents.imitation import Imitation
+
+    now = {"algo": "sac", "imitation": dataclasses.asdict(Imitation("lqr"))}
+    recorded = {k: v for k, v in now["imitation"].items() if k != "bc_weight"}
+    old = {**now, "imitation": recorded}
+    (tmp_path / "run-config.json").write_text(json.dumps(run_identity(old, {"gamma": 0.98})))
+    check_resumable(tmp_path, run_identity(now, {"gamma": 0.98}))
+    other = {**now, "imitation": {**now["imitation"], "bc_weight": 0.4}}
+    with pytest.raises(ValueError, match="bc_weight"):
+        check_resumable(tmp_path, run_identity(other, {"gamma": 0.98}))
