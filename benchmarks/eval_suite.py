@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -172,10 +173,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"anchor, {ANCHOR}: {anchor.best:,.0f} steps/s")
     to_anchor = run.ratio(EVALUATOR, ANCHOR)
     print(f"ratio evaluator / anchor: {to_anchor:.1f}x")
-    same_rounds = run.ratio(EVALUATOR, INTERLEAVED)
     rounds = [e / a for e, a in zip(evaluator.samples, measured[INTERLEAVED].samples, strict=True)]
+    same_rounds = statistics.median(rounds)  # each round's suite against its own anchor
+    run.ratios[f"{EVALUATOR} / {INTERLEAVED}, median of the rounds"] = same_rounds
     print(
-        f"ratio evaluator / anchor in the same rounds: {same_rounds:.1f}x (per round: "
+        f"ratio evaluator / anchor in the same rounds: median {same_rounds:.1f}x (per round: "
         + ", ".join(f"{r:.1f}x" for r in rounds)
         + ")"
     )
@@ -184,7 +186,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     run.targets.append(
         harness.Target(
-            "evaluator / evaluate_policy, same rounds", same_rounds, ANCHOR_TARGET, stretch=True
+            "evaluator / evaluate_policy, median of the same-round ratios",
+            same_rounds,
+            ANCHOR_TARGET,
+            stretch=True,
         )
     )
     if args.against:

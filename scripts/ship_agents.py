@@ -79,7 +79,7 @@ def _imitate_flags(imitation: dict[str, Any] | None) -> str:
     if imitation.get("critic_warmup"):
         flags += f" --critic-warmup {imitation['critic_warmup']}"
     if imitation.get("bc_weight"):
-        flags += f" --bc-weight {imitation['bc_weight']:g}"
+        flags += f" --bc-weight {float(imitation['bc_weight'])!r}"
     return flags
 
 

@@ -22,6 +22,7 @@ built on a single env of the training task with physical (not normalised) action
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -56,9 +57,10 @@ class Imitation:
     bc_weight : float
         SAC/TD3 only: weight of a behaviour-cloning term kept in every actor update of
         reinforcement learning (TD3+BC, Fujimoto & Gu 2021): the actor's loss becomes
-        ``loss + bc_weight * mean|Q| * mean((pi(s) - a_expert)^2)`` on a batch of the
-        demonstrations (0: none; TD3+BC's ``alpha = 2.5`` is ``bc_weight = 0.4``). It keeps
-        the actor near the clone where the critic's action gradient is not yet trustworthy.
+        ``loss + bc_weight * mean|Q| * mean((pi(s) - a_expert)^2)`` on a batch of
+        ``batch_size`` demonstrations (0: none; TD3+BC's ``alpha = 2.5`` is
+        ``bc_weight = 0.4``). It keeps the actor near the clone where the critic's action
+        gradient is not yet trustworthy.
 
     Notes
     -----
@@ -91,7 +93,9 @@ class Imitation:
             raise ValueError(f"Imitation.noise must lie in [0, 1], got {self.noise!r}")
         if not (np.isfinite(self.learning_rate) and self.learning_rate > 0.0):
             raise ValueError(f"Imitation.learning_rate must be > 0, got {self.learning_rate!r}")
-        if not (isinstance(self.bc_weight, int | float) and np.isfinite(self.bc_weight)):
+        if isinstance(self.bc_weight, bool) or not (
+            isinstance(self.bc_weight, numbers.Real) and np.isfinite(self.bc_weight)
+        ):
             raise ValueError(f"Imitation.bc_weight must be a finite number, got {self.bc_weight!r}")
         if self.bc_weight < 0.0:
             raise ValueError(f"Imitation.bc_weight must be >= 0, got {self.bc_weight!r}")
@@ -396,21 +400,22 @@ def critic_warmup_callback(steps: int) -> Any:
     return CriticWarmup()
 
 
-class BehaviourRegularizedOptimizer:
-    """The actor optimiser of an SB3 SAC or TD3 model with a behaviour-cloning term (TD3+BC).
+class BehaviourCloningTerm:
+    """TD3+BC's behaviour-cloning term on an SB3 SAC or TD3 actor, as a step pre-hook of the
+    actor's optimiser (:func:`regularize_actor` installs it).
 
-    SB3 updates the actor by ``zero_grad(); actor_loss.backward(); step()``. Before the
-    wrapped optimiser's ``step``, this adds the gradient of ``weight * mean|Q| * mean((pi(s)
-    - a)^2)`` over a random batch of the demonstrations (``mean|Q|``: the critic's value of
-    the actor's own actions on that batch, held constant, so that the term's weight does not
-    depend on the reward's scale). So one Adam step follows the gradient of the sum of SB3's
-    actor loss and the term, as TD3+BC's does. While the actor is frozen (a critic warm-up)
-    nothing is added. Everything else is the wrapped optimiser's (its state is what is saved).
+    SB3 updates the actor by ``zero_grad(); actor_loss.backward(); step()``. Before each
+    ``step`` this hook adds the gradient of ``weight * mean|Q| * mean((pi(s) - a)^2)`` over a
+    random batch of ``batch_size`` demonstrations (``pi(s)``: the deterministic action;
+    ``mean|Q|``: the smaller of the critics' values of it on that batch, held constant, so
+    that the weight does not depend on the reward's scale; TD3+BC takes TD3's first critic).
+    So the step follows the gradient of the sum of SB3's actor loss and the term, as TD3+BC's
+    does. While the actor is frozen (a critic warm-up) nothing is added. The optimiser stays
+    SB3's own (its state is what is saved and loaded).
     """
 
     def __init__(
         self,
-        inner: Any,
         model: Any,
         demos: Demonstrations,
         normalize_obs: Callable[[FloatArray], FloatArray],
@@ -420,7 +425,6 @@ class BehaviourRegularizedOptimizer:
     ) -> None:
         import torch
 
-        self.inner = inner
         self.model = model
         self.demos = demos
         self.normalize_obs = normalize_obs
@@ -428,21 +432,10 @@ class BehaviourRegularizedOptimizer:
         self.batch_size = int(batch_size)
         self.generator = torch.Generator().manual_seed(seed)
         self.targets = torch.as_tensor(demos.actions, dtype=torch.float32)
+        self.handle: Any = None  # the hook's handle (``handle.remove()`` uninstalls it)
 
-    def __getattr__(self, name: str) -> Any:  # param_groups, state, ...: the wrapped one's
-        return getattr(self.inner, name)
-
-    def zero_grad(self, set_to_none: bool = True) -> None:
-        self.inner.zero_grad(set_to_none=set_to_none)
-
-    def state_dict(self) -> dict[str, Any]:
-        return dict(self.inner.state_dict())
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.inner.load_state_dict(state)
-
-    def bc_loss(self) -> Any:
-        """The behaviour-cloning term on a fresh batch of demonstrations (differentiable)."""
+    def loss(self) -> Any:
+        """The term on a fresh batch of demonstrations (differentiable in the actor)."""
         import torch
 
         n = self.demos.obs.shape[0]
@@ -454,13 +447,16 @@ class BehaviourRegularizedOptimizer:
             scale = q.abs().mean()
         return self.weight * scale * torch.mean((act - self.targets[idx]) ** 2)
 
-    def step(self, closure: Any = None) -> Any:
+    def __call__(self, optimizer: Any, args: Any, kwargs: Any) -> None:
+        """The step pre-hook: backpropagate the term into the actor's gradients."""
+        import torch
+
         trainable = any(
-            p.requires_grad for group in self.inner.param_groups for p in group["params"]
+            p.requires_grad for group in optimizer.param_groups for p in group["params"]
         )
         if trainable and self.weight > 0.0:
-            self.bc_loss().backward()
-        return self.inner.step(closure)
+            with torch.enable_grad():
+                self.loss().backward()
 
 
 def regularize_actor(
@@ -470,9 +466,10 @@ def regularize_actor(
     weight: float,
     batch_size: int,
     seed: int,
-) -> BehaviourRegularizedOptimizer:
-    """Give an SB3 SAC or TD3 model's actor a behaviour-cloning term on ``demos`` in every
-    update from now on (:class:`BehaviourRegularizedOptimizer`); returns the wrapper.
+) -> BehaviourCloningTerm:
+    """Give an SB3 SAC or TD3 model's actor TD3+BC's behaviour-cloning term on ``demos`` in
+    every update from now on (:class:`BehaviourCloningTerm`, a step pre-hook of
+    ``model.actor.optimizer``; a model loaded again has a new optimiser, without it).
 
     Raises
     ------
@@ -484,14 +481,9 @@ def regularize_actor(
             f"a behaviour-cloning term needs an off-policy actor-critic (SAC or TD3), not a "
             f"{type(model).__name__}; drop bc_weight (--bc-weight) for it"
         )
-    inner = model.actor.optimizer
-    if isinstance(inner, BehaviourRegularizedOptimizer):
-        inner = inner.inner
-    wrapped = BehaviourRegularizedOptimizer(
-        inner, model, demos, normalize_obs, weight, batch_size, seed
-    )
-    model.actor.optimizer = wrapped
-    return wrapped
+    term = BehaviourCloningTerm(model, demos, normalize_obs, weight, batch_size, seed)
+    term.handle = model.actor.optimizer.register_step_pre_hook(term)
+    return term
 
 
 def _sync_targets(model: Any) -> None:
@@ -528,7 +520,7 @@ def clone(
 
 __all__ = [
     "ActionLayout",
-    "BehaviourRegularizedOptimizer",
+    "BehaviourCloningTerm",
     "CloneReport",
     "Demonstrations",
     "Imitation",

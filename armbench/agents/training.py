@@ -404,7 +404,7 @@ def _start_from_clone(
     write_atomic(run / "imitation.json", json.dumps(record, indent=2))
     if config.imitation.bc_weight > 0.0:  # kept for the term, and for a resumed run's
         buf = io.BytesIO()
-        np.savez(buf, obs=demos.obs, actions=demos.actions)
+        np.savez_compressed(buf, obs=demos.obs, actions=demos.actions)
         write_atomic(run / DEMONSTRATIONS, buf.getvalue())
         _regularize(model, venv, config.imitation, demos, seed)
     extra = {

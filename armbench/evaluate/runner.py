@@ -88,7 +88,8 @@ class Unit:
         """Hash of everything the unit's numbers depend on: the scenario's definition and the
         task configurations it runs and designs on, the success band, delay and seeds, the
         controller (agent weights included) and the source code of the package (computed
-        once per unit: a run asks for it about eight times)."""
+        once per unit, as a run asks for it about eight times: a unit's scenario, case and
+        controller spec are not to be changed in place after it is made)."""
         return self._fingerprint
 
     @functools.cached_property

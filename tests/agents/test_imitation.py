@@ -249,26 +249,6 @@ def test_a_resumed_clone_keeps_the_clone_as_best_and_a_fresh_run_over_it_is_refu
     assert "--critic-warmup need(s) --imitate CONTROLLER" in capsys.readouterr().err
 
 
-class _Recorder:
-    """An optimiser that records the gradients it is asked to step with."""
-
-    def __init__(self, params: list[Any]) -> None:
-        self.param_groups = [{"params": params, "lr": 1e-3}]
-        self.grads: list[list[Any]] = []
-
-    def zero_grad(self, set_to_none: bool = True) -> None:
-        for p in self.param_groups[0]["params"]:
-            p.grad = None
-
-    def step(self, closure: Any = None) -> None:
-        self.grads.append(
-            [None if p.grad is None else p.grad.clone() for p in self.param_groups[0]["params"]]
-        )
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"recorder": True}
-
-
 def _small_sac() -> Any:
     from stable_baselines3 import SAC
     from stable_baselines3.common.vec_env import VecNormalize
@@ -282,27 +262,27 @@ def _small_sac() -> Any:
 def test_the_bc_term_adds_its_gradient_to_each_actor_step() -> None:
     """TD3+BC's term: the actor's step gets the gradient of ``w mean|Q| mean((pi(s) - a)^2)``
     over a seeded batch of demonstrations (``mean|Q|`` held constant), on top of the loss
-    SB3 backpropagated; nothing while the actor is frozen; the wrapped optimiser's state is
-    what is saved; PPO is refused."""
+    SB3 backpropagated; nothing while the actor is frozen; the optimiser stays SB3's (its
+    parameters save and load); PPO is refused."""
     import torch
 
     from armbench.agents.imitation import Demonstrations, regularize_actor
 
     model = _small_sac()
     params = list(model.actor.parameters())
-    recorder = _Recorder(params)
-    model.actor.optimizer = recorder
+    optimizer = model.actor.optimizer
     rng = np.random.default_rng(0)
     n, d = 50, model.observation_space.shape[0]
     demos = Demonstrations(rng.normal(size=(n, d)), rng.uniform(-1, 1, (n, 2)), np.zeros(n))
-    wrapped = regularize_actor(model, demos, lambda o: o, 0.7, 16, seed=3)
-    assert model.actor.optimizer is wrapped and wrapped.state_dict() == {"recorder": True}
-    assert wrapped.param_groups is recorder.param_groups  # SB3 sets the lr through these
+    term = regularize_actor(model, demos, lambda o: o, 0.7, 16, seed=3)
+    assert model.actor.optimizer is optimizer  # SB3's own Adam, with a step pre-hook
+    seen: list[list[Any]] = []  # the gradients the step uses (hooks run in their order)
+    optimizer.register_step_pre_hook(
+        lambda opt, a, k: seen.append([None if p.grad is None else p.grad.clone() for p in params])
+    )
     obs0 = torch.as_tensor(demos.obs[:4], dtype=torch.float32)
-    wrapped.zero_grad()
-    model.actor(obs0, deterministic=True).sum().backward()  # SB3's actor loss, a stand-in
-    wrapped.step()
-    # by hand: the same batch (the term's generator, seeded 3), autograd of the formula
+    # by hand first (the step moves the weights): the same batch (the term's generator,
+    # seeded 3) and autograd of the formula
     idx = torch.randint(n, (16,), generator=torch.Generator().manual_seed(3))
     obs = torch.as_tensor(demos.obs[idx.numpy()], dtype=torch.float32)
     target = torch.as_tensor(demos.actions, dtype=torch.float32)[idx]
@@ -311,18 +291,26 @@ def test_the_bc_term_adds_its_gradient_to_each_actor_step() -> None:
     expected = model.actor(obs0, deterministic=True).sum() + 0.7 * q * ((act - target) ** 2).mean()
     grads = torch.autograd.grad(expected, params, allow_unused=True)  # log-std: unused
     assert sum(g is not None for g in grads) >= 6
-    for got, want in zip(recorder.grads[0], grads, strict=True):
+    optimizer.zero_grad()
+    model.actor(obs0, deterministic=True).sum().backward()  # SB3's actor loss, a stand-in
+    optimizer.step()
+    for got, want in zip(seen[0], grads, strict=True):
         if want is None:
             assert got is None
         else:
             torch.testing.assert_close(got, want)
+    model.set_parameters(model.get_parameters())  # saving and loading see a plain Adam
     for p in params:  # a critic warm-up: the term is not added
         p.requires_grad_(False)
-    wrapped.zero_grad()
-    wrapped.step()
-    assert all(g is None for g in recorder.grads[1])
+    optimizer.zero_grad()
+    optimizer.step()
+    assert all(g is None for g in seen[1])
+    term.handle.remove()
     with pytest.raises(ValueError, match="SAC and TD3, not to PPO"):
         TrainConfig(algo="ppo", task="khan-tracking", imitation=Imitation("lqr", bc_weight=0.4))
+    with pytest.raises(ValueError, match="finite number"):
+        Imitation("lqr", bc_weight=True)  # type: ignore[arg-type]
+    assert Imitation("lqr", bc_weight=np.float32(0.5)).bc_weight == 0.5
 
 
 def test_the_bc_term_keeps_sac_near_its_clone() -> None:
