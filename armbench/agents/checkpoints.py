@@ -153,8 +153,10 @@ def run_identity(config: dict[str, Any], hyperparameters: dict[str, Any]) -> dic
     """What a resumed run must share with the run it continues, in JSON types: every option
     except the total steps, the output directory, the progress bar and ``resume`` itself, and
     the parsed hyperparameters (not the YAML file's path: the same values from another
-    checkout or machine are the same run)."""
+    checkout or machine are the same run). Imitation options added since a run was recorded
+    count at their defaults."""
     options = {k: v for k, v in config.items() if k not in _NOT_IDENTITY}
+    _with_new_defaults(options)
     values = {k: v for k, v in hyperparameters.items() if k != "source"}
     identity: dict[str, Any] = json.loads(
         json.dumps({"config": options, "hyperparameters": values}, default=str)
@@ -205,7 +207,6 @@ def check_resumable(run: Path, identity: dict[str, Any]) -> None:
     if not (isinstance(stored, dict) and all(isinstance(stored.get(k), dict) for k in PARTS)):
         raise ValueError(f"cannot resume {run}: {path} does not hold a run's options")
     stored = run_identity(stored["config"], stored["hyperparameters"])  # as recorded now
-    _with_new_defaults(stored["config"])
     differing = [
         f"{part}.{k}: {stored[part].get(k)!r} -> {identity[part].get(k)!r}"
         for part in PARTS
