@@ -184,9 +184,9 @@ def run_mlp_episodes(
 ):
     """:func:`run_affine_episodes` for a packed actor (:func:`mlp_actions`).
 
-    Every step the actor runs on the whole batch of last seen observations (rows whose episode
-    ended keep their last one, as in the Python loop), decides every ``repeat``-th step and
-    holds its action in between; the action sent is ``float32(a * out_scale)``
+    Every ``repeat``-th step the actor runs on the whole batch of last seen observations (rows
+    whose episode ended keep their last one, as in the Python loop) and its action is held
+    until the next decision (no forward pass in between); the action sent is ``float32(a * out_scale)``
     (``out_scale``: ones for an env with normalised actions, else ``u_max``).
 
     With a non-empty ``rate_step`` (n,) the actor has the rate action
@@ -205,6 +205,7 @@ def run_mlp_episodes(
         for j in range(d):
             seen[i, j] = np.float64(obs[i, j])
     held = np.zeros((rows, n))
+    a = np.zeros((rows, n))
     alive = np.ones(rows, dtype=np.bool_)
     total = 0
     for k in range(horizon):
@@ -213,8 +214,9 @@ def run_mlp_episodes(
             if alive[i]:
                 for j in range(d):
                     seen[i, j] = np.float64(hist[slot, i, j])
-        a = mlp_actions(seen, net)
         decide = k % repeat == 0
+        if rate or decide:  # between decisions the held action is sent: no forward pass
+            a = mlp_actions(seen, net)
         for i in range(rows):
             for q in range(n):
                 if rate:  # every row's input moves, as predict's state does
