@@ -163,6 +163,25 @@ def _history(obs, delay):
     return hist
 
 
+@jit_inline
+def _send_actions(a, decide, rate_step, out_scale, act_scale, alive, seen, held, u_cmd):
+    """The inputs ``u_cmd`` of one step of :func:`run_mlp_episodes` from the actor's output
+    ``a`` (rate action: every row's input moves, as ``RatePolicy.predict``'s state does; else
+    ``a`` is held from decision to decision); updates ``held`` and the rate input in ``seen``."""
+    rows, n = u_cmd.shape
+    d = seen.shape[1] - rate_step.size
+    for i in range(rows):
+        for q in range(n):
+            if rate_step.size > 0:
+                move = min(max(a[i, q], -1.0), 1.0) * rate_step[q]
+                held[i, q] = min(max(seen[i, d + q] + move, -1.0), 1.0)
+                seen[i, d + q] = held[i, q]
+            elif decide:
+                held[i, q] = a[i, q]
+            act = np.float32(held[i, q] * out_scale[q])
+            u_cmd[i, q] = np.float64(act) * act_scale[q] if alive[i] else 0.0
+
+
 @jit_kernel
 def run_mlp_episodes(
     sim_arrays,
@@ -186,8 +205,9 @@ def run_mlp_episodes(
 
     Every ``repeat``-th step the actor runs on the whole batch of last seen observations (rows
     whose episode ended keep their last one, as in the Python loop) and its action is held
-    until the next decision (no forward pass in between); the action sent is ``float32(a * out_scale)``
-    (``out_scale``: ones for an env with normalised actions, else ``u_max``).
+    until the next decision (no forward pass in between); the action sent is
+    ``float32(a * out_scale)`` (``out_scale``: ones for an env with normalised actions, else
+    ``u_max``).
 
     With a non-empty ``rate_step`` (n,) the actor has the rate action
     (:class:`armbench.agents.rate.RateAction`, ``repeat`` 1): it reads the observation followed
@@ -217,16 +237,7 @@ def run_mlp_episodes(
         decide = k % repeat == 0
         if rate or decide:  # between decisions the held action is sent: no forward pass
             a = mlp_actions(seen, net)
-        for i in range(rows):
-            for q in range(n):
-                if rate:  # every row's input moves, as predict's state does
-                    move = min(max(a[i, q], -1.0), 1.0) * rate_step[q]
-                    held[i, q] = min(max(seen[i, d + q] + move, -1.0), 1.0)
-                    seen[i, d + q] = held[i, q]
-                elif decide:
-                    held[i, q] = a[i, q]
-                act = np.float32(held[i, q] * out_scale[q])
-                u_cmd[i, q] = np.float64(act) * act_scale[q] if alive[i] else 0.0
+        _send_actions(a, decide, rate_step, out_scale, act_scale, alive, seen, held, u_cmd)
         live = _advance(
             k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
         )

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from armbench.envs.signals import Disturbance
+from armbench.evaluate.notices import notify
 from armbench.evaluate.results import (
     CellStats,
     cell_table,
@@ -37,6 +38,7 @@ from armbench.evaluate.stats import (
     pairwise_tests,
     rank_intervals,
 )
+from armbench.evaluate.storage import decode_trace
 from armbench.evaluate.timing import decision_time_markdown, decision_times
 from armbench.files import write_atomic
 
@@ -665,8 +667,22 @@ def traces(units: Sequence[dict[str, Any]]) -> dict[tuple[str, str], dict[str, A
     """The first-seed time responses of ``units`` (as :func:`unit_files` reads them), by
     (controller, scenario label)."""
     out = {}
+    damaged = []
     for unit in units:
-        if unit.get("trace") and unit.get("rows"):
-            first = unit["rows"][0]
-            out[(first["controller"], first["scenario"])] = unit["trace"]
+        trace = unit.get("trace")
+        if trace is None or not unit.get("rows"):
+            continue
+        first = unit["rows"][0]
+        if "encoding" in trace:  # as stored (a unit file): decoded and checked
+            try:
+                trace = decode_trace(trace)
+            except ValueError as exc:
+                damaged.append(f"{first['controller']} on {first['scenario']}: {exc}")
+                continue
+        out[(first["controller"], first["scenario"])] = trace
+    if damaged:
+        notify(
+            f"{len(damaged)} stored trace(s) are damaged and left out of the response figures "
+            f"(e.g. {damaged[0]}); rerun `armbench evaluate` into the directory to recompute them"
+        )
     return out

@@ -47,7 +47,9 @@ from armbench.evaluate.metrics import Trajectory
 from armbench.evaluate.notices import notify
 from armbench.evaluate.scenarios import Case, Scenario
 from armbench.evaluate.storage import (
+    decode_trace,
     decode_value,
+    encode_trace,
     encode_value,
     rows_digest,
     validate_rows,
@@ -130,7 +132,7 @@ class UnitResult:
     rows: list[Row]
     wall_time_s: float
     controller_steps: int
-    trace: dict[str, list[Any]] | None
+    trace: dict[str, np.ndarray] | None  # the first seed's t, y, r, u and u_max
     timing: dict[str, float] | None = None
 
     def to_json(self) -> dict[str, Any]:
@@ -144,7 +146,7 @@ class UnitResult:
             "controller_steps": self.controller_steps,
             "rows": [{**r, "value": encode_value(r["value"])} for r in self.rows],
             "rows_sha256": rows_digest(self.rows),
-            "trace": self.trace,
+            "trace": None if self.trace is None else encode_trace(self.trace),
             "timing": self.timing,
         }
 
@@ -165,7 +167,7 @@ class UnitResult:
             rows,
             float(data["wall_time_s"]),
             int(data["controller_steps"]),
-            data.get("trace"),
+            stored_trace(data.get("trace")),
             data.get("timing"),
         )
 
@@ -184,15 +186,26 @@ def _rows(unit: Unit, raw: Iterable[tuple[int | None, str, int | None, float]]) 
     ]
 
 
-def _trace(traj: Trajectory) -> dict[str, list[Any]]:
+def _trace(traj: Trajectory) -> dict[str, np.ndarray]:
     step = max(1, traj.t.size // 1000)  # at most ~1000 points per figure
     return {
-        "t": np.round(traj.t[::step], 6).tolist(),
-        "y": traj.y[::step].tolist(),
-        "r": traj.r[::step].tolist(),
-        "u": traj.u[::step].tolist(),
-        "u_max": traj.u_max.tolist(),
+        "t": np.round(traj.t[::step], 6),
+        "y": np.array(traj.y[::step], dtype=np.float64),
+        "r": np.array(traj.r[::step], dtype=np.float64),
+        "u": np.array(traj.u[::step], dtype=np.float64),
+        "u_max": np.array(traj.u_max, dtype=np.float64),
     }
+
+
+def stored_trace(data: Any) -> dict[str, np.ndarray] | None:
+    """A unit file's trace as arrays (None: it has none).
+
+    Raises
+    ------
+    ValueError
+        The trace is damaged or does not match its checksum (:func:`decode_trace`).
+    """
+    return None if data is None else decode_trace(data)
 
 
 def run_unit(unit: Unit) -> UnitResult:
@@ -308,11 +321,11 @@ def stored_results(
             continue
         try:
             data = json.loads(path.read_text())
+            if data["fingerprint"] != unit.fingerprint() or data["status"] != "ok":
+                continue  # stale (another definition or armbench) or an error to retry
             result = UnitResult.from_json(data)
         except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError):
             rejected[unit.key] = "the file is damaged"
-            continue
-        if result.fingerprint != unit.fingerprint() or result.status != "ok":
             continue
         reason = validate_unit(unit, data, result)
         if reason is None:

@@ -13,6 +13,8 @@ command.
 
 from __future__ import annotations
 
+import base64
+import binascii
 import hashlib
 import json
 import math
@@ -23,6 +25,8 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
+
+import numpy as np
 
 #: Whole-loop flags: 1.0 or 0.0.
 FLAG_METRICS = frozenset({"success", "diverged", "controller_diverged", "error"})
@@ -166,3 +170,63 @@ class ResultsLock:
             os.ftruncate(self.fd, 0)
             os.close(self.fd)  # closing releases the lock
             self.fd = None
+
+
+#: How a stored trace's arrays are written: float64, little-endian, C order, base64.
+TRACE_ENCODING = "float64-le-base64"
+
+
+def _trace_digest(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = arrays[name]
+        h.update(f"{name}:{list(a.shape)}:".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _float64_le(value: Any, name: str) -> np.ndarray:
+    try:
+        a = np.ascontiguousarray(value, dtype="<f8")
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"trace array {name!r} is not an array of numbers: {exc}") from None
+    return a
+
+
+def encode_trace(trace: dict[str, Any]) -> dict[str, Any]:
+    """JSON form of a unit's trace (name -> array of numbers): each array's float64 bytes in
+    base64 with its shape, and a SHA-256 over names, shapes and bytes (exact, and about 20x
+    cheaper to write and read than JSON number lists; non-finite values survive)."""
+    arrays = {k: _float64_le(v, k) for k, v in trace.items()}
+    return {
+        "encoding": TRACE_ENCODING,
+        "sha256": _trace_digest(arrays),
+        "arrays": {
+            k: {"shape": list(a.shape), "data": base64.b64encode(a.tobytes()).decode("ascii")}
+            for k, a in arrays.items()
+        },
+    }
+
+
+def decode_trace(data: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Inverse of :func:`encode_trace`.
+
+    Raises
+    ------
+    ValueError
+        Not an encoded trace, a damaged array, or arrays that do not match their checksum.
+    """
+    if not isinstance(data, dict) or data.get("encoding") != TRACE_ENCODING:
+        raise ValueError(f"not a trace written as {TRACE_ENCODING!r}")
+    arrays: dict[str, np.ndarray] = {}
+    try:
+        for name, entry in data["arrays"].items():
+            raw = base64.b64decode(entry["data"], validate=True)
+            arrays[name] = (
+                np.frombuffer(raw, dtype="<f8").reshape(entry["shape"]).astype(np.float64)
+            )
+    except (KeyError, TypeError, ValueError, binascii.Error) as exc:
+        raise ValueError(f"a trace array is damaged: {exc}") from None
+    if _trace_digest(arrays) != data.get("sha256"):
+        raise ValueError("the trace does not match its checksum")
+    return arrays

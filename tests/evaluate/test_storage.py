@@ -3,25 +3,42 @@ findings 1, 2 and 4, reproduced)."""
 
 from __future__ import annotations
 
+import base64
 import functools
 import json
 import subprocess
 import sys
 import threading
+import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from armbench.evaluate import evaluate as draw_and_evaluate
 from armbench.evaluate.notices import EvaluationNotice
-from armbench.evaluate.storage import ResultsBusyError, ResultsLock, check_writable
+from armbench.evaluate.storage import (
+    ResultsBusyError,
+    ResultsLock,
+    check_writable,
+    decode_trace,
+    encode_trace,
+)
 
 #: these tests check results, not pictures (the report's figures: test_runner.py's report test)
 evaluate = functools.partial(draw_and_evaluate, figures=False)
 
 ROOT = Path(__file__).resolve().parents[2]
 KW = {"scenarios": ["khan-quintic"], "controllers": ["pd", "computed-torque"], "seeds": 2}
+
+
+def _shift_trace(data: dict[str, Any], name: str, by: float) -> None:
+    """Add ``by`` to one value of a stored trace array, re-encoded as valid base64."""
+    entry = data["trace"]["arrays"][name]
+    values = np.frombuffer(base64.b64decode(entry["data"]), dtype="<f8").copy()
+    values[3] += by
+    entry["data"] = base64.b64encode(values.tobytes()).decode("ascii")
 
 
 def pd_unit(out: Path) -> Path:
@@ -35,8 +52,10 @@ def pd_unit(out: Path) -> Path:
         lambda d: d.update(rows=[]),  # the issue's "rows": [] edit
         lambda d: next(r for r in d["rows"] if r["metric"] == "success").update(value=7.0),
         lambda d: d["rows"].pop(),  # a row gone
+        lambda d: _shift_trace(d, "y", 0.1),  # the figure's curve moved
+        lambda d: d.update(trace={k: [0.0] for k in d["trace"]["arrays"]}),  # numbers, no digest
     ],
-    ids=["rows-emptied", "success-7", "row-removed"],
+    ids=["rows-emptied", "success-7", "row-removed", "trace-value", "trace-unencoded"],
 )
 def test_a_tampered_unit_is_recomputed_not_reused(tmp_path: Path, tamper: object) -> None:
     first = evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
@@ -50,6 +69,61 @@ def test_a_tampered_unit_is_recomputed_not_reused(tmp_path: Path, tamper: object
     assert again.reused == len(first.units) - 1
     assert (tmp_path / "results.csv").read_bytes() == before
     assert "failed their checksum or schema check and were recomputed" in again.report
+
+
+def test_a_stale_unit_in_an_older_format_is_recomputed_without_a_damage_notice(
+    tmp_path: Path,
+) -> None:
+    first = evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
+    path = pd_unit(tmp_path)
+    data = json.loads(path.read_text())
+    data["fingerprint"] = "written-by-an-older-armbench"
+    data["trace"] = {"t": [0.0, 0.01], "y": [[0.0], [0.1]]}  # number lists, as before
+    path.write_text(json.dumps(data))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", EvaluationNotice)  # no "integrity check" notice
+        again = evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
+    assert again.reused == len(first.units) - 1
+
+
+def test_traces_are_stored_exactly_and_checked() -> None:
+    rng = np.random.default_rng(3)
+    trace = {
+        "t": np.round(np.linspace(0.0, 2.0, 7), 6),
+        "y": rng.normal(size=(7, 2)),
+        "u": np.array([[np.nan, np.inf], [-np.inf, 0.0], [5e-324, -0.0]]),
+        "u_max": [200.0, 100.0],  # any array-like of numbers
+    }
+    stored = json.loads(json.dumps(encode_trace(trace), allow_nan=False))  # strict JSON
+    back = decode_trace(stored)
+    assert set(back) == set(trace)
+    for name, value in trace.items():
+        want = np.asarray(value, dtype=np.float64)
+        assert back[name].shape == want.shape
+        assert back[name].tobytes() == want.tobytes()  # bit for bit, nan, inf and -0.0 kept
+    back["y"][0, 0] = 1.0  # decoded arrays are the caller's own
+    entry = stored["arrays"]["y"]
+    entry["shape"] = [2, 7]  # the same bytes under another shape
+    with pytest.raises(ValueError, match="checksum"):
+        decode_trace(stored)
+    entry["shape"], entry["data"] = [7, 2], entry["data"][:-4]
+    with pytest.raises(ValueError, match="damaged"):
+        decode_trace(stored)
+    with pytest.raises(ValueError, match="not a trace"):
+        decode_trace({"t": [0.0]})
+
+
+def test_a_report_leaves_out_a_damaged_trace_and_says_so(tmp_path: Path) -> None:
+    from armbench.evaluate import report
+
+    evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
+    path = pd_unit(tmp_path)
+    data = json.loads(path.read_text())
+    _shift_trace(data, "u", 1.0)
+    path.write_text(json.dumps(data))
+    with pytest.warns(EvaluationNotice, match="1 stored trace.*damaged.*pd on khan-quintic"):
+        report(tmp_path)
+    assert (tmp_path / "figures" / "response_khan-quintic.png").is_file()  # the other's curve
 
 
 def test_a_tampered_unit_with_a_forged_checksum_fails_the_schema(tmp_path: Path) -> None:
