@@ -16,7 +16,7 @@ import armbench
 from armbench.baselines.targets import ControllerSpecError
 from armbench.evaluate.controllers import ControllerSpec, default_controllers, probe, resolve
 from armbench.evaluate.episodes import design_env
-from armbench.evaluate.figures import write_figures
+from armbench.evaluate.figures import start_figures, write_figures
 from armbench.evaluate.notices import notify
 from armbench.evaluate.report import TaskTables, build_report, leaderboard_markdown, unit_files
 from armbench.evaluate.results import sort_rows, write_tables
@@ -269,16 +269,29 @@ def evaluate(
 
             meta["videos"] = [v.to_json() for v in write_videos(out, units, results, jobs=n_jobs)]
         write_atomic(out / "run.json", json.dumps(meta, indent=1) + "\n")
-        write_tables(rows, out)
         finished = [r.as_dict() for r in results]
         tables = TaskTables.build(rows)
-        drawn = (
-            write_figures(out, rows, units=finished, cells=tables.cells, jobs=n_jobs)
-            if figures
-            else None
-        )
-        text = build_report(out, rows, meta, drawn, finished, tables)
+        text = _write_outputs(out, rows, meta, finished, tables, n_jobs if figures else 0)
     return Evaluation(out, rows, results, text, time.perf_counter() - start, reused, tables)
+
+
+def _write_outputs(
+    out: Path,
+    rows: Sequence[Row],
+    meta: dict[str, Any],
+    finished: Sequence[dict[str, Any]],
+    tables: TaskTables,
+    figure_jobs: int,
+) -> str:
+    """``results.csv``/``.json``, the figures (none when ``figure_jobs`` is 0; drawn by worker
+    processes while this one writes the tables) and ``report.md``; the report's text."""
+    if not figure_jobs:
+        write_tables(rows, out)
+        return build_report(out, rows, meta, None, finished, tables)
+    with start_figures(out, rows, units=finished, cells=tables.cells, jobs=figure_jobs) as drawing:
+        write_tables(rows, out)
+        drawn = drawing.result()
+    return build_report(out, rows, meta, drawn, finished, tables)
 
 
 def _check_unique(specs: Sequence[ControllerSpec]) -> None:

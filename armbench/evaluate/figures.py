@@ -395,6 +395,70 @@ def draw_figure(inputs: FigureInputs, kind: str, key: str) -> Path | None:
     raise ValueError(f"unknown figure kind {kind!r}")
 
 
+class FigureDrawing:
+    """Figures being drawn by worker processes while the caller does other work (e.g. writes
+    the results tables): :meth:`result` waits for them. A context manager: leaving it stops
+    the workers (cancelling what is not drawn yet when the caller failed)."""
+
+    def __init__(self, inputs: FigureInputs, jobs: int) -> None:
+        self._inputs = inputs
+        self._todo = figure_list(inputs)
+        self._pool: Any = None
+        self._futures: list[Any] = []
+        if jobs > 1 and len(self._todo) >= 2:
+            self._pool = make_executor(jobs, _figure_worker, (inputs,))
+            self._futures = [self._pool.submit(_draw_in_worker, k, key) for k, key in self._todo]
+
+    def result(self) -> list[Path]:
+        """The drawn figures' paths, in the report's order (all drawn here without workers)."""
+        if self._pool is None:
+            drawn = [draw_figure(self._inputs, kind, key) for kind, key in self._todo]
+        else:
+            try:
+                drawn = [f.result() for f in self._futures]
+            finally:
+                self.close()
+        return [p for p in drawn if p is not None]
+
+    def close(self) -> None:
+        """Stop the workers (what is not drawn yet is cancelled)."""
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> FigureDrawing:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def start_figures(
+    out_dir: Path,
+    rows: Sequence[Row],
+    unit_keys: Sequence[str] | None = None,
+    *,
+    units: Sequence[dict[str, Any]] | None = None,
+    cells: Mapping[tuple[str, str], CellStats] | None = None,
+    jobs: int = 1,
+) -> FigureDrawing:
+    """Start drawing every figure of the report into ``out_dir/figures`` (see
+    :func:`write_figures`; with ``jobs > 1`` in that many worker processes, which draw while
+    the caller goes on)."""
+    from armbench.evaluate.report import traces, unit_files
+
+    if units is None:
+        units = unit_files(out_dir, unit_keys)
+    by_label: dict[str, dict[str, Any]] = {}
+    for (ctrl, label), tr in traces(units).items():
+        by_label.setdefault(label, {})[ctrl] = tr
+    inputs = FigureInputs(
+        out_dir / "figures", rows, cell_table(rows) if cells is None else cells, by_label
+    )
+    inputs.fig_dir.mkdir(parents=True, exist_ok=True)
+    return FigureDrawing(inputs, jobs)
+
+
 def write_figures(
     out_dir: Path,
     rows: Sequence[Row],
@@ -411,24 +475,5 @@ def write_figures(
     ``out_dir``, those of ``unit_keys`` only when given: the run's own units). With
     ``jobs > 1`` the figures are drawn by that many worker processes (the same PNG bytes).
     ``cells``: a :func:`~armbench.evaluate.results.cell_table` of ``rows``, to reuse."""
-    from armbench.evaluate.report import traces, unit_files
-
-    if units is None:
-        units = unit_files(out_dir, unit_keys)
-    by_label: dict[str, dict[str, Any]] = {}
-    for (ctrl, label), tr in traces(units).items():
-        by_label.setdefault(label, {})[ctrl] = tr
-    inputs = FigureInputs(
-        out_dir / "figures", rows, cell_table(rows) if cells is None else cells, by_label
-    )
-    inputs.fig_dir.mkdir(parents=True, exist_ok=True)
-    todo = figure_list(inputs)
-    if jobs <= 1 or len(todo) < 2:
-        drawn = [draw_figure(inputs, kind, key) for kind, key in todo]
-    else:
-        pool = make_executor(jobs, _figure_worker, (inputs,))
-        try:
-            drawn = list(pool.map(_draw_in_worker, *zip(*todo, strict=True)))
-        finally:
-            pool.shutdown(cancel_futures=True)
-    return [p for p in drawn if p is not None]
+    with start_figures(out_dir, rows, unit_keys, units=units, cells=cells, jobs=jobs) as drawing:
+        return drawing.result()

@@ -96,7 +96,16 @@ def write_tables(rows: Sequence[Row], out_dir: Path) -> None:
     from armbench.files import write_atomic
 
     write_atomic(out_dir / "results.csv", to_csv(rows))
-    write_atomic(out_dir / "results.json", json.dumps(to_json_list(rows), indent=0) + "\n")
+    write_atomic(out_dir / "results.json", json_lines(to_json_list(rows)))
+
+
+def json_lines(items: Sequence[Any]) -> str:
+    """A JSON array with one item per line (what ``json.dumps(items, indent=0)`` gives for flat
+    items, less the line breaks inside them; written by json's C encoder, which ``indent``
+    turns off)."""
+    if not items:
+        return "[]\n"
+    return "[\n" + ",\n".join(map(json.dumps, items)) + "\n]\n"
 
 
 def read_tables(out_dir: Path) -> list[Row]:

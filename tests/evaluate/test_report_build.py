@@ -4,6 +4,7 @@ BLAS thread per unit."""
 from __future__ import annotations
 
 import json
+import multiprocessing
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +13,7 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 from armbench.baselines import make
 from armbench.evaluate import evaluate
-from armbench.evaluate.figures import write_figures
+from armbench.evaluate.figures import start_figures, write_figures
 from armbench.evaluate.report import (
     TaskTables,
     build_report,
@@ -52,6 +53,17 @@ def test_figures_drawn_by_workers_are_the_serial_figures(run: Path) -> None:
     assert {p.name: p.read_bytes() for p in parallel} == first
     kinds = {name.split("_")[0].removesuffix(".png") for name in first}
     assert {"leaderboard", "pareto", "margins", "response", "robustness"} <= kinds
+
+
+def test_an_error_while_the_workers_draw_stops_them(run: Path) -> None:
+    rows, units, _ = _stored(run)
+    with (
+        pytest.raises(RuntimeError, match="writing the tables failed"),
+        start_figures(run, rows, units=units, jobs=2),
+    ):
+        assert multiprocessing.active_children()  # the workers are drawing
+        raise RuntimeError("writing the tables failed")
+    assert multiprocessing.active_children() == []
 
 
 @pytest.mark.parametrize("n_joints", [1, 2])

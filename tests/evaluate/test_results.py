@@ -16,6 +16,7 @@ from armbench.evaluate.results import (
     cell_stats,
     from_csv,
     from_json_list,
+    json_lines,
     sort_rows,
     sweep_stats,
     to_csv,
@@ -60,6 +61,18 @@ def test_non_finite_values_survive_csv_and_json() -> None:
     assert to_csv(from_json_list(data)) == to_csv(rows)
     with pytest.raises(ValueError, match="not an armbench results table"):
         from_csv("a,b\n1,2\n")
+
+
+def test_results_json_has_one_row_per_line_and_parses_as_json_dumps_wrote_it() -> None:
+    rows = to_json_list(
+        [row("a", "s", 0, "iae", 1, 0.1 + 0.2), row("b", "t/1V", None, "cost", None, math.nan)]
+    )
+    text = json_lines(rows)
+    assert json.loads(text) == json.loads(json.dumps(rows, indent=0)) == rows
+    assert text.splitlines()[1:-1] == [json.dumps(r) + "," for r in rows[:-1]] + [
+        json.dumps(rows[-1])
+    ]
+    assert json.loads(json_lines([])) == []
 
 
 def test_sort_is_canonical() -> None:
