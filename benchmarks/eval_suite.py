@@ -16,7 +16,8 @@ Anchors:
 The suite runs in a fresh Python process per measurement (this checkout's, and the
 worktree's), each after an untimed warm-up on one small scenario that fills its numba cache,
 so that neither side pays compilation. Prints the suite's wall time against its budget (10 min
-for ``standard`` on the 2-core machines), controller-steps/s, the ratios, and the targets:
+for ``standard`` on the 2-core machines), controller-steps/s, the CPU seconds of the suite's
+processes (median over the rounds; with ``--against``, of both), the ratios, and the targets:
 evaluator >= 50x ``evaluate_policy``, and >= 4x ``REF`` with ``--against``. Exits with 1 when
 the suite overruns its budget (the two ratio targets are printed, not enforced: they are the
 standard suite's). Usage: ``python benchmarks/eval_suite.py [--suite S]
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import statistics
 import subprocess
 import sys
@@ -65,27 +67,34 @@ print(json.dumps({"steps": r.controller_steps, "units": len(r.units), "rows": le
 """
 
 
-def run_child(root: Path, kwargs: dict[str, Any]) -> dict[str, int]:
-    """``evaluate(**kwargs)`` in a fresh process on the armbench at ``root``: its counts.
+def run_child(root: Path, kwargs: dict[str, Any]) -> dict[str, float]:
+    """``evaluate(**kwargs)`` in a fresh process on the armbench at ``root``: its counts and
+    ``cpu_s``, the CPU seconds (user + system) of the process and its workers.
 
     Raises
     ------
     RuntimeError
         The child failed (its stderr's tail is in the message).
     """
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     done = subprocess.run(
         [sys.executable, "-c", CHILD, str(root), json.dumps(kwargs)],
         capture_output=True,
         text=True,
         check=False,
     )
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode != 0:
         raise RuntimeError(f"the suite at {root} failed:\n{done.stderr[-2000:]}")
-    return dict(json.loads(done.stdout.strip().splitlines()[-1]))
+    counts = dict(json.loads(done.stdout.strip().splitlines()[-1]))
+    # CPU seconds of the child and its workers (waited for): less sensitive than the wall
+    # time to other tenants of a shared host, which take cores rather than cycles
+    counts["cpu_s"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return counts
 
 
 def suite_call(
-    root: Path, kwargs: dict[str, Any], seen: list[dict[str, int]]
+    root: Path, kwargs: dict[str, Any], seen: list[dict[str, float]]
 ) -> Callable[[], float]:
     """A measurement entry: the suite on the armbench at ``root`` (after a warm-up on one
     small scenario); returns its controller steps and appends its counts to ``seen``."""
@@ -155,8 +164,8 @@ def main(argv: list[str] | None = None) -> int:
     kwargs: dict[str, Any] = {"suite_name": args.suite, "seeds": args.seeds, "jobs": args.jobs}
     kwargs["controllers"] = args.controllers.split(",") if args.controllers else None
     here = Path(armbench.__file__).resolve().parents[1]
-    counts: list[dict[str, int]] = []
-    against: list[dict[str, int]] = []
+    counts: list[dict[str, float]] = []
+    against: list[dict[str, float]] = []
     interleaved = harness.evaluate_policy_call("armbench/KhanTracking-v0", INTERLEAVED_EPISODES)
     interleaved()  # its warm-up
     with worktree(args.against) if args.against else _nothing() as ref_root:
@@ -170,6 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"suite {args.suite}: {c['units']} units, {c['rows']} rows, jobs {args.jobs}")
     print(f"wall time {wall:.1f} s" + (f" (budget {budget:.0f} s)" if budget else ""))
     print(f"evaluator: {evaluator.best:,.0f} controller-steps/s ({c['steps']:,} steps)")
+    cpu = statistics.median(x["cpu_s"] for x in counts)
+    print(f"CPU time (the suite's processes, median of the rounds): {cpu:.1f} s")
     print(f"anchor, {ANCHOR}: {anchor.best:,.0f} steps/s")
     to_anchor = run.ratio(EVALUATOR, ANCHOR)
     print(f"ratio evaluator / anchor: {to_anchor:.1f}x")
@@ -199,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"note: {args.against} ran {against[0]} against {c} here")
         speedup = min(old.wall_s) / wall
         print(f"{args.against}: wall time {min(old.wall_s):.1f} s; speed-up {speedup:.2f}x")
+        old_cpu = statistics.median(x["cpu_s"] for x in against)
+        print(f"{args.against}: CPU time {old_cpu:.1f} s; {old_cpu / cpu:.2f}x this one's")
         run.targets.append(
             harness.Target(
                 f"suite wall time, {args.against} / this", speedup, AGAINST_TARGET, stretch=True

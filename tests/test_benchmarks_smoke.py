@@ -7,6 +7,7 @@ import importlib
 import importlib.util
 import json
 import math
+import re
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -245,6 +246,8 @@ def test_eval_suite_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
     assert "suite quick:" in out and "wall time" in out and "(budget 60 s)" in out
     assert "controller-steps/s" in out and "ratio evaluator / anchor" in out
     assert "in the same rounds:" in out and "(per round: " in out
+    cpu = re.search(r"CPU time \(the suite's processes, median of the rounds\): ([0-9.]+) s", out)
+    assert cpu is not None and float(cpu.group(1)) > 0.0  # the child's CPU seconds were counted
 
 
 def test_eval_suite_checks_out_the_revision_it_is_compared_against() -> None:

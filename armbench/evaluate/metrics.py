@@ -51,10 +51,11 @@ def _field(name: str, value: Any, shape: tuple[int | None, ...], finite: bool = 
     ):
         want = ", ".join("n" if s is None else str(s) for s in shape) + ("," * (len(shape) == 1))
         raise ValueError(f"Trajectory.{name} must have shape ({want}), got {arr.shape}")
-    bad = np.argwhere(~np.isfinite(arr) if finite else np.isnan(arr))
-    if bad.size:
+    ok = np.isfinite(arr) if finite else ~np.isnan(arr)
+    if not ok.all():
         what = "not finite" if finite else "NaN"
-        raise ValueError(f"Trajectory.{name} is {what} at index {tuple(map(int, bad[0]))}")
+        first = tuple(map(int, np.argwhere(~ok)[0]))
+        raise ValueError(f"Trajectory.{name} is {what} at index {first}")
     arr.setflags(write=False)
     return arr
 
