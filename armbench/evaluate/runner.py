@@ -212,10 +212,25 @@ def run_unit(unit: Unit) -> UnitResult:
     """Execute one unit (never raises for a controller's failure: it is recorded), with one
     BLAS thread (:func:`single_threaded_blas`: the same arithmetic in every process, and no
     oversubscription by the parallel workers)."""
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1):
+    with _blas_libraries().limit(limits=1):
         return _run_unit(unit)
+
+
+#: The process's ``threadpoolctl.ThreadpoolController`` and the ``len(sys.modules)`` it was
+#: made at (finding the loaded BLAS/OpenMP libraries takes milliseconds: once per unit was
+#: about 3 % of a standard suite's CPU time).
+_BLAS_LIBRARIES: list[tuple[int, Any]] = []
+
+
+def _blas_libraries() -> Any:
+    """The thread-pool libraries loaded in this process, found again after any new import (a
+    new extension module may bring its own BLAS)."""
+    from threadpoolctl import ThreadpoolController
+
+    loaded = len(sys.modules)
+    if not _BLAS_LIBRARIES or _BLAS_LIBRARIES[0][0] != loaded:
+        _BLAS_LIBRARIES[:] = [(loaded, ThreadpoolController())]
+    return _BLAS_LIBRARIES[0][1]
 
 
 def _run_unit(unit: Unit) -> UnitResult:

@@ -130,6 +130,11 @@ class Scenario:
     nominal_case: str | None = None
     input_uncertainty: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     version: int = 1
+    #: built configurations by (kind, repr(case)): a TaskConfig is immutable, and building one
+    #: validates every field (a unit asks for its case's several times)
+    _configs: dict[tuple[str, str], TaskConfig] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -173,10 +178,13 @@ class Scenario:
 
     def config(self, case: Case = NOMINAL) -> TaskConfig:
         """The task configuration an episode of ``case`` runs on."""
-        merged = {**self.overrides, **case.overrides}
-        if "params" in self.overrides and "params" in case.overrides:
-            merged["params"] = {**self.overrides["params"], **case.overrides["params"]}
-        return TASKS[self.task].replace(**merged)
+        key = ("run", repr(case))
+        if key not in self._configs:
+            merged = {**self.overrides, **case.overrides}
+            if "params" in self.overrides and "params" in case.overrides:
+                merged["params"] = {**self.overrides["params"], **case.overrides["params"]}
+            self._configs[key] = TASKS[self.task].replace(**merged)
+        return self._configs[key]
 
     def design_config(self, case: Case = NOMINAL) -> TaskConfig:
         """What a controller is designed on: ``config(case)`` with the nominal plant.
@@ -184,8 +192,13 @@ class Scenario:
         Plant-parameter overrides and per-episode randomisation are the scenario's secret; the
         control period, actuator limits and observation layout are known to the designer.
         """
-        nominal = TASKS[self.task]
-        return self.config(case).replace(params=nominal.params, randomization=nominal.randomization)
+        key = ("design", repr(case))
+        if key not in self._configs:
+            nominal = TASKS[self.task]
+            self._configs[key] = self.config(case).replace(
+                params=nominal.params, randomization=nominal.randomization
+            )
+        return self._configs[key]
 
     def band(self, case: Case) -> float | None:
         """The success band of ``case`` (output units); None: the task's default."""

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 from armbench.baselines import make
 from armbench.envs import RandomWalk
+from armbench.envs.tasks import TASKS
 from armbench.envs.vector import ArmVectorEnv
 from armbench.evaluate.episodes import design_env, simulate
 from armbench.evaluate.scenarios import SCENARIOS, SUITES, get_scenario, select, suite
@@ -192,3 +195,20 @@ def test_step_and_push_times_must_match_the_signals() -> None:
     Scenario("s", "marques-stable", "d", "armbench", push, push_end=1.2)
     with pytest.raises(ValueError, match="push_end"):
         Scenario("s", "marques-stable", "d", "armbench", push, push_end=1.0)
+
+
+def test_a_scenario_builds_each_case_s_configuration_once_and_never_for_another() -> None:
+    sc = SCENARIOS["khan-payload-sweep"]
+    case = sc.cases[2]
+    before = sc.fingerprint()
+    first = sc.config(case)
+    assert sc.config(case) is first  # built once
+    assert sc.fingerprint() == before  # the built configurations are not part of its identity
+    merged = {**sc.overrides, **case.overrides}
+    assert first == TASKS[sc.task].replace(**merged)
+    heavier = dataclasses.replace(sc, overrides={**sc.overrides, "max_episode_steps": 123})
+    assert heavier.config(case).max_episode_steps == 123 != first.max_episode_steps
+    other = sc.cases[3]
+    assert sc.config(other).params != first.params  # each case its own payload
+    assert sc.design_config(case) == sc.design_config(other)  # designed on the nominal plant
+    assert sc.design_config(case).params == TASKS[sc.task].params  # the nominal plant
