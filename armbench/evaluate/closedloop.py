@@ -192,12 +192,95 @@ def _influencing(
         keep_c, keep_z = new_c, new_z
 
 
+class LiftedPlants:
+    """The lifted plants of one env (:func:`linearize_loop`'s plant step), kept by the exact
+    bytes of the equilibrium ``q*`` and the decision steps: the perturbed copies of a classical
+    controller in a fragility test share the nominal one's ``q* = q_op`` bit for bit, so their
+    plant is discretised once (an agent's equilibria differ, and are discretised each)."""
+
+    def __init__(self, env: Any) -> None:
+        self._base = env_base(env)
+        self._memo: dict[tuple[bytes, int], tuple[FloatArray, FloatArray]] = {}
+
+    def lifted(
+        self, base: Any, q: FloatArray, steps: int, obs: ObservationEntries
+    ) -> tuple[FloatArray, FloatArray]:
+        """``_lifted_plant(base, q, steps, obs)``, computed once per ``(q, steps)``.
+
+        Raises
+        ------
+        ValueError
+            ``base`` is not the env these plants are of.
+        """
+        if base is not self._base:
+            raise ValueError("LiftedPlants is for one env; make one per env")
+        key = (np.ascontiguousarray(q, dtype=np.float64).tobytes(), int(steps))
+        if key not in self._memo:
+            self._memo[key] = _lifted_plant(base, q, steps, obs)
+        return self._memo[key]
+
+
+@dataclass(frozen=True)
+class _LoopParts:
+    """What :func:`linearize_loop` computes before it builds the state-space objects."""
+
+    base: Any
+    obs: ObservationEntries
+    n_states: int
+    decision_steps: int
+    eq: Equilibrium
+    jac: ControllerJacobian
+    ap: FloatArray
+    bp: FloatArray
+    cp: FloatArray
+    fb: npt.NDArray[np.bool_]
+    keep_z: npt.NDArray[np.bool_]
+    keep_c: npt.NDArray[np.bool_]
+    k: tuple[FloatArray, FloatArray, FloatArray, FloatArray]  # (A, B, C, D) on the fb entries
+
+
+def _loop_parts(
+    policy: Any,
+    env: Any,
+    jacobian: JacobianMethod,
+    guess: Equilibrium | None,
+    plants: LiftedPlants | None,
+) -> _LoopParts:
+    base = env_base(env)
+    if jacobian not in ("auto", "autograd", "finite-difference"):
+        raise ValueError(
+            f"jacobian method must be 'auto', 'autograd' or 'finite-difference', got {jacobian!r}"
+        )
+    pmap = policy_map(policy, env)
+    obs = ObservationEntries.from_env(base)
+    eq = find_equilibrium(pmap, env, guess)
+    jac = controller_jacobian(pmap, env, eq.observation, eq.controller_state, method=jacobian)
+    n, nz = base.sim.n, len(obs.integral_joints)
+    q = np.asarray(eq.q)
+    if plants is None:
+        ap, bp = _lifted_plant(base, q, pmap.decision_steps, obs)
+    else:
+        ap, bp = plants.lifted(base, q, pmap.decision_steps, obs)
+    _, cp = obs.evaluate(q, np.zeros(n), np.zeros(n), np.asarray(eq.integral))
+    keep_z, keep_c = _influencing(jac, cp[:, 2 * n :], nz)
+    keep_p = np.concatenate([np.ones(2 * n, bool), keep_z])
+    ap, bp, cp = ap[np.ix_(keep_p, keep_p)], bp[keep_p], cp[:, keep_p]
+    fb = np.any(cp != 0.0, axis=1)
+    ka = jac.dc_dc[np.ix_(keep_c, keep_c)]
+    kb, kc, kd = jac.dc_do[keep_c][:, fb], jac.du_dc[:, keep_c], jac.du_do[:, fb]
+    return _LoopParts(
+        base, obs, pmap.n_states, pmap.decision_steps, eq, jac, ap, bp, cp, fb, keep_z, keep_c,
+        (ka, kb, kc, kd),
+    )  # fmt: skip
+
+
 def linearize_loop(
     policy: Any,
     env: Any,
     *,
     jacobian: JacobianMethod = "auto",
     guess: Equilibrium | None = None,
+    plants: LiftedPlants | None = None,
 ) -> ClosedLoopLinearization:
     """Linearise the closed loop of ``policy`` on ``env`` about its equilibrium.
 
@@ -214,6 +297,8 @@ def linearize_loop(
     guess : Equilibrium, optional
         Start of the equilibrium search (default: the operating point, see
         :func:`find_equilibrium`).
+    plants : LiftedPlants, optional
+        Lifted plants of ``env`` to reuse (and add to); the same numbers as without.
 
     Raises
     ------
@@ -222,26 +307,12 @@ def linearize_loop(
     EquilibriumError
         The policy has no equilibrium near the operating point.
     """
-    base = env_base(env)
-    if jacobian not in ("auto", "autograd", "finite-difference"):
-        raise ValueError(
-            f"jacobian method must be 'auto', 'autograd' or 'finite-difference', got {jacobian!r}"
-        )
-    pmap = policy_map(policy, env)
-    obs = ObservationEntries.from_env(base)
-    eq = find_equilibrium(pmap, env, guess)
-    jac = controller_jacobian(pmap, env, eq.observation, eq.controller_state, method=jacobian)
+    parts = _loop_parts(policy, env, jacobian, guess, plants)
+    base, obs, fb = parts.base, parts.obs, parts.fb
+    ap, bp, cp = parts.ap, parts.bp, parts.cp
+    ka, kb, kc, kd = parts.k
     n, nz = base.sim.n, len(obs.integral_joints)
-    q = np.asarray(eq.q)
-    ap, bp = _lifted_plant(base, q, pmap.decision_steps, obs)
-    _, cp = obs.evaluate(q, np.zeros(n), np.zeros(n), np.asarray(eq.integral))
-    keep_z, keep_c = _influencing(jac, cp[:, 2 * n :], nz)
-    keep_p = np.concatenate([np.ones(2 * n, bool), keep_z])
-    ap, bp, cp = ap[np.ix_(keep_p, keep_p)], bp[keep_p], cp[:, keep_p]
-    fb = np.any(cp != 0.0, axis=1)
-    ka = jac.dc_dc[np.ix_(keep_c, keep_c)]
-    kb, kc, kd = jac.dc_do[keep_c][:, fb], jac.du_dc[:, keep_c], jac.du_do[:, fb]
-    period = pmap.decision_steps * float(base.task.dt)
+    period = parts.decision_steps * float(base.task.dt)
     plant = control.ss(ap, bp, cp, np.zeros((cp.shape[0], bp.shape[1])), period)
     # controller from e = -o (the toolkit's convention) to u; only the feedback entries matter
     kb_full = np.zeros((ka.shape[0], cp.shape[0]))
@@ -250,13 +321,14 @@ def linearize_loop(
     ctrl = control.ss(ka, -kb_full, kc, -kd_full, period)
     jn = [str(j + 1) for j in range(n)]
     z_names = [f"ie{obs.integral_joints[k] + 1}" for k in range(nz)]
-    c_names = [f"c{i + 1}" for i in range(pmap.n_states)]
+    c_names = [f"c{i + 1}" for i in range(parts.n_states)]
+    keep_z, keep_c = parts.keep_z, parts.keep_c
     removed = [nm for nm, k in zip(z_names, keep_z, strict=True) if not k]
     removed += [nm for nm, k in zip(c_names, keep_c, strict=True) if not k]
     return ClosedLoopLinearization(
         loop=make_loop(plant, ctrl),
-        equilibrium=eq,
-        jacobian=jac,
+        equilibrium=parts.eq,
+        jacobian=parts.jac,
         decision_period_s=period,
         plant_states=tuple(
             [f"q{j}" for j in jn]
@@ -270,10 +342,31 @@ def linearize_loop(
     )
 
 
+def linearized_state_matrix(
+    policy: Any,
+    env: Any,
+    *,
+    jacobian: JacobianMethod = "auto",
+    guess: Equilibrium | None = None,
+    plants: LiftedPlants | None = None,
+) -> FloatArray:
+    """``linearize_loop(...).closed_loop_matrix``, the same numbers, without building the
+    loop's state-space objects (what a fragility test needs of each perturbed copy).
+
+    Raises
+    ------
+    The errors of :func:`linearize_loop`.
+    """
+    parts = _loop_parts(policy, env, jacobian, guess, plants)
+    return closed_loop_matrix(parts.ap, parts.bp, parts.cp[parts.fb], parts.k)
+
+
 __all__ = [
     "ClosedLoopLinearization",
     "Equilibrium",
     "EquilibriumError",
+    "LiftedPlants",
     "find_equilibrium",
     "linearize_loop",
+    "linearized_state_matrix",
 ]

@@ -35,7 +35,12 @@ from armbench.baselines.policies import (
     PIDPolicy,
     ServoLQRPolicy,
 )
-from armbench.evaluate.closedloop import closed_loop_matrix, linearize_loop
+from armbench.evaluate.closedloop import (
+    LiftedPlants,
+    closed_loop_matrix,
+    linearize_loop,
+    linearized_state_matrix,
+)
 from armbench.evaluate.equilibrium import EquilibriumError
 from armbench.evaluate.jacobian import JacobianMethod
 
@@ -203,7 +208,8 @@ def fragility(
     """
     _check_fragility_args(delta, n_samples)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    nominal = linearize_loop(policy, env, jacobian=jacobian)
+    plants = LiftedPlants(env)
+    nominal = linearize_loop(policy, env, jacobian=jacobian, plants=plants)
     radii: list[float] = []
     failed = 0
     own = _coefficients(policy)
@@ -213,11 +219,13 @@ def fragility(
         for _ in range(n_samples):
             other = rebuild([m * (1.0 + delta * rng.uniform(-1.0, 1.0, m.shape)) for m in arrays])
             try:
-                lin = linearize_loop(other, env, jacobian=jacobian, guess=nominal.equilibrium)
+                a_cl = linearized_state_matrix(
+                    other, env, jacobian=jacobian, guess=nominal.equilibrium, plants=plants
+                )
             except EquilibriumError:
                 failed += 1
                 continue
-            radii.append(_radius(lin.closed_loop_matrix))
+            radii.append(_radius(a_cl))
     else:  # an unknown policy: perturb its linearised realisation
         perturbed = "non-zero entries of the linearised controller matrices (A, B, C, D)"
         mats = nominal.controller_matrices

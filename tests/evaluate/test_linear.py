@@ -581,3 +581,41 @@ def test_input_uncertainty_mu_equals_the_siso_peak_of_w_times_t() -> None:
     wd = control.c2d(control.tf(*weight), loop.dt, method="tustin")
     w_resp = np.array([complex(np.squeeze(wd(zk))) for zk in z])
     assert mu == pytest.approx(np.max(np.abs(w_resp * t)), rel=2e-3)
+
+
+@pytest.mark.parametrize(
+    ("name", "env_id"), [("lqg-ltr", KHAN), ("sac-marques-inverted-v2", MARQUES_INV)]
+)
+def test_the_state_matrix_alone_is_the_linearised_loop_s_bit_for_bit(
+    name: str, env_id: str
+) -> None:
+    from armbench.evaluate.closedloop import LiftedPlants, linearized_state_matrix
+
+    env = agent_env(name) if name in shipped_agents() else env_of(env_id)
+    policy = load(name, env) if name in shipped_agents() else controller(name, env_id)
+    full = linearize_loop(policy, env).closed_loop_matrix  # through the state-space objects
+    plants = LiftedPlants(env)
+    for _ in range(2):  # the second time from the kept plant
+        alone = linearized_state_matrix(policy, env, plants=plants)
+        assert alone.shape == full.shape and alone.tobytes() == full.tobytes()
+
+
+def test_lifted_plants_are_kept_per_equilibrium_and_env() -> None:
+    from armbench.evaluate.closedloop import LiftedPlants
+    from armbench.evaluate.equilibrium import ObservationEntries
+
+    env = env_of(BHADRA)
+    base = env.unwrapped
+    obs = ObservationEntries.from_env(base)
+    plants, fresh = LiftedPlants(env), LiftedPlants(env)
+    q_op = np.asarray(base.sim.q_op, dtype=np.float64)
+    tilted = q_op + np.array([0.2, -0.1])
+    a_op, _ = plants.lifted(base, q_op, 1, obs)
+    a_tilted, _ = plants.lifted(base, tilted, 1, obs)  # gravity's slope differs off upright
+    assert not np.array_equal(a_op, a_tilted)
+    assert np.array_equal(a_tilted, fresh.lifted(base, tilted, 1, obs)[0])
+    a_two, _ = plants.lifted(base, q_op, 2, obs)  # two env steps per decision
+    assert np.allclose(a_two[:4, :4], a_op[:4, :4] @ a_op[:4, :4], rtol=1e-9, atol=1e-12)
+    assert plants.lifted(base, q_op, 1, obs)[0] is a_op  # computed once
+    with pytest.raises(ValueError, match="one env"):
+        plants.lifted(env_of(KHAN).unwrapped, q_op, 1, obs)
