@@ -88,12 +88,62 @@ def leaderboard_figure(
     return path
 
 
-def response_figure(path: Path, label: str, curves: Mapping[str, Mapping[str, Any]]) -> Path:
-    """Outputs vs reference (one row per joint) and inputs of every controller on one case."""
-    plt = _plt()
+class ResponseCanvases:
+    """Response-figure canvases kept between figures, one per joint count: a figure and its
+    axes (and their ticks) are built once, and each response figure replaces only the lines,
+    the legend and the title (about a third of a response figure's cost; the PNG bytes are
+    those of a fresh figure: the colour cycle and the data limits start over). Use one per
+    process or drawing loop and :meth:`close` it (or use it as a context manager); the
+    legend is replaced by the next figure's."""
+
+    def __init__(self) -> None:
+        self._figures: dict[int, tuple[Any, Any]] = {}
+
+    def blank(self, n_joints: int) -> tuple[Any, Any]:
+        """``(figure, axes (2, n_joints))`` with no lines and fresh data limits."""
+        if n_joints not in self._figures:
+            plt = _plt()
+            fig, axes = plt.subplots(
+                2, n_joints, figsize=(5 * n_joints, 5.5), sharex=True, squeeze=False
+            )
+            _margins(fig, left=0.9, right=0.15, bottom=0.5, top=0.45, wspace=0.95, hspace=0.15)
+            self._figures[n_joints] = (fig, axes)
+        fig, axes = self._figures[n_joints]
+        for ax in axes.flat:
+            for line in list(ax.lines):
+                line.remove()
+            ax.set_prop_cycle(None)  # the first controller's colour again
+            ax.ignore_existing_data_limits = True  # limits from the new lines only, as fresh
+        return fig, axes
+
+    def close(self) -> None:
+        """Release the kept figures."""
+        plt = _plt()
+        for fig, _ in self._figures.values():
+            plt.close(fig)
+        self._figures.clear()
+
+    def __enter__(self) -> ResponseCanvases:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def response_figure(
+    path: Path,
+    label: str,
+    curves: Mapping[str, Mapping[str, Any]],
+    canvases: ResponseCanvases | None = None,
+) -> Path:
+    """Outputs vs reference (one row per joint) and inputs of every controller on one case
+    (``canvases``: kept canvases to draw on; None: a figure of its own)."""
+    if canvases is None:
+        with ResponseCanvases() as own:
+            return response_figure(path, label, curves, own)
     first = next(iter(curves.values()))
     n = np.asarray(first["y"]).shape[1]
-    fig, axes = plt.subplots(2, n, figsize=(5 * n, 5.5), sharex=True, squeeze=False)
+    fig, axes = canvases.blank(n)
     for ctrl, tr in sorted(curves.items()):
         t = np.asarray(tr["t"])
         y, u = np.asarray(tr["y"]), np.asarray(tr["u"])
@@ -113,9 +163,7 @@ def response_figure(path: Path, label: str, curves: Mapping[str, Mapping[str, An
                 axes[1, j].axhline(sgn * umax, color="grey", lw=0.6, ls=":")
     axes[0, 0].legend(fontsize="x-small", ncol=2)
     fig.suptitle(f"{label} (first seed)")
-    _margins(fig, left=0.9, right=0.15, bottom=0.5, top=0.45, wspace=0.95, hspace=0.15)
     _save(fig, path, 80)
-    plt.close(fig)
     return path
 
 
@@ -342,18 +390,20 @@ class FigureInputs:
     responses: Mapping[str, Mapping[str, Any]]  # scenario label -> controller -> trace
 
 
-#: A figure worker's inputs, set once by its initialiser (:func:`_figure_worker`): with the
-#: ``fork`` start method the rows are inherited, not pickled per figure.
-_WORKER_INPUTS: list[FigureInputs] = []
+#: A figure worker's inputs and its kept response canvases, set once by its initialiser
+#: (:func:`_figure_worker`): with the ``fork`` start method the rows are inherited, not
+#: pickled per figure.
+_WORKER_INPUTS: list[tuple[FigureInputs, ResponseCanvases]] = []
 
 
 def _figure_worker(parent_pid: int, inputs: FigureInputs) -> None:
     die_with_parent(parent_pid)
-    _WORKER_INPUTS[:] = [inputs]
+    _WORKER_INPUTS[:] = [(inputs, ResponseCanvases())]
 
 
 def _draw_in_worker(kind: str, key: str) -> Path | None:
-    return draw_figure(_WORKER_INPUTS[0], kind, key)
+    inputs, canvases = _WORKER_INPUTS[0]
+    return draw_figure(inputs, kind, key, canvases)
 
 
 def figure_list(inputs: FigureInputs) -> list[tuple[str, str]]:
@@ -374,8 +424,11 @@ def figure_list(inputs: FigureInputs) -> list[tuple[str, str]]:
     return out
 
 
-def draw_figure(inputs: FigureInputs, kind: str, key: str) -> Path | None:
-    """Draw one figure of :func:`figure_list` (None: it has nothing to show)."""
+def draw_figure(
+    inputs: FigureInputs, kind: str, key: str, canvases: ResponseCanvases | None = None
+) -> Path | None:
+    """Draw one figure of :func:`figure_list` (None: it has nothing to show; ``canvases``:
+    kept response canvases, see :func:`response_figure`)."""
     from armbench.evaluate.report import task_of
 
     d, rows, cells = inputs.fig_dir, inputs.rows, inputs.cells
@@ -389,7 +442,8 @@ def draw_figure(inputs: FigureInputs, kind: str, key: str) -> Path | None:
     if kind == "margins":
         return margins_figure(d / f"margins_{_safe(key)}.png", key, rows)
     if kind == "response":
-        return response_figure(d / f"response_{_safe(key)}.png", key, inputs.responses[key])
+        path = d / f"response_{_safe(key)}.png"
+        return response_figure(path, key, inputs.responses[key], canvases)
     if kind == "robustness":
         return robustness_figure(d / f"robustness_{_safe(key)}.png", key, rows, cells)
     raise ValueError(f"unknown figure kind {kind!r}")
@@ -412,7 +466,8 @@ class FigureDrawing:
     def result(self) -> list[Path]:
         """The drawn figures' paths, in the report's order (all drawn here without workers)."""
         if self._pool is None:
-            drawn = [draw_figure(self._inputs, kind, key) for kind, key in self._todo]
+            with ResponseCanvases() as canvases:
+                drawn = [draw_figure(self._inputs, k, key, canvases) for k, key in self._todo]
         else:
             try:
                 drawn = [f.result() for f in self._futures]

@@ -100,6 +100,36 @@ def test_response_figure_keeps_every_label_inside_its_canvas(
                 assert not a.get_window_extent(renderer).overlaps(box), (a, b)
 
 
+def _trace(n_joints: int, scale: float, u_max: float, samples: int) -> dict[str, Any]:
+    import numpy as np
+
+    t = np.linspace(0.0, 2.0, samples)
+    y = scale * np.sin(np.outer(t, np.arange(1, n_joints + 1)))
+    u = scale * 3.0 * np.cos(np.outer(t, np.ones(n_joints)))
+    return {"t": t, "y": y, "u": u, "r": 0.5 * y, "u_max": [u_max] * n_joints}
+
+
+def test_response_figures_on_kept_canvases_are_fresh_figures_byte_for_byte(
+    tmp_path: Path,
+) -> None:
+    """One canvas drawn on again and again (another joint count in between, a larger then a
+    smaller data range, fewer controllers, an unlimited input) gives each figure's PNG as a
+    figure of its own: no line, legend, colour or data limit carries over."""
+    from armbench.evaluate import figures
+
+    cases = [
+        ("wide", {f"c{k}": _trace(2, 100.0, 400.0, 300) for k in range(5)}),
+        ("one-joint", {"a": _trace(1, 1.0, 2.0, 200), "b": _trace(1, 2.0, 2.0, 200)}),
+        ("narrow", {f"d{k}": _trace(2, 0.01, float("inf"), 150) for k in range(2)}),
+        ("again-wide", {"z": _trace(2, 50.0, 60.0, 300)}),
+    ]
+    with figures.ResponseCanvases() as canvases:
+        for name, curves in cases:
+            kept = figures.response_figure(tmp_path / f"kept-{name}.png", name, curves, canvases)
+            alone = figures.response_figure(tmp_path / f"alone-{name}.png", name, curves)
+            assert kept.read_bytes() == alone.read_bytes(), name
+
+
 def test_a_report_from_shared_tables_is_the_report_computed_alone(run: Path) -> None:
     rows, units, meta = _stored(run)
     alone = build_report(run, rows, meta, None)
