@@ -18,6 +18,9 @@ from armbench.evaluate.scenarios import SCENARIOS
 from armbench.files import write_atomic
 
 MAX_RESPONSE_FIGURES = 120
+#: zlib level of the PNG files: 3 takes about half the encoding time of Pillow's default 6
+#: for files about 5 % larger (measured on the 65 response figures of a standard run).
+PNG_COMPRESS_LEVEL = 3
 
 
 def _plt() -> Any:
@@ -32,7 +35,7 @@ def _plt() -> Any:
 def _save(fig: Any, path: Path, dpi: int) -> None:
     """Render ``fig`` as PNG and write it atomically (an interrupted report leaves no torn file)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     write_atomic(path, buf.getvalue())
 
 
@@ -168,8 +171,10 @@ def response_figure(
 
 
 def _yerr(values: np.ndarray, ci: np.ndarray) -> np.ndarray:
-    """Asymmetric error bars ``(2, n)`` from intervals ``(n, 2)``; none where not finite."""
-    lo, hi = values - ci[:, 0], ci[:, 1] - values
+    """Asymmetric error bars ``(2, n)`` from intervals ``(n, 2)``; none where not finite (a
+    lost controller's infinite cost and interval: no bar, and no warning for ``inf - inf``)."""
+    with np.errstate(invalid="ignore"):
+        lo, hi = values - ci[:, 0], ci[:, 1] - values
     ok = np.isfinite(lo) & np.isfinite(hi)
     return np.where(ok, np.vstack([lo, hi]), 0.0).clip(min=0.0)
 
@@ -320,29 +325,38 @@ def pareto_figure(path: Path, task: str, rows: Sequence[Row]) -> Path | None:
     if not pts:
         return None
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.5, 5.5), layout="constrained")
+    # fixed margins [inch] (the size is fixed; a layout engine would measure every log tick
+    # label twice more): the axes, then the colour bar and its label on the right
+    w, h = 7.5, 5.5
+    fig = plt.figure(figsize=(w, h))
+    ax = fig.add_axes((0.85 / w, 0.55 / h, 5.2 / w, (h - 0.95) / h))
+    cax = fig.add_axes((6.25 / w, 0.55 / h, 0.2 / w, (h - 0.95) / h))
     cmap = plt.get_cmap("viridis")
+    xs = np.array([v[0] for v in pts.values()])
+    ys = np.array([v[1] for v in pts.values()])
+    x_lo, x_hi = xs.min() / 2, xs.max() * 2
     for c, (x, y, ok) in sorted(pts.items()):
         learned = is_learned(c)
         colour = "lightgrey" if math.isnan(ok) else cmap(ok)
         ax.scatter(x, y, s=90, c=[colour], marker="^" if learned else "o", edgecolors="k", zorder=3)
-        ax.annotate(c, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=7)
+        # names in the right 40 % of the (log) axis go to the left of their point, inside
+        right = math.log(x / x_lo) > 0.6 * math.log(x_hi / x_lo)
+        offset, align = ((-5, 4), "right") if right else ((5, 4), "left")
+        ax.annotate(c, (x, y), textcoords="offset points", xytext=offset, ha=align, fontsize=7)
     front = pareto_front({c: (v[0], v[1]) for c, v in pts.items()})
     ax.plot([pts[c][0] for c in front], [pts[c][1] for c in front], "k-", lw=0.8, zorder=2)
     ax.set_xscale("log")
     ax.set_yscale("log")
-    xs = np.array([v[0] for v in pts.values()])
-    ys = np.array([v[1] for v in pts.values()])
     lo, hi = min(xs.min(), ys.min()), max(xs.max(), ys.max())
     grid = np.geomspace(lo / 10, hi * 10, 200)
     for level in 10.0 ** np.arange(np.floor(np.log10(lo)), np.ceil(np.log10(hi)) + 1):
         ax.plot(grid, level - grid, ":", color="grey", lw=0.5, zorder=1)
-    ax.set_xlim(xs.min() / 2, xs.max() * 2)
+    ax.set_xlim(x_lo, x_hi)
     ax.set_ylim(ys.min() / 2, ys.max() * 2)
     ax.set_xlabel("tracking: mean (error / success band)^2 per step")
     ax.set_ylabel("input rate: mean |du| / (bandwidth x limit x dt) per step")
     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1))
-    fig.colorbar(sm, ax=ax, label="success rate on the robustness cases (grey: none run)")
+    fig.colorbar(sm, cax=cax, label="success rate on the robustness cases (grey: none run)")
     ax.scatter([], [], marker="o", c="w", edgecolors="k", label="classical")
     ax.scatter([], [], marker="^", c="w", edgecolors="k", label="learned")
     ax.legend(loc="upper right", fontsize="small")

@@ -130,6 +130,47 @@ def test_response_figures_on_kept_canvases_are_fresh_figures_byte_for_byte(
             assert kept.read_bytes() == alone.read_bytes(), name
 
 
+def test_pareto_figure_keeps_every_label_inside_its_canvas(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Fixed margins (no layout engine): the axes' labels, the title, the colour bar's label
+    and long controller names at the far right and far left stay inside the figure, and no
+    name runs into the colour bar."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from armbench.evaluate import figures
+
+    rows: list[dict[str, Any]] = []
+    for k, (tracking, rate) in enumerate([(1e-3, 5.0), (1e3, 1e-4), (3.0, 0.2), (999.0, 80.0)]):
+        name = f"a-controller-with-a-long-name-{k}"
+        for scenario, metric, value in [
+            ("khan-quintic", "score_tracking", tracking),
+            ("khan-quintic", "score_rate", rate),
+            ("khan-friction-sweep/x0.5", "success", float(k % 2)),
+        ]:
+            row = {"scenario": scenario, "controller": name, "seed": 1000, "joint": None}
+            rows.append(row | {"metric": metric, "value": value})
+    drawn: list[Any] = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path, dpi: drawn.append(fig))
+    figures.pareto_figure(tmp_path / "p.png", "khan-tracking", rows)
+    fig = drawn[0]
+    canvas_agg = FigureCanvasAgg(fig)
+    canvas_agg.draw()
+    renderer = canvas_agg.get_renderer()
+    ax, cax = fig.axes
+    names = [t for t in ax.texts if t.get_text().startswith("a-controller")]
+    assert len(names) == 4
+    for box in [
+        ax.get_tightbbox(renderer),
+        cax.get_tightbbox(renderer),
+        *(t.get_window_extent(renderer) for t in names),
+    ]:
+        assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1, box
+        assert fig.bbox.y0 <= box.y0 and box.y1 <= fig.bbox.y1, box
+    for t in names:
+        assert not t.get_window_extent(renderer).overlaps(cax.get_window_extent(renderer))
+
+
 def test_a_report_from_shared_tables_is_the_report_computed_alone(run: Path) -> None:
     rows, units, meta = _stored(run)
     alone = build_report(run, rows, meta, None)
@@ -187,3 +228,18 @@ def test_units_run_with_one_blas_thread_and_restore_the_callers(tmp_path: Path) 
     assert after == {2}
     errors = [r["value"] for r in read_tables(tmp_path) if r["metric"] == "error"]
     assert errors == [0.0]
+
+
+def test_error_bars_of_a_lost_controller_are_none_and_raise_no_warning() -> None:
+    import warnings
+
+    import numpy as np
+
+    from armbench.evaluate import figures
+
+    values = np.array([2.0, np.inf, np.nan])
+    ci = np.array([[1.0, 4.0], [np.inf, np.inf], [np.nan, np.nan]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        bars = figures._yerr(values, ci)
+    assert bars.tolist() == [[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]
