@@ -30,7 +30,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from multiprocessing.connection import Connection
 from types import MappingProxyType
-from typing import Any, TypeAlias
+from typing import Any, Literal, TypeAlias
 
 import control as ct
 import numpy as np
@@ -278,6 +278,28 @@ def _precheck_mixsyn(G: ct.StateSpace, weights: Sequence[ct.StateSpace | None]) 
     return ["weights stable", "no jω-axis plant poles", "no jω-axis plant zeros"]
 
 
+def _checked_once(
+    kind: Literal["generalized", "mixsyn"],
+    mats: tuple[tuple[Array, Array, Array, Array] | None, ...],
+    nmeas: int,
+    ncon: int,
+) -> list[str]:
+    """The pre-checks of a problem given by its matrices (``generalized``: ``(P,)``;
+    ``mixsyn``: ``(G, W1, W2, W3)``, None for no weight), run once per process: they are
+    pure functions of the matrices, and the evaluator designs a controller for every case of a
+    scenario on the same nominal plant."""
+    return list(_checked(kind, pickle.dumps(mats, protocol=5), nmeas, ncon))
+
+
+@functools.lru_cache(maxsize=64)  # bounded: a few names per checked problem
+def _checked(kind: str, problem: bytes, nmeas: int, ncon: int) -> tuple[str, ...]:
+    """:func:`_checked_once` of the pickled matrices (a failed check raises and is not kept)."""
+    systems = [None if m is None else ct.ss(*m) for m in pickle.loads(problem)]
+    if kind == "generalized":
+        return tuple(_precheck_generalized(systems[0], nmeas, ncon))
+    return tuple(_precheck_mixsyn(systems[0], systems[1:]))
+
+
 # ----------------------------------------------------------------------------- bounded solver
 
 
@@ -441,7 +463,7 @@ def hinfsyn_design(
     """
     _check_options(timeout_s, gamma_factor)
     P, t0 = ct.ss(P), time.monotonic()
-    checks = _precheck_generalized(P, nmeas, ncon) if check else []
+    checks = _checked_once("generalized", (_mats(P),), nmeas, ncon) if check else []
     return _synthesize(P, _Job(_mats(P), nmeas, ncon, None, gamma_factor), timeout_s, checks, t0)
 
 
@@ -465,13 +487,13 @@ def mixsyn_design(
     ws = (_as_ss(W1, ny, "W1"), _as_ss(W2, nu, "W2"), _as_ss(W3, ny, "W3"))
     if all(w is None for w in ws):
         raise DesignError("mixsyn needs at least one weight (W1, W2 or W3)")
-    checks = _precheck_mixsyn(G, ws) if check else []
+    packed = tuple(None if w is None else _mats(w) for w in (G, *ws))
+    checks = _checked_once("mixsyn", packed, ny, nu) if check else []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)  # augw uses the deprecated connect()
         P = ct.augw(G, *ws)
     if check:
-        checks += _precheck_generalized(P, ny, nu)
-    packed = tuple(None if w is None else _mats(w) for w in (G, *ws))
+        checks += _checked_once("generalized", (_mats(P),), ny, nu)
     design = _synthesize(P, _Job(_mats(P), ny, nu, packed, gamma_factor), timeout_s, checks, t0)
     unity = ct.feedback(G * design.K, np.eye(ny)).poles()
     rep = {**design.report, "unity_feedback_poles": tuple(unity.tolist())}

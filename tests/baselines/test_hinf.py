@@ -191,6 +191,36 @@ def test_a_problem_is_solved_once_per_process(monkeypatch: pytest.MonkeyPatch) -
     hinf._solved.cache_clear()
 
 
+def test_a_problem_is_pre_checked_once_per_process(
+    monkeypatch: pytest.MonkeyPatch, hanging: ct.StateSpace
+) -> None:
+    """The pre-checks are pure functions of the matrices: the same design again checks
+    nothing, the same checks are reported, another plant is checked anew, and a failing
+    check raises every time."""
+    calls: list[str] = []
+    for name in ("_precheck_mixsyn", "_precheck_generalized"):
+        real = getattr(hinf, name)
+
+        def counted(*args: Any, _real: Any = real, _name: str = name) -> list[str]:
+            calls.append(_name)
+            return list(_real(*args))
+
+        monkeypatch.setattr(hinf, name, counted)
+    hinf._checked.cache_clear()
+    first = hinf.mixsyn_design(hanging, W1_LEAD, 0.1)
+    assert calls == ["_precheck_mixsyn", "_precheck_generalized"]
+    again = hinf.mixsyn_design(hanging, W1_LEAD, 0.1)
+    assert len(calls) == 2 and again.report["checks"] == first.report["checks"]
+    hinf.mixsyn_design(hanging, W1_LEAD, 0.2)  # another W2: another problem
+    assert calls[2:] == ["_precheck_mixsyn", "_precheck_generalized"]
+    unstable_weight = ct.tf([1.0], [1.0, -1.0])
+    for _ in range(2):
+        with pytest.raises(SynthesisError, match="right half-plane"):
+            hinf.mixsyn_design(hanging, unstable_weight, 0.1)
+    assert calls[4:] == ["_precheck_mixsyn", "_precheck_mixsyn"]
+    hinf._checked.cache_clear()
+
+
 # ----------------------------------------------------------------------------- failure modes
 
 
