@@ -19,7 +19,7 @@ from armbench.evaluate.episodes import design_env
 from armbench.evaluate.figures import start_figures, write_figures
 from armbench.evaluate.notices import notify
 from armbench.evaluate.report import TaskTables, build_report, leaderboard_markdown, unit_files
-from armbench.evaluate.results import sort_rows, write_tables
+from armbench.evaluate.results import cell_table, sort_rows, write_tables
 from armbench.evaluate.runner import (
     Row,
     Unit,
@@ -270,8 +270,7 @@ def evaluate(
             meta["videos"] = [v.to_json() for v in write_videos(out, units, results, jobs=n_jobs)]
         write_atomic(out / "run.json", json.dumps(meta, indent=1) + "\n")
         finished = [r.as_dict() for r in results]
-        tables = TaskTables.build(rows)
-        text = _write_outputs(out, rows, meta, finished, tables, n_jobs if figures else 0)
+        text, tables = _write_outputs(out, rows, meta, finished, n_jobs if figures else 0)
     return Evaluation(out, rows, results, text, time.perf_counter() - start, reused, tables)
 
 
@@ -280,18 +279,21 @@ def _write_outputs(
     rows: Sequence[Row],
     meta: dict[str, Any],
     finished: Sequence[dict[str, Any]],
-    tables: TaskTables,
     figure_jobs: int,
-) -> str:
+) -> tuple[str, TaskTables]:
     """``results.csv``/``.json``, the figures (none when ``figure_jobs`` is 0; drawn by worker
-    processes while this one writes the tables) and ``report.md``; the report's text."""
+    processes while this one computes the tasks' statistics and writes the tables) and
+    ``report.md``; the report's text and the tables it was built from."""
+    cells = cell_table(rows)
     if not figure_jobs:
+        tables = TaskTables.build(rows, cells=cells)
         write_tables(rows, out)
-        return build_report(out, rows, meta, None, finished, tables)
-    with start_figures(out, rows, units=finished, cells=tables.cells, jobs=figure_jobs) as drawing:
+        return build_report(out, rows, meta, None, finished, tables), tables
+    with start_figures(out, rows, units=finished, cells=cells, jobs=figure_jobs) as drawing:
+        tables = TaskTables.build(rows, cells=cells)
         write_tables(rows, out)
         drawn = drawing.result()
-    return build_report(out, rows, meta, drawn, finished, tables)
+    return build_report(out, rows, meta, drawn, finished, tables), tables
 
 
 def _check_unique(specs: Sequence[ControllerSpec]) -> None:

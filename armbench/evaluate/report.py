@@ -195,9 +195,12 @@ class TaskTables:
     statistics: dict[str, TaskStatistics]
 
     @classmethod
-    def build(cls, rows: Sequence[Row], alpha: float = ALPHA) -> TaskTables:
-        """The cells of ``rows`` and the paired statistics of each of its tasks."""
-        cells = cell_table(rows)
+    def build(
+        cls, rows: Sequence[Row], alpha: float = ALPHA, *, cells: Cells | None = None
+    ) -> TaskTables:
+        """The cells of ``rows`` and the paired statistics of each of its tasks (``cells``:
+        :func:`~armbench.evaluate.results.cell_table` of ``rows``, to reuse)."""
+        cells = cell_table(rows) if cells is None else cells
         tasks = rows_by_task(rows)
         stats = {t: task_statistics(sel, alpha, cells) for t, sel in tasks.items()}
         return cls(cells, tasks, stats)
