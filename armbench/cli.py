@@ -486,6 +486,37 @@ def _add_agents_parser(sub: Any) -> None:
     p_hp.set_defaults(func=_cmd_agents_hyperparams)
 
 
+class _DesignHelp(argparse.Action):
+    """``armbench design [NAME] --help``: the command's help and, after a shipped baseline's
+    name, that baseline's design options with their defaults."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: Any) -> None:
+        kwargs.pop("default", None)
+        super().__init__(
+            option_strings, argparse.SUPPRESS, nargs=0, default=argparse.SUPPRESS, **kwargs
+        )
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        from armbench.baselines.options import describe_options
+        from armbench.baselines.registry import OPTIONS
+
+        parser.print_help()
+        name = getattr(namespace, "name", None)
+        if name in OPTIONS:
+            print(f"\n{describe_options(name, OPTIONS[name])}")
+        elif name is not None:
+            print(
+                f"\n{name!r} has no typed design options here (`armbench controllers` lists them)"
+            )
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``armbench``."""
     parser = argparse.ArgumentParser(
@@ -562,7 +593,15 @@ def build_parser() -> argparse.ArgumentParser:
     p_rep.add_argument("dir", help="a results directory of armbench evaluate")
     p_rep.add_argument("--full", action="store_true", help="print the whole report")
     p_rep.set_defaults(func=_cmd_report)
-    p_design = sub.add_parser("design", help="design a classical controller and analyse its loop")
+    p_design = sub.add_parser(
+        "design", help="design a classical controller and analyse its loop", add_help=False
+    )
+    p_design.add_argument(
+        "-h",
+        "--help",
+        action=_DesignHelp,
+        help="show this help and exit (after NAME: also NAME's design options and defaults)",
+    )
     p_design.add_argument("name", help="controller name (pd, pid, computed-torque, lqr, ...)")
     p_design.add_argument(
         "--arm", required=True, help="plant: bhadra, khan, textbook-rr, marques, ..."

@@ -218,3 +218,29 @@ def test_documented_suite_sizes_match_the_registry() -> None:
         f"every scenario: {len(SCENARIOS)} scenarios, {len(standard)} cases, {standard_seeds} seeds"
     ) in text
     assert f"held-out perturbations: {len(robustness)} cases" in text
+
+
+def test_design_help_after_a_name_lists_its_design_options(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """issue 12 item 5: ``armbench design NAME --help`` shows NAME's typed options and defaults."""
+    import dataclasses
+
+    from armbench.baselines.registry import OPTIONS
+
+    for name in ("lqr", "hinf-mixsyn"):
+        with pytest.raises(SystemExit) as done:
+            main(["design", name, "--help"])
+        assert done.value.code == 0
+        out = capsys.readouterr().out
+        assert "--arm ARM" in out  # the command's own help first
+        assert f"design options of {name} ({OPTIONS[name].__module__}." in out
+        for f in dataclasses.fields(OPTIONS[name]):
+            assert f"  {f.name} = {getattr(OPTIONS[name](), f.name)!r}" in out
+    assert "servo LQR with integral action" not in out  # each name its own options
+    with pytest.raises(SystemExit):
+        main(["design", "--help"])
+    assert "design options of" not in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["design", "no-such-controller", "--help"])
+    assert "'no-such-controller' has no typed design options" in capsys.readouterr().out

@@ -11,6 +11,7 @@ tables in :mod:`armbench.baselines.registry`).
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal, TypeVar
@@ -41,6 +42,18 @@ def options_from_kwargs(name: str, defaults: T, kwargs: Mapping[str, Any]) -> T:
             f"(see {cls.__module__}.{cls.__qualname__})"
         )
     return dataclasses.replace(defaults, **dict(kwargs))
+
+
+def describe_options(name: str, cls: type) -> str:
+    """Plain text of a baseline's design options: each option with its default, then the
+    options class's documentation (what ``armbench design NAME --help`` prints)."""
+    if not dataclasses.is_dataclass(cls):
+        raise TypeError(f"{cls!r} is not an options dataclass")
+    defaults = cls()
+    lines = [f"design options of {name} ({cls.__module__}.{cls.__qualname__}):"]
+    lines += [f"  {f.name} = {getattr(defaults, f.name)!r}" for f in dataclasses.fields(cls)]
+    doc = inspect.cleandoc(cls.__doc__ or "")
+    return "\n".join([*lines, "", doc]).rstrip()
 
 
 @dataclass(frozen=True)
