@@ -196,16 +196,31 @@ class LiftedPlants:
     """The lifted plants of one env (:func:`linearize_loop`'s plant step), kept by the exact
     bytes of the equilibrium ``q*`` and the decision steps: the perturbed copies of a classical
     controller in a fragility test share the nominal one's ``q* = q_op`` bit for bit, so their
-    plant is discretised once (an agent's equilibria differ, and are discretised each)."""
+    plant is discretised once (an agent's equilibria differ, and are discretised each).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        The armbench env the plants are of (its observation layout is read once).
+    """
 
     def __init__(self, env: Any) -> None:
         self._base = env_base(env)
+        self._obs = ObservationEntries.from_env(self._base)
         self._memo: dict[tuple[bytes, int], tuple[FloatArray, FloatArray]] = {}
 
-    def lifted(
-        self, base: Any, q: FloatArray, steps: int, obs: ObservationEntries
-    ) -> tuple[FloatArray, FloatArray]:
-        """``_lifted_plant(base, q, steps, obs)``, computed once per ``(q, steps)``.
+    def lifted(self, base: Any, q: FloatArray, steps: int) -> tuple[FloatArray, FloatArray]:
+        """The lifted plant's ``(A, B)`` at ``q`` over ``steps`` env steps per decision,
+        computed once per ``(q, steps)``; the arrays are shared and read-only.
+
+        Parameters
+        ----------
+        base : armbench env (unwrapped)
+            Must be the env these plants are of.
+        q : (n,) array
+            Equilibrium positions [rad or m].
+        steps : int
+            Env steps per controller decision.
 
         Raises
         ------
@@ -216,7 +231,10 @@ class LiftedPlants:
             raise ValueError("LiftedPlants is for one env; make one per env")
         key = (np.ascontiguousarray(q, dtype=np.float64).tobytes(), int(steps))
         if key not in self._memo:
-            self._memo[key] = _lifted_plant(base, q, steps, obs)
+            a, b = _lifted_plant(base, q, steps, self._obs)
+            a.setflags(write=False)
+            b.setflags(write=False)
+            self._memo[key] = (a, b)
         return self._memo[key]
 
 
@@ -260,7 +278,7 @@ def _loop_parts(
     if plants is None:
         ap, bp = _lifted_plant(base, q, pmap.decision_steps, obs)
     else:
-        ap, bp = plants.lifted(base, q, pmap.decision_steps, obs)
+        ap, bp = plants.lifted(base, q, pmap.decision_steps)
     _, cp = obs.evaluate(q, np.zeros(n), np.zeros(n), np.asarray(eq.integral))
     keep_z, keep_c = _influencing(jac, cp[:, 2 * n :], nz)
     keep_p = np.concatenate([np.ones(2 * n, bool), keep_z])

@@ -96,8 +96,9 @@ class ResponseCanvases:
     axes (and their ticks) are built once, and each response figure replaces only the lines,
     the legend and the title (about a third of a response figure's cost; the PNG bytes are
     those of a fresh figure: the colour cycle and the data limits start over). Use one per
-    process or drawing loop and :meth:`close` it (or use it as a context manager); the
-    legend is replaced by the next figure's."""
+    process or drawing loop and :meth:`close` it (or use it as a context manager; a figure
+    worker's are released when the worker exits); the legend is replaced by the next
+    figure's."""
 
     def __init__(self) -> None:
         self._figures: dict[int, tuple[Any, Any]] = {}
@@ -339,8 +340,9 @@ def pareto_figure(path: Path, task: str, rows: Sequence[Row]) -> Path | None:
         learned = is_learned(c)
         colour = "lightgrey" if math.isnan(ok) else cmap(ok)
         ax.scatter(x, y, s=90, c=[colour], marker="^" if learned else "o", edgecolors="k", zorder=3)
-        # names in the right 40 % of the (log) axis go to the left of their point, inside
-        right = math.log(x / x_lo) > 0.6 * math.log(x_hi / x_lo)
+        # names in the right half of the (log) axis go to the left of their point: either
+        # way a name of up to about 45 characters stays inside the axes
+        right = math.log(x / x_lo) > 0.5 * math.log(x_hi / x_lo)
         offset, align = ((-5, 4), "right") if right else ((5, 4), "left")
         ax.annotate(c, (x, y), textcoords="offset points", xytext=offset, ha=align, fontsize=7)
     front = pareto_front({c: (v[0], v[1]) for c, v in pts.items()})
@@ -473,13 +475,30 @@ class FigureDrawing:
         self._todo = figure_list(inputs)
         self._pool: Any = None
         self._futures: list[Any] = []
-        if jobs > 1 and len(self._todo) >= 2:
+        self._parallel = jobs > 1 and len(self._todo) >= 2
+        self._closed = False
+        if self._parallel:
             self._pool = make_executor(jobs, _figure_worker, (inputs,))
-            self._futures = [self._pool.submit(_draw_in_worker, k, key) for k, key in self._todo]
+            try:
+                self._futures = [
+                    self._pool.submit(_draw_in_worker, k, key) for k, key in self._todo
+                ]
+            except BaseException:
+                self.close()
+                raise
 
     def result(self) -> list[Path]:
-        """The drawn figures' paths, in the report's order (all drawn here without workers)."""
-        if self._pool is None:
+        """The drawn figures' paths, in the report's order (all drawn here without workers).
+
+        Raises
+        ------
+        RuntimeError
+            The drawing was closed (or its result taken) already.
+        """
+        if self._closed:
+            raise RuntimeError("these figures were stopped or collected already: start anew")
+        if not self._parallel:
+            self._closed = True
             with ResponseCanvases() as canvases:
                 drawn = [draw_figure(self._inputs, k, key, canvases) for k, key in self._todo]
         else:
@@ -491,6 +510,7 @@ class FigureDrawing:
 
     def close(self) -> None:
         """Stop the workers (what is not drawn yet is cancelled)."""
+        self._closed = True
         if self._pool is not None:
             self._pool.shutdown(cancel_futures=True)
             self._pool = None

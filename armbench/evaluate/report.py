@@ -649,43 +649,55 @@ def build_report(
 
 
 def unit_files(out_dir: Path, keys: Sequence[str] | None) -> list[dict[str, Any]]:
-    """The stored units of a run (``keys`` from its ``run.json``; None: every stored unit)."""
+    """The stored units of a run (``keys`` from its ``run.json``; None: every stored unit),
+    each trace decoded and checked (:func:`~armbench.evaluate.storage.decode_trace`; a damaged
+    one is dropped, with one notice for all)."""
     units = []
     paths = (
         sorted((out_dir / "units").glob("*.json"))
         if keys is None
         else [out_dir / "units" / f"{k}.json" for k in keys]
     )
+    damaged = []
     for path in paths:
         if not path.is_file():
             continue
         try:
-            units.append(json.loads(path.read_text()))
+            unit = json.loads(path.read_text())
         except json.JSONDecodeError:
             continue
-    return units
-
-
-def traces(units: Sequence[dict[str, Any]]) -> dict[tuple[str, str], dict[str, Any]]:
-    """The first-seed time responses of ``units`` (as :func:`unit_files` reads them), by
-    (controller, scenario label)."""
-    out = {}
-    damaged = []
-    for unit in units:
-        trace = unit.get("trace")
-        if trace is None or not unit.get("rows"):
+        if not isinstance(unit, dict):
             continue
-        first = unit["rows"][0]
-        if "encoding" in trace:  # as stored (a unit file): decoded and checked
+        if unit.get("trace") is not None:  # decoded and checked here: arrays from now on
             try:
-                trace = decode_trace(trace)
+                unit["trace"] = decode_trace(unit["trace"])
             except ValueError as exc:
-                damaged.append(f"{first['controller']} on {first['scenario']}: {exc}")
-                continue
-        out[(first["controller"], first["scenario"])] = trace
+                rows = unit.get("rows")
+                first = rows[0] if isinstance(rows, list) and rows else None
+                where = (
+                    f"{first.get('controller')} on {first.get('scenario')}"
+                    if isinstance(first, dict)
+                    else path.name
+                )
+                damaged.append(f"{where}: {exc}")
+                unit["trace"] = None
+        units.append(unit)
     if damaged:
         notify(
             f"{len(damaged)} stored trace(s) are damaged and left out of the response figures "
             f"(e.g. {damaged[0]}); rerun `armbench evaluate` into the directory to recompute them"
         )
+    return units
+
+
+def traces(units: Sequence[dict[str, Any]]) -> dict[tuple[str, str], dict[str, Any]]:
+    """The first-seed time responses of ``units`` (a run's finished units, or the stored ones
+    as :func:`unit_files` reads and checks them), by (controller, scenario label)."""
+    out = {}
+    for unit in units:
+        trace = unit.get("trace")
+        if trace is None or not unit.get("rows"):
+            continue
+        first = unit["rows"][0]
+        out[(first["controller"], first["scenario"])] = trace
     return out

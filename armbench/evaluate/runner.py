@@ -47,6 +47,7 @@ from armbench.evaluate.metrics import Trajectory
 from armbench.evaluate.notices import notify
 from armbench.evaluate.scenarios import Case, Scenario
 from armbench.evaluate.storage import (
+    TRACE_ARRAYS,
     decode_trace,
     decode_value,
     encode_trace,
@@ -187,14 +188,16 @@ def _rows(unit: Unit, raw: Iterable[tuple[int | None, str, int | None, float]]) 
 
 
 def _trace(traj: Trajectory) -> dict[str, np.ndarray]:
+    """The arrays :data:`~armbench.evaluate.storage.TRACE_ARRAYS` of a first-seed episode."""
     step = max(1, traj.t.size // 1000)  # at most ~1000 points per figure
-    return {
-        "t": np.round(traj.t[::step], 6),
-        "y": np.array(traj.y[::step], dtype=np.float64),
-        "r": np.array(traj.r[::step], dtype=np.float64),
-        "u": np.array(traj.u[::step], dtype=np.float64),
-        "u_max": np.array(traj.u_max, dtype=np.float64),
-    }
+    arrays = (np.round(traj.t[::step], 6), traj.y[::step], traj.r[::step], traj.u[::step])
+    return dict(
+        zip(
+            TRACE_ARRAYS,
+            [*(np.array(a, dtype=np.float64) for a in arrays), np.array(traj.u_max, np.float64)],
+            strict=True,
+        )
+    )
 
 
 def stored_trace(data: Any) -> dict[str, np.ndarray] | None:
@@ -334,9 +337,10 @@ def stored_results(
         path = units_dir / f"{unit.key}.json"
         if not path.is_file():
             continue
+        fingerprint = unit.fingerprint()  # outside the try: its errors are not the file's
         try:
             data = json.loads(path.read_text())
-            if data["fingerprint"] != unit.fingerprint() or data["status"] != "ok":
+            if data["fingerprint"] != fingerprint or data["status"] != "ok":
                 continue  # stale (another definition or armbench) or an error to retry
             result = UnitResult.from_json(data)
         except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError):

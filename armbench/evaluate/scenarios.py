@@ -130,9 +130,10 @@ class Scenario:
     nominal_case: str | None = None
     input_uncertainty: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     version: int = 1
-    #: built configurations by (kind, repr(case)): a TaskConfig is immutable, and building one
-    #: validates every field (a unit asks for its case's several times)
-    _configs: dict[tuple[str, str], TaskConfig] = field(
+    #: built configurations of the scenario's own cases by (kind, index): building one
+    #: validates every field, and a unit asks for its case's several times (the configurations
+    #: are shared: their ``params`` dict is not to be changed in place)
+    _configs: dict[tuple[str, int], TaskConfig] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
 
@@ -178,13 +179,23 @@ class Scenario:
 
     def config(self, case: Case = NOMINAL) -> TaskConfig:
         """The task configuration an episode of ``case`` runs on."""
-        key = ("run", repr(case))
-        if key not in self._configs:
+        key = self._own("run", case)
+        if key is None or key not in self._configs:
             merged = {**self.overrides, **case.overrides}
             if "params" in self.overrides and "params" in case.overrides:
                 merged["params"] = {**self.overrides["params"], **case.overrides["params"]}
-            self._configs[key] = TASKS[self.task].replace(**merged)
+            built = TASKS[self.task].replace(**merged)
+            if key is None:
+                return built
+            self._configs[key] = built
         return self._configs[key]
+
+    def _own(self, kind: str, case: Case) -> tuple[str, int] | None:
+        """The cache key of one of the scenario's own cases (None: another case, not kept)."""
+        for i, own in enumerate(self.cases):
+            if own is case:
+                return (kind, i)
+        return None
 
     def design_config(self, case: Case = NOMINAL) -> TaskConfig:
         """What a controller is designed on: ``config(case)`` with the nominal plant.
@@ -192,12 +203,15 @@ class Scenario:
         Plant-parameter overrides and per-episode randomisation are the scenario's secret; the
         control period, actuator limits and observation layout are known to the designer.
         """
-        key = ("design", repr(case))
-        if key not in self._configs:
+        key = self._own("design", case)
+        if key is None or key not in self._configs:
             nominal = TASKS[self.task]
-            self._configs[key] = self.config(case).replace(
+            built = self.config(case).replace(
                 params=nominal.params, randomization=nominal.randomization
             )
+            if key is None:
+                return built
+            self._configs[key] = built
         return self._configs[key]
 
     def band(self, case: Case) -> float | None:

@@ -174,6 +174,8 @@ class ResultsLock:
 
 #: How a stored trace's arrays are written: float64, little-endian, C order, base64.
 TRACE_ENCODING = "float64-le-base64"
+#: The arrays of a unit's trace: time [s], outputs, references, inputs, input limits.
+TRACE_ARRAYS = ("t", "y", "r", "u", "u_max")
 
 
 def _trace_digest(arrays: dict[str, np.ndarray]) -> str:
@@ -218,9 +220,17 @@ def decode_trace(data: dict[str, Any]) -> dict[str, np.ndarray]:
     """
     if not isinstance(data, dict) or data.get("encoding") != TRACE_ENCODING:
         raise ValueError(f"not a trace written as {TRACE_ENCODING!r}")
+    entries = data.get("arrays")
+    if not isinstance(entries, dict):
+        raise ValueError("a trace's arrays must be a mapping of name to array")
+    missing = [name for name in TRACE_ARRAYS if name not in entries]
+    if missing:
+        raise ValueError(f"the trace lacks the arrays {missing}")
     arrays: dict[str, np.ndarray] = {}
     try:
-        for name, entry in data["arrays"].items():
+        for name, entry in entries.items():
+            if not isinstance(entry, dict) or not isinstance(entry.get("data"), str):
+                raise ValueError(f"array {name!r} is not an encoded array")
             raw = base64.b64decode(entry["data"], validate=True)
             arrays[name] = (
                 np.frombuffer(raw, dtype="<f8").reshape(entry["shape"]).astype(np.float64)

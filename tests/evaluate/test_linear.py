@@ -602,20 +602,19 @@ def test_the_state_matrix_alone_is_the_linearised_loop_s_bit_for_bit(
 
 def test_lifted_plants_are_kept_per_equilibrium_and_env() -> None:
     from armbench.evaluate.closedloop import LiftedPlants
-    from armbench.evaluate.equilibrium import ObservationEntries
 
     env = env_of(BHADRA)
     base = env.unwrapped
-    obs = ObservationEntries.from_env(base)
     plants, fresh = LiftedPlants(env), LiftedPlants(env)
     q_op = np.asarray(base.sim.q_op, dtype=np.float64)
     tilted = q_op + np.array([0.2, -0.1])
-    a_op, _ = plants.lifted(base, q_op, 1, obs)
-    a_tilted, _ = plants.lifted(base, tilted, 1, obs)  # gravity's slope differs off upright
+    a_op, _ = plants.lifted(base, q_op, 1)
+    a_tilted, _ = plants.lifted(base, tilted, 1)  # gravity's slope differs off upright
     assert not np.array_equal(a_op, a_tilted)
-    assert np.array_equal(a_tilted, fresh.lifted(base, tilted, 1, obs)[0])
-    a_two, _ = plants.lifted(base, q_op, 2, obs)  # two env steps per decision
+    assert np.array_equal(a_tilted, fresh.lifted(base, tilted, 1)[0])
+    a_two, _ = plants.lifted(base, q_op, 2)  # two env steps per decision
     assert np.allclose(a_two[:4, :4], a_op[:4, :4] @ a_op[:4, :4], rtol=1e-9, atol=1e-12)
-    assert plants.lifted(base, q_op, 1, obs)[0] is a_op  # computed once
+    assert plants.lifted(base, q_op, 1)[0] is a_op  # computed once
+    assert not a_op.flags.writeable  # shared: read-only
     with pytest.raises(ValueError, match="one env"):
-        plants.lifted(env_of(KHAN).unwrapped, q_op, 1, obs)
+        plants.lifted(env_of(KHAN).unwrapped, q_op, 1)

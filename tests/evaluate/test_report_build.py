@@ -141,8 +141,9 @@ def test_pareto_figure_keeps_every_label_inside_its_canvas(
     from armbench.evaluate import figures
 
     rows: list[dict[str, Any]] = []
-    for k, (tracking, rate) in enumerate([(1e-3, 5.0), (1e3, 1e-4), (3.0, 0.2), (999.0, 80.0)]):
-        name = f"a-controller-with-a-long-name-{k}"
+    points = [(1e-3, 5.0), (1e3, 1e-4), (3.0, 0.2), (999.0, 80.0), (0.86, 1.0), (3.93, 2.0)]
+    for k, (tracking, rate) in enumerate(points):  # the last two at 49 % and 59 % of the axis
+        name = f"a-controller-with-a-long-name-{k}" + ("-and-more-to-it" if k >= 4 else "")
         for scenario, metric, value in [
             ("khan-quintic", "score_tracking", tracking),
             ("khan-quintic", "score_rate", rate),
@@ -159,7 +160,7 @@ def test_pareto_figure_keeps_every_label_inside_its_canvas(
     renderer = canvas_agg.get_renderer()
     ax, cax = fig.axes
     names = [t for t in ax.texts if t.get_text().startswith("a-controller")]
-    assert len(names) == 4
+    assert len(names) == 6
     for box in [
         ax.get_tightbbox(renderer),
         cax.get_tightbbox(renderer),
@@ -243,3 +244,16 @@ def test_error_bars_of_a_lost_controller_are_none_and_raise_no_warning() -> None
         warnings.simplefilter("error")
         bars = figures._yerr(values, ci)
     assert bars.tolist() == [[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_figures_are_collected_once_and_not_after_they_were_stopped(run: Path, jobs: int) -> None:
+    rows, units, _ = _stored(run)
+    with start_figures(run, rows, units=units, jobs=jobs) as drawing:
+        assert drawing.result()
+        with pytest.raises(RuntimeError, match="collected already"):
+            drawing.result()  # not drawn again in this process
+    stopped = start_figures(run, rows, units=units, jobs=jobs)
+    stopped.close()
+    with pytest.raises(RuntimeError, match="stopped"):
+        stopped.result()

@@ -212,3 +212,6 @@ def test_a_scenario_builds_each_case_s_configuration_once_and_never_for_another(
     assert sc.config(other).params != first.params  # each case its own payload
     assert sc.design_config(case) == sc.design_config(other)  # designed on the nominal plant
     assert sc.design_config(case).params == TASKS[sc.task].params  # the nominal plant
+    foreign = dataclasses.replace(case, label="not-one-of-its-cases")  # not kept: no growth
+    assert sc.config(foreign) == first and sc.config(foreign) is not sc.config(foreign)
+    assert sc.design_config(foreign) is not sc.design_config(foreign)

@@ -91,6 +91,7 @@ def test_traces_are_stored_exactly_and_checked() -> None:
     trace = {
         "t": np.round(np.linspace(0.0, 2.0, 7), 6),
         "y": rng.normal(size=(7, 2)),
+        "r": rng.normal(size=(7, 2)),
         "u": np.array([[np.nan, np.inf], [-np.inf, 0.0], [5e-324, -0.0]]),
         "u_max": [200.0, 100.0],  # any array-like of numbers
     }
@@ -111,6 +112,14 @@ def test_traces_are_stored_exactly_and_checked() -> None:
         decode_trace(stored)
     with pytest.raises(ValueError, match="not a trace"):
         decode_trace({"t": [0.0]})
+    for arrays, match in [
+        ([], "mapping of name to array"),  # a list where the arrays go
+        (None, "mapping of name to array"),
+        ({k: v for k, v in stored["arrays"].items() if k != "r"}, r"lacks the arrays \['r'\]"),
+        ({**stored["arrays"], "y": [1.0, 2.0]}, "'y' is not an encoded array"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            decode_trace({**stored, "arrays": arrays})
 
 
 def test_a_report_leaves_out_a_damaged_trace_and_says_so(tmp_path: Path) -> None:
@@ -120,6 +129,27 @@ def test_a_report_leaves_out_a_damaged_trace_and_says_so(tmp_path: Path) -> None
     path = pd_unit(tmp_path)
     data = json.loads(path.read_text())
     _shift_trace(data, "u", 1.0)
+    path.write_text(json.dumps(data))
+    with pytest.warns(EvaluationNotice, match="1 stored trace.*damaged.*pd on khan-quintic"):
+        report(tmp_path)
+    assert (tmp_path / "figures" / "response_khan-quintic.png").is_file()  # the other's curve
+
+
+@pytest.mark.parametrize(
+    "trace",
+    [
+        {"t": [0.0, 0.01], "y": [[0.0], [0.1]]},  # number lists, not the stored encoding
+        {"encoding": "float64-le-base64", "arrays": [], "sha256": ""},
+        [1, 2, 3],
+    ],
+)
+def test_a_report_leaves_out_a_malformed_trace_and_says_so(tmp_path: Path, trace: Any) -> None:
+    from armbench.evaluate import report
+
+    evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
+    path = pd_unit(tmp_path)
+    data = json.loads(path.read_text())
+    data["trace"] = trace
     path.write_text(json.dumps(data))
     with pytest.warns(EvaluationNotice, match="1 stored trace.*damaged.*pd on khan-quintic"):
         report(tmp_path)
