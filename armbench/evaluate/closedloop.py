@@ -23,7 +23,8 @@ q_op``, derivatives zero), no sensor noise, no disturbance and the nominal plant
   ``rd``, ``rdd``, ``e``, ``ie``) as the env computes it (wrapping has slope 1 away from ±π), a
   linear map of ``(x, z)``; the reference entries are constant;
 * *controller*: the policy's map ``(o, c) -> (u, c+)`` (:mod:`armbench.evaluate.jacobian`),
-  differentiated by torch autograd (learned agents) or central finite differences (any policy).
+  differentiated by the chain rule through the network (learned agents; torch autograd on
+  request) or central finite differences (any policy).
   The *unsaturated* map is linearised: actuator limit, PPO output clip, observation-
   normalisation clip, the env's integral clip and the classical anti-windup are ignored; whether
   the equilibrium sits on one of them is reported in ``saturation``.
@@ -265,9 +266,10 @@ def _loop_parts(
     plants: LiftedPlants | None,
 ) -> _LoopParts:
     base = env_base(env)
-    if jacobian not in ("auto", "autograd", "finite-difference"):
+    if jacobian not in ("auto", "analytic", "autograd", "finite-difference"):
         raise ValueError(
-            f"jacobian method must be 'auto', 'autograd' or 'finite-difference', got {jacobian!r}"
+            "jacobian method must be 'auto', 'analytic', 'autograd' or 'finite-difference', "
+            f"got {jacobian!r}"
         )
     pmap = policy_map(policy, env)
     obs = ObservationEntries.from_env(base)
@@ -310,7 +312,7 @@ def linearize_loop(
     env : gymnasium.Env
         An armbench env (``gym.make("armbench/...")``); its noise, disturbance, reference and
         randomisation are ignored (see the module docstring).
-    jacobian : {"auto", "autograd", "finite-difference"}
+    jacobian : {"auto", "analytic", "autograd", "finite-difference"}
         How the policy is differentiated.
     guess : Equilibrium, optional
         Start of the equilibrium search (default: the operating point, see

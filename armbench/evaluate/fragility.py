@@ -197,7 +197,7 @@ def fragility(
         Number of perturbed copies (>= 1).
     seed : int, numpy.random.Generator or None
         Seeds the perturbations (same seed, same result).
-    jacobian : {"auto", "autograd", "finite-difference"}
+    jacobian : {"auto", "analytic", "autograd", "finite-difference"}
         How a learned agent is differentiated.
 
     Raises

@@ -35,7 +35,7 @@ from armbench.agents.policy import LearnedPolicy, RatePolicy, mlp_forward
 from armbench.baselines.protocol import ControllerPolicy, Policy
 
 FloatArray = npt.NDArray[np.float64]
-JacobianMethod = Literal["auto", "autograd", "finite-difference"]
+JacobianMethod = Literal["auto", "analytic", "autograd", "finite-difference"]
 StepFn = Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
 
 #: Relative central-difference step for float64 maps (about eps^(1/3)).
@@ -235,6 +235,47 @@ def torch_actor(policy: LearnedPolicy, output_scale: npt.ArrayLike | None = None
         mods.append(nn.Tanh())
     mods.append(Affine(np.zeros(policy.n_actions), scale))
     return nn.Sequential(*mods)
+
+
+def _tanh_step(x: FloatArray, jac: FloatArray) -> tuple[FloatArray, FloatArray]:
+    y = np.tanh(x)
+    return y, (1.0 - y * y)[:, None] * jac
+
+
+def _analytic_jacobian(pmap: PolicyMap, env: Any, o: FloatArray) -> ControllerJacobian:
+    """The chain rule through :func:`torch_actor`'s map in numpy (forward mode, float64): the
+    same function and derivative as autograd on it, without importing torch (about 2 s of a
+    process's CPU) or its per-call overhead. ReLU and hardtanh take the derivative torch's
+    autograd takes at their kinks (0 at ``x = 0``; 0 at the bounds)."""
+    policy: LearnedPolicy = pmap.policy
+    mean, std = _normalisation(policy, len(policy.obs_names))
+    scale = _learned_output_scale(policy, env)
+    x = (o - mean) * (1.0 / std)
+    jac = np.diag(1.0 / std)
+    for layer in policy.layers:
+        if layer.kind == "linear":
+            x, jac = layer.w @ x + layer.b, layer.w @ jac
+        elif layer.kind == "tanh":
+            x, jac = _tanh_step(x, jac)
+        elif layer.kind == "relu":
+            x, jac = np.maximum(x, 0.0), (x > 0.0)[:, None] * jac
+        elif layer.kind == "hardtanh":
+            inside = (x > layer.low) & (x < layer.high)
+            x, jac = np.clip(x, layer.low, layer.high), inside[:, None] * jac
+        else:
+            raise ValueError(f"cannot differentiate a layer of kind {layer.kind!r}")
+    if policy.squash == "tanh":
+        x, jac = _tanh_step(x, jac)
+    zero = np.zeros((0, pmap.n_obs))
+    return ControllerJacobian(
+        x * scale,
+        np.zeros(0),
+        scale[:, None] * jac,
+        np.zeros((pmap.n_inputs, 0)),
+        zero,
+        np.zeros((0, 0)),
+        "analytic",
+    )
 
 
 def _autograd_jacobian(pmap: PolicyMap, env: Any, o: FloatArray) -> ControllerJacobian:
@@ -437,33 +478,31 @@ def controller_jacobian(
         Observation (env units).
     c : array_like, shape (n_states,), optional
         Internal state (default: the map's initial state).
-    method : {"auto", "autograd", "finite-difference"}
-        ``"autograd"`` (torch, learned policies only), ``"finite-difference"`` (any policy);
-        ``"auto"`` takes autograd for a learned policy when torch is installed.
+    method : {"auto", "analytic", "autograd", "finite-difference"}
+        ``"analytic"`` (the chain rule through the network in numpy) and ``"autograd"``
+        (torch) for learned policies only, ``"finite-difference"`` for any policy; ``"auto"``
+        takes the chain rule for a learned policy, finite differences otherwise.
 
     Raises
     ------
     ValueError
-        Unknown method, or autograd asked for a policy that is not a learned agent.
+        Unknown method, or a network's method asked for a policy that is not a learned agent.
     """
-    if method not in ("auto", "autograd", "finite-difference"):
+    if method not in ("auto", "analytic", "autograd", "finite-difference"):
         raise ValueError(
-            f"method must be 'auto', 'autograd' or 'finite-difference', got {method!r}"
+            f"method must be 'auto', 'analytic', 'autograd' or 'finite-difference', got {method!r}"
         )
     ov = np.asarray(o, dtype=np.float64).reshape(pmap.n_obs)
     cv = pmap.initial_state if c is None else np.asarray(c, dtype=np.float64)
-    if method == "autograd" and pmap.kind != "learned":
+    if method in ("analytic", "autograd") and pmap.kind != "learned":
         raise ValueError(
-            f"autograd needs a learned agent's network; {pmap.name} is a {pmap.kind} policy: "
+            f"{method} needs a learned agent's network; {pmap.name} is a {pmap.kind} policy: "
             "use method='finite-difference'"
         )
-    if method == "auto" and pmap.kind == "learned":
-        try:
-            import torch  # noqa: F401
-        except ImportError:
-            method = "finite-difference"
-        else:
-            method = "autograd"
+    if method == "auto":
+        method = "analytic" if pmap.kind == "learned" else "finite-difference"
+    if method == "analytic":
+        return _analytic_jacobian(pmap, env, ov)
     if method == "autograd":
         return _autograd_jacobian(pmap, env, ov)
     return finite_difference_jacobian(pmap, ov, cv)

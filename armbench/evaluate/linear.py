@@ -105,7 +105,7 @@ class LinearAnalysis:
     decision_period_s : float
         Sample time of the linearised loop [s].
     jacobian_method : str
-        ``"autograd"`` or ``"finite-difference"``.
+        ``"analytic"``, ``"autograd"`` or ``"finite-difference"``.
     stable : bool
         All closed-loop poles strictly inside the unit circle.
     spectral_radius : float
@@ -192,8 +192,9 @@ def linear_analysis(policy: Any, env: Any, *, jacobian: JacobianMethod = "auto")
         A classical controller, a learned agent or anything with SB3's ``predict``.
     env : gymnasium.Env
         An armbench env.
-    jacobian : {"auto", "autograd", "finite-difference"}
-        How the policy is differentiated (``"auto"``: autograd for learned agents).
+    jacobian : {"auto", "analytic", "autograd", "finite-difference"}
+        How the policy is differentiated (``"auto"``: the chain rule through a learned
+        agent's network, finite differences for any other policy).
 
     Returns
     -------

@@ -235,6 +235,51 @@ def test_autograd_equals_finite_differences(name: str) -> None:
             np.testing.assert_allclose(ad.u, u_phys, rtol=1e-5, atol=1e-5 * agent.u_max.max())
 
 
+@pytest.mark.parametrize("name", NETWORK_AGENTS)
+def test_the_chain_rule_equals_autograd(name: str) -> None:
+    """The numpy chain rule ("auto" for a learned agent) against torch's autograd on
+    :func:`torch_actor`: the same map and Jacobian to rounding, at the equilibrium and at
+    points that switch hidden units on and off."""
+    env = agent_env(name)
+    agent = load(name, env)
+    pmap = policy_map(agent, env)
+    o_eq = np.asarray(find_equilibrium(pmap, env).observation)
+    rng = np.random.default_rng(1)
+    u_scale = float(np.max(agent.u_max))  # the input near an equilibrium is a cancellation
+    for spread in (0.0, 0.3, 3.0):
+        o = o_eq + spread * rng.standard_normal(o_eq.shape) * pmap.fd_scale
+        cr = controller_jacobian(pmap, env, o)  # auto
+        ad = controller_jacobian(pmap, env, o, method="autograd")
+        assert cr.method == "analytic"
+        scale = max(np.abs(ad.du_do).max(), 1e-300)
+        np.testing.assert_allclose(cr.u, ad.u, rtol=1e-12, atol=1e-13 * u_scale)
+        # the two sum in other orders: rounding, amplified where hidden units saturate
+        np.testing.assert_allclose(cr.du_do, ad.du_do, rtol=1e-9, atol=1e-11 * scale)
+
+
+def test_the_linear_analysis_of_an_agent_does_not_import_torch() -> None:
+    """``jacobian="auto"`` differentiates an agent in numpy: an evaluator worker no longer
+    imports torch (about 2 s of CPU) for its first agent's linear analysis."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "import gymnasium as gym, armbench\n"
+        "from armbench.agents import load\n"
+        "from armbench.evaluate.linear import linear_analysis\n"
+        "env = gym.make('armbench/KhanTracking-v0')\n"
+        "result = linear_analysis(load('sac-khan-tracking', env), env)\n"
+        "assert result.jacobian_method == 'analytic', result.jacobian_method\n"
+        "print('torch' in sys.modules)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=False, timeout=300
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().splitlines()[-1] == "False"
+
+
 def test_torch_actor_matches_numpy_network() -> None:
     agent = load("sac-khan-tracking")
     x = np.random.default_rng(1).standard_normal((5, len(agent.obs_names))) * 0.1
@@ -248,8 +293,9 @@ def test_torch_actor_matches_numpy_network() -> None:
 def test_autograd_only_for_learned_policies() -> None:
     env = env_of(MARQUES_INV)
     pmap = policy_map(controller("lqr", MARQUES_INV), env)
-    with pytest.raises(ValueError, match="finite-difference"):
-        controller_jacobian(pmap, env, np.zeros(pmap.n_obs), method="autograd")
+    for method in ("autograd", "analytic"):
+        with pytest.raises(ValueError, match="finite-difference"):
+            controller_jacobian(pmap, env, np.zeros(pmap.n_obs), method=method)  # type: ignore[arg-type]
 
 
 # ----------------------------------------------------------------------------- the env's maps
