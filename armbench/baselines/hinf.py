@@ -291,7 +291,7 @@ def _checked_once(
     return list(_checked(kind, pickle.dumps(mats, protocol=5), nmeas, ncon))
 
 
-@functools.lru_cache(maxsize=64)  # bounded: a few names per checked problem
+@functools.lru_cache(maxsize=64)  # bounded: 64 problems (their pickled matrices, check names)
 def _checked(kind: str, problem: bytes, nmeas: int, ncon: int) -> tuple[str, ...]:
     """:func:`_checked_once` of the pickled matrices (a failed check raises and is not kept)."""
     systems = [None if m is None else ct.ss(*m) for m in pickle.loads(problem)]

@@ -227,7 +227,9 @@ _BLAS_LIBRARIES: list[tuple[int, Any]] = []
 
 def _blas_libraries() -> Any:
     """The thread-pool libraries loaded in this process, found again after any new import (a
-    new extension module may bring its own BLAS)."""
+    new extension module may bring its own BLAS). A library loaded without an import (by
+    ``ctypes`` from a unit's code) is found only at the next import: a heuristic, which a
+    unit that loads one itself must not rely on."""
     from threadpoolctl import ThreadpoolController
 
     loaded = len(sys.modules)
