@@ -503,13 +503,13 @@ class _DesignHelp(argparse.Action):
         values: Any,
         option_string: str | None = None,
     ) -> None:
+        from armbench.baselines import registry
         from armbench.baselines.options import describe_options
-        from armbench.baselines.registry import OPTIONS
 
         parser.print_help()
         name = getattr(namespace, "name", None)
-        if name in OPTIONS:
-            print(f"\n{describe_options(name, OPTIONS[name])}")
+        if name in registry.OPTIONS:
+            print(f"\n{describe_options(name, registry.OPTIONS[name], registry.PLANT_DEFAULTS)}")
         elif name is not None:
             print(
                 f"\n{name!r} has no typed design options here (`armbench controllers` lists them)"

@@ -238,6 +238,15 @@ def test_design_help_after_a_name_lists_its_design_options(
         for f in dataclasses.fields(OPTIONS[name]):
             assert f"  {f.name} = {getattr(OPTIONS[name](), f.name)!r}" in out
     assert "servo LQR with integral action" not in out  # each name its own options
+    from armbench.baselines.registry import MIXSYN_BANDWIDTH
+
+    per_plant = ", ".join(f"{p} {v!r}" for p, v in MIXSYN_BANDWIDTH.items())
+    assert f"per-plant defaults, registry.MIXSYN_BANDWIDTH: {per_plant}" in out
+    with pytest.raises(SystemExit):
+        main(["design", "pd", "--help"])
+    assert "per-plant defaults, registry.DEFAULT_BANDWIDTH: bhadra 3.0, khan 10.0" in (
+        capsys.readouterr().out
+    )
     with pytest.raises(SystemExit):
         main(["design", "--help"])
     assert "design options of" not in capsys.readouterr().out

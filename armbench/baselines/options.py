@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal, TypeVar
@@ -44,16 +45,26 @@ def options_from_kwargs(name: str, defaults: T, kwargs: Mapping[str, Any]) -> T:
     return dataclasses.replace(defaults, **dict(kwargs))
 
 
-def describe_options(name: str, cls: type) -> str:
-    """Plain text of a baseline's design options: each option with its default, then the
-    options class's documentation (what ``armbench design NAME --help`` prints)."""
+def describe_options(
+    name: str, cls: type, plant_tables: Mapping[str, Mapping[str, Any]] | None = None
+) -> str:
+    """Plain text of a baseline's design options: each option with its default, the options
+    class's documentation, then the per-plant defaults it refers to (``registry.NAME`` in the
+    documentation, looked up in ``plant_tables``: table name -> plant -> value). What
+    ``armbench design NAME --help`` prints."""
     if not dataclasses.is_dataclass(cls):
         raise TypeError(f"{cls!r} is not an options dataclass")
     defaults = cls()
     lines = [f"design options of {name} ({cls.__module__}.{cls.__qualname__}):"]
     lines += [f"  {f.name} = {getattr(defaults, f.name)!r}" for f in dataclasses.fields(cls)]
     doc = inspect.cleandoc(cls.__doc__ or "")
-    return "\n".join([*lines, "", doc]).rstrip()
+    lines += ["", doc]
+    tables = plant_tables or {}
+    referred = dict.fromkeys(re.findall(r"registry\.([A-Z][A-Z0-9_]*)", doc))
+    for table in (t for t in referred if t in tables):
+        per_plant = ", ".join(f"{plant} {value!r}" for plant, value in tables[table].items())
+        lines += ["", f"per-plant defaults, registry.{table}: {per_plant}"]
+    return "\n".join(lines).rstrip()
 
 
 @dataclass(frozen=True)

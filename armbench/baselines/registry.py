@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import control
@@ -430,6 +430,15 @@ OPTIONS: dict[str, type] = {
     "hinf-mixsyn": MixsynOptions,
     "mpc": MPCOptions,
     "nmpc": NMPCOptions,
+}
+
+#: The per-plant default tables the options' documentation refers to (``registry.NAME``),
+#: by name: what ``armbench design NAME --help`` prints next to the options.
+PLANT_DEFAULTS: dict[str, Mapping[str, Any]] = {
+    "DEFAULT_BANDWIDTH": DEFAULT_BANDWIDTH,
+    "LQG_LTR_MU": LQG_LTR_MU,
+    "LOOPSHAPING_CROSSOVER": LOOPSHAPING_CROSSOVER,
+    "MIXSYN_BANDWIDTH": MIXSYN_BANDWIDTH,
 }
 
 #: Shipped baselines the main job runs only when named in ``--controllers`` (``nmpc`` solves
