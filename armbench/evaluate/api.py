@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import sys
@@ -285,14 +286,15 @@ def _write_outputs(
     processes while this one computes the tasks' statistics and writes the tables) and
     ``report.md``; the report's text and the tables it was built from."""
     cells = cell_table(rows)
-    if not figure_jobs:
+    drawing = (
+        start_figures(out, rows, units=finished, cells=cells, jobs=figure_jobs)
+        if figure_jobs
+        else None
+    )
+    with drawing if drawing is not None else contextlib.nullcontext():
         tables = TaskTables.build(rows, cells=cells)
         write_tables(rows, out)
-        return build_report(out, rows, meta, None, finished, tables), tables
-    with start_figures(out, rows, units=finished, cells=cells, jobs=figure_jobs) as drawing:
-        tables = TaskTables.build(rows, cells=cells)
-        write_tables(rows, out)
-        drawn = drawing.result()
+        drawn = drawing.result() if drawing is not None else None
     return build_report(out, rows, meta, drawn, finished, tables), tables
 
 

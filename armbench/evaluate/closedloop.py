@@ -210,6 +210,11 @@ class LiftedPlants:
         self._obs = ObservationEntries.from_env(self._base)
         self._memo: dict[tuple[bytes, int], tuple[FloatArray, FloatArray]] = {}
 
+    @property
+    def obs(self) -> ObservationEntries:
+        """The env's observation entries (read once)."""
+        return self._obs
+
     def lifted(self, base: Any, q: FloatArray, steps: int) -> tuple[FloatArray, FloatArray]:
         """The lifted plant's ``(A, B)`` at ``q`` over ``steps`` env steps per decision,
         computed once per ``(q, steps)``; the arrays are shared and read-only.
@@ -272,7 +277,7 @@ def _loop_parts(
             f"got {jacobian!r}"
         )
     pmap = policy_map(policy, env)
-    obs = ObservationEntries.from_env(base)
+    obs = ObservationEntries.from_env(base) if plants is None else plants.obs
     eq = find_equilibrium(pmap, env, guess)
     jac = controller_jacobian(pmap, env, eq.observation, eq.controller_state, method=jacobian)
     n, nz = base.sim.n, len(obs.integral_joints)

@@ -168,7 +168,7 @@ class UnitResult:
             rows,
             float(data["wall_time_s"]),
             int(data["controller_steps"]),
-            stored_trace(data.get("trace")),
+            None if data.get("trace") is None else decode_trace(data["trace"]),
             data.get("timing"),
         )
 
@@ -191,24 +191,8 @@ def _trace(traj: Trajectory) -> dict[str, np.ndarray]:
     """The arrays :data:`~armbench.evaluate.storage.TRACE_ARRAYS` of a first-seed episode."""
     step = max(1, traj.t.size // 1000)  # at most ~1000 points per figure
     arrays = (np.round(traj.t[::step], 6), traj.y[::step], traj.r[::step], traj.u[::step])
-    return dict(
-        zip(
-            TRACE_ARRAYS,
-            [*(np.array(a, dtype=np.float64) for a in arrays), np.array(traj.u_max, np.float64)],
-            strict=True,
-        )
-    )
-
-
-def stored_trace(data: Any) -> dict[str, np.ndarray] | None:
-    """A unit file's trace as arrays (None: it has none).
-
-    Raises
-    ------
-    ValueError
-        The trace is damaged or does not match its checksum (:func:`decode_trace`).
-    """
-    return None if data is None else decode_trace(data)
+    values = (*arrays, traj.u_max)
+    return {k: np.array(v, dtype=np.float64) for k, v in zip(TRACE_ARRAYS, values, strict=True)}
 
 
 def run_unit(unit: Unit) -> UnitResult:
