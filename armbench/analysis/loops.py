@@ -211,6 +211,8 @@ def _critical(
             lo, hi = prev, float(v)
             for _ in range(60):  # bisection on the boundary
                 mid = 0.5 * (lo + hi)
+                if mid in (lo, hi):  # adjacent floats: every further step would keep (lo, hi)
+                    break
                 lo, hi = (mid, hi) if _measure_at(loop, side, perturb(mid)) < 0.0 else (lo, mid)
             return 0.5 * (lo + hi)
         prev = float(v)

@@ -400,8 +400,12 @@ def cvar(values: npt.ArrayLike, alpha: float = 0.1, worst: Worst = "high") -> fl
     if not (0 < float(alpha) <= 1):
         raise ValueError(f"alpha must be in (0, 1], got {alpha}")
     arr = _sorted_worst_first(values, worst)
-    k = max(1, math.ceil(float(alpha) * arr.size * (1 - 1e-12)))
-    return float(np.mean(arr[:k]))
+    return float(np.mean(arr[: cvar_count(arr.size, alpha)]))
+
+
+def cvar_count(n: int, alpha: float) -> int:
+    """How many of ``n`` values :func:`cvar` averages: ``ceil(alpha n)``, at least 1."""
+    return max(1, math.ceil(float(alpha) * n * (1 - 1e-12)))
 
 
 def worst_case(values: npt.ArrayLike, worst: Worst = "high") -> float:

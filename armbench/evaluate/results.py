@@ -19,14 +19,14 @@ import io
 import json
 import math
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from armbench.evaluate.metrics import SCORE_METRICS, bootstrap_ci, cvar, worst_case
+from armbench.evaluate.metrics import SCORE_METRICS, bootstrap_ci, cvar, cvar_count, worst_case
 from armbench.evaluate.runner import COLUMNS, Row
 from armbench.evaluate.storage import decode_value, encode_value
 
@@ -271,11 +271,17 @@ def sweep_stats(
     groups = [np.array(per_seed[s]) for s in sorted(per_seed)]
     lo, hi = math.nan, math.nan
     if len(groups) > 1:  # resample seed indices; each brings its costs in every case
+        same = len({g.size for g in groups}) == 1
         lo, hi = bootstrap_ci(
             np.arange(len(groups)),
-            stat=lambda idx: _cvar10(np.concatenate([groups[int(i)] for i in idx])),
+            stat=(
+                _resampled_cvar10(np.stack(groups))
+                if same
+                else lambda idx: _cvar10(np.concatenate([groups[int(i)] for i in idx]))
+            ),
             n_resamples=n_resamples,
             quantile_method="inverted_cdf",
+            vectorized=same,
         )
     worst = worst_case(allc) if np.all(np.isfinite(allc)) else math.inf
     return dict(zip(keys, (worst, _cvar10(allc), lo, hi), strict=True))
@@ -284,3 +290,26 @@ def sweep_stats(
 def _cvar10(costs: np.ndarray) -> float:
     """CVaR 10 % of costs that may hold lost episodes (``inf`` is always in the worst tail)."""
     return cvar(costs, 0.1) if np.all(np.isfinite(costs)) else math.inf
+
+
+def _resampled_cvar10(by_seed: np.ndarray) -> Callable[..., np.ndarray]:
+    """:func:`_cvar10` of resampled seeds, all resamples at once.
+
+    ``stat(idx, axis=-1)`` takes seed indices ``(R, S)`` into the rows of ``by_seed`` (S
+    seeds x the same number of costs; integers, or floats holding them as
+    :func:`~armbench.evaluate.metrics.bootstrap_ci` passes them) and returns ``(R,)``, each
+    equal to :func:`_cvar10` of its seeds' costs bit for bit (the same descending top ``k``,
+    summed in the same order)."""
+
+    def stat(idx: np.ndarray, axis: int = -1) -> np.ndarray:
+        if axis not in (-1, 1):
+            raise ValueError(f"the resampled CVaR reduces the last axis, got axis={axis}")
+        costs = by_seed[np.asarray(idx, dtype=np.intp)].reshape(len(idx), -1)
+        k = cvar_count(costs.shape[1], 0.1)
+        out = np.full(idx.shape[0], math.inf)
+        finite = np.all(np.isfinite(costs), axis=1)
+        worst = np.ascontiguousarray(np.sort(costs[finite], axis=1)[:, ::-1][:, :k])
+        out[finite] = np.mean(worst, axis=1)
+        return out
+
+    return stat

@@ -208,3 +208,30 @@ def test_pareto_front_and_figure(tmp_path: Path) -> None:
     path = pareto_figure(tmp_path / "p.png", "khan-tracking", rows)
     assert path is not None and path.stat().st_size > 1000
     assert pareto_figure(tmp_path / "q.png", "khan-tracking", []) is None
+
+
+def test_sweep_interval_resamples_all_seeds_at_once_bit_for_bit() -> None:
+    """The CVaR of every resample of seeds, computed at once, equals the CVaR of each
+    resample's concatenated costs, exactly (lost episodes included); unequal seeds (a failed
+    unit) take the per-resample path and give the same statistics."""
+    from armbench.evaluate.results import _cvar10, _resampled_cvar10
+
+    rng = np.random.default_rng(3)
+    by_seed = rng.lognormal(0.0, 3.0, (12, 23))
+    by_seed[4, 7] = math.inf
+    idx = rng.integers(0, 12, (500, 12))
+    batched = _resampled_cvar10(by_seed)(idx, axis=-1)
+    one_by_one = [_cvar10(np.concatenate([by_seed[i] for i in row])) for row in idx]
+    assert batched.tolist() == one_by_one
+    assert math.isinf(max(one_by_one)) and math.isfinite(min(one_by_one))
+    by_seed[4, 7] = 5e3  # finite intervals below
+    costs = {f"c{j}": {s: float(by_seed[s, j]) for s in range(12)} for j in range(23)}
+    ragged = {**costs, "extra": {0: 1e4}}  # seed 0 has one more cost than the others
+    for case_costs in (costs, ragged):
+        groups = [np.array([cs[s] for cs in case_costs.values() if s in cs]) for s in range(12)]
+        draws = np.random.default_rng(0).integers(0, 12, (500, 12))  # bootstrap_ci's draws
+        stats = [_cvar10(np.concatenate([groups[i] for i in row])) for row in draws]
+        lo, hi = np.quantile(stats, [0.025, 0.975], method="inverted_cdf")
+        ours = sweep_stats(case_costs)
+        assert (ours["cvar10_ci_low"], ours["cvar10_ci_high"]) == (lo, hi)
+    assert sweep_stats(costs) != sweep_stats(ragged)
