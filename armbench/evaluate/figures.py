@@ -3,6 +3,7 @@ curves."""
 
 from __future__ import annotations
 
+import functools
 import io
 import math
 from collections.abc import Mapping, Sequence
@@ -91,6 +92,57 @@ def leaderboard_figure(
     return path
 
 
+#: A response figure's layout [inch]: axes per joint, margins (the legend's column is added on
+#: the right), and the legend's gap to the top-right axes
+RESPONSE_AXES_IN = (5.0, 5.5)
+RESPONSE_MARGINS_IN = {"left": 0.9, "right": 0.15, "bottom": 0.5, "top": 0.45}
+RESPONSE_GAPS_IN = {"wspace": 0.95, "hspace": 0.15}
+RESPONSE_LEGEND_GAP_IN = 0.1
+RESPONSE_LEGEND_FONT = "x-small"
+
+
+def legend_width_in(labels: Sequence[str], ncol: int) -> float:
+    """Width [inch] of a legend of ``labels`` in ``ncol`` columns at
+    :data:`RESPONSE_LEGEND_FONT`, from the labels' measured text widths and the legend's
+    rcParams spacings (its layout, without drawing it)."""
+    import matplotlib
+
+    em = _legend_em_in()
+    text = max(_legend_text_width_pt(lb) for lb in labels)
+    rc = matplotlib.rcParams
+    column = (rc["legend.handlelength"] + rc["legend.handletextpad"]) * em + text / 72.0
+    spacing = (ncol - 1) * rc["legend.columnspacing"] * em
+    return float(ncol * column + spacing + 2 * rc["legend.borderpad"] * em + 0.05)
+
+
+@functools.lru_cache(maxsize=1)
+def _legend_em_in() -> float:
+    from matplotlib.font_manager import FontProperties
+
+    return float(FontProperties(size=RESPONSE_LEGEND_FONT).get_size_in_points()) / 72.0
+
+
+@functools.lru_cache(maxsize=4096)
+def _legend_text_width_pt(label: str) -> float:
+    """Width [pt] of ``label`` in the legend's font (measured once per label and process:
+    the figures of a run share their controllers' names)."""
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextToPath
+
+    prop = FontProperties(size=RESPONSE_LEGEND_FONT)
+    return float(TextToPath().get_text_width_height_descent(label, prop, False)[0])
+
+
+def legend_columns(entries: int) -> int:
+    """Columns of a response figure's legend: as many rows as fit beside the output axes."""
+    import matplotlib
+
+    em = _legend_em_in()
+    row = (1.0 + matplotlib.rcParams["legend.labelspacing"]) * em
+    rows = max(1, int((RESPONSE_AXES_IN[1] / 2 - 0.3) / row))
+    return max(1, math.ceil(entries / rows))
+
+
 class ResponseCanvases:
     """Response-figure canvases kept between figures, one per joint count: a figure and its
     axes (and their ticks) are built once, and each response figure replaces only the lines,
@@ -103,16 +155,18 @@ class ResponseCanvases:
     def __init__(self) -> None:
         self._figures: dict[int, tuple[Any, Any]] = {}
 
-    def blank(self, n_joints: int) -> tuple[Any, Any]:
-        """``(figure, axes (2, n_joints))`` with no lines and fresh data limits."""
+    def blank(self, n_joints: int, legend_in: float = 0.0) -> tuple[Any, Any]:
+        """``(figure, axes (2, n_joints))`` with no lines and fresh data limits, ``legend_in``
+        [inch] wider than the axes need (a column on the right for the legend)."""
         if n_joints not in self._figures:
             plt = _plt()
-            fig, axes = plt.subplots(
-                2, n_joints, figsize=(5 * n_joints, 5.5), sharex=True, squeeze=False
-            )
-            _margins(fig, left=0.9, right=0.15, bottom=0.5, top=0.45, wspace=0.95, hspace=0.15)
+            fig, axes = plt.subplots(2, n_joints, sharex=True, squeeze=False)
             self._figures[n_joints] = (fig, axes)
         fig, axes = self._figures[n_joints]
+        w, h = RESPONSE_AXES_IN
+        fig.set_size_inches(w * n_joints + legend_in, h)
+        margins = {**RESPONSE_MARGINS_IN, "right": RESPONSE_MARGINS_IN["right"] + legend_in}
+        _margins(fig, **margins, **RESPONSE_GAPS_IN)
         for ax in axes.flat:
             for line in list(ax.lines):
                 line.remove()
@@ -140,14 +194,17 @@ def response_figure(
     curves: Mapping[str, Mapping[str, Any]],
     canvases: ResponseCanvases | None = None,
 ) -> Path:
-    """Outputs vs reference (one row per joint) and inputs of every controller on one case
-    (``canvases``: kept canvases to draw on; None: a figure of its own)."""
+    """Outputs vs reference (one row per joint) and inputs of every controller on one case,
+    the legend in a column right of the outputs, clear of the curves (``canvases``: kept
+    canvases to draw on; None: a figure of its own)."""
     if canvases is None:
         with ResponseCanvases() as own:
             return response_figure(path, label, curves, own)
     first = next(iter(curves.values()))
     n = np.asarray(first["y"]).shape[1]
-    fig, axes = canvases.blank(n)
+    names = [*sorted(curves), "reference"]
+    ncol = legend_columns(len(names))
+    fig, axes = canvases.blank(n, legend_width_in(names, ncol) + RESPONSE_LEGEND_GAP_IN)
     for ctrl, tr in sorted(curves.items()):
         t = np.asarray(tr["t"])
         y, u = np.asarray(tr["y"]), np.asarray(tr["u"])
@@ -165,7 +222,15 @@ def response_figure(
         if math.isfinite(umax):
             for sgn in (-1, 1):
                 axes[1, j].axhline(sgn * umax, color="grey", lw=0.6, ls=":")
-    axes[0, 0].legend(fontsize="x-small", ncol=2)
+    top_right = axes[0, n - 1]
+    gap = RESPONSE_LEGEND_GAP_IN / top_right.get_position().width / fig.get_size_inches()[0]
+    top_right.legend(
+        loc="upper left",
+        bbox_to_anchor=(1.0 + gap, 1.0),
+        borderaxespad=0.0,
+        fontsize=RESPONSE_LEGEND_FONT,
+        ncol=ncol,
+    )
     fig.suptitle(f"{label} (first seed)")
     _save(fig, path, 80)
     return path

@@ -71,7 +71,8 @@ def test_response_figure_keeps_every_label_inside_its_canvas(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, n_joints: int
 ) -> None:
     """Fixed margins (no tight_layout): long tick labels, axis labels, the legend and the
-    title all lie inside the figure, and no axes' labels reach into other axes."""
+    title all lie inside the figure, no axes' labels reach into other axes, and the legend
+    lies beside the axes, over none of them."""
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -98,6 +99,11 @@ def test_response_figure_keeps_every_label_inside_its_canvas(
         for b, box in zip(fig.axes, boxes, strict=True):
             if b is not a:
                 assert not a.get_window_extent(renderer).overlaps(box), (a, b)
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    assert len(legends) == 1  # one legend, in a column of its own: over no curve
+    legend_box = legends[0].get_window_extent(renderer)
+    assert all(not ax.get_window_extent(renderer).overlaps(legend_box) for ax in fig.axes)
+    assert len(legends[0].get_texts()) == len(curves) + 1  # every controller and the reference
 
 
 def _trace(n_joints: int, scale: float, u_max: float, samples: int) -> dict[str, Any]:
