@@ -40,6 +40,14 @@ def _save(fig: Any, path: Path, dpi: int) -> None:
     write_atomic(path, buf.getvalue())
 
 
+def _tight_layout(fig: Any) -> None:
+    """``fig.tight_layout()``, once: matplotlib leaves a placeholder layout engine behind,
+    for which ``savefig`` draws the whole figure once more before it renders it (the PNG is
+    the same without that pass)."""
+    fig.tight_layout()
+    fig.set_layout_engine(None)
+
+
 def _margins(
     fig: Any, *, left: float, right: float, bottom: float, top: float, wspace: float, hspace: float
 ) -> None:
@@ -86,7 +94,7 @@ def leaderboard_figure(
     ax.set_xlim(0, 1)
     ax.set_xlabel("success rate")
     ax.legend(loc="lower right", fontsize="small")
-    fig.tight_layout()
+    _tight_layout(fig)
     _save(fig, path, 90)
     plt.close(fig)
     return path
@@ -99,18 +107,20 @@ RESPONSE_MARGINS_IN = {"left": 0.9, "right": 0.15, "bottom": 0.5, "top": 0.45}
 RESPONSE_GAPS_IN = {"wspace": 0.95, "hspace": 0.15}
 RESPONSE_LEGEND_GAP_IN = 0.1
 RESPONSE_LEGEND_FONT = "x-small"
+RESPONSE_DPI = 80
+HEATMAP_DPI = 90
 
 
-def legend_width_in(labels: Sequence[str], ncol: int) -> float:
+def legend_width_in(labels: Sequence[str], ncol: int, dpi: float) -> float:
     """Width [inch] of a legend of ``labels`` in ``ncol`` columns at
-    :data:`RESPONSE_LEGEND_FONT`, from the labels' measured text widths and the legend's
-    rcParams spacings (its layout, without drawing it)."""
+    :data:`RESPONSE_LEGEND_FONT` drawn at ``dpi``, from the labels' measured text widths and
+    the legend's rcParams spacings (its layout, without drawing it)."""
     import matplotlib
 
     em = _legend_em_in()
-    text = max(_legend_text_width_pt(lb) for lb in labels)
+    text = max(_text_width_in(lb, RESPONSE_LEGEND_FONT, dpi) for lb in labels)
     rc = matplotlib.rcParams
-    column = (rc["legend.handlelength"] + rc["legend.handletextpad"]) * em + text / 72.0
+    column = (rc["legend.handlelength"] + rc["legend.handletextpad"]) * em + text
     spacing = (ncol - 1) * rc["legend.columnspacing"] * em
     return float(ncol * column + spacing + 2 * rc["legend.borderpad"] * em + 0.05)
 
@@ -123,14 +133,17 @@ def _legend_em_in() -> float:
 
 
 @functools.lru_cache(maxsize=4096)
-def _legend_text_width_pt(label: str) -> float:
-    """Width [pt] of ``label`` in the legend's font (measured once per label and process:
-    the figures of a run share their controllers' names)."""
+def _text_width_in(label: str, size: str | float, dpi: float) -> float:
+    """Width [inch] of ``label`` at font ``size`` as Agg draws it at ``dpi`` (its own
+    measurement, hinting included; once per label, size and process: the figures of a run
+    share their controllers' and cases' names)."""
+    from matplotlib.backends.backend_agg import RendererAgg
     from matplotlib.font_manager import FontProperties
-    from matplotlib.textpath import TextToPath
 
-    prop = FontProperties(size=RESPONSE_LEGEND_FONT)
-    return float(TextToPath().get_text_width_height_descent(label, prop, False)[0])
+    width = RendererAgg(1, 1, dpi).get_text_width_height_descent(
+        label, FontProperties(size=size), ismath=False
+    )[0]
+    return float(width) / dpi
 
 
 def legend_columns(entries: int) -> int:
@@ -204,7 +217,8 @@ def response_figure(
     n = np.asarray(first["y"]).shape[1]
     names = [*sorted(curves), "reference"]
     ncol = legend_columns(len(names))
-    fig, axes = canvases.blank(n, legend_width_in(names, ncol) + RESPONSE_LEGEND_GAP_IN)
+    legend_in = legend_width_in(names, ncol, RESPONSE_DPI) + RESPONSE_LEGEND_GAP_IN
+    fig, axes = canvases.blank(n, legend_in)
     for ctrl, tr in sorted(curves.items()):
         t = np.asarray(tr["t"])
         y, u = np.asarray(tr["y"]), np.asarray(tr["u"])
@@ -232,7 +246,7 @@ def response_figure(
         ncol=ncol,
     )
     fig.suptitle(f"{label} (first seed)")
-    _save(fig, path, 80)
+    _save(fig, path, RESPONSE_DPI)
     return path
 
 
@@ -284,7 +298,7 @@ def robustness_figure(
     a2.set_yscale("log")
     a1.legend(fontsize="x-small")
     fig.suptitle(name)
-    fig.tight_layout()
+    _tight_layout(fig)
     _save(fig, path, 80)
     plt.close(fig)
     return path
@@ -319,10 +333,17 @@ def cost_heatmap(
                     ratio[i, j] = 1e3  # lost episodes: the darkest colour
                 text[i][j] = f"{st.successes}/{st.episodes}"
     plt = _plt()
-    # constrained layout: room for the rotated controller names and the colour bar at any size
-    fig, ax = plt.subplots(
-        figsize=(0.6 * len(ctrls) + 4, 0.3 * len(labels) + 3), layout="constrained"
-    )
+    # fixed margins [inch] from the measured widths of the names (a layout engine would lay out
+    # every cell's text twice more): case names on the left, controller names below at 60 deg,
+    # then the colour bar and its label on the right
+    left = max(_text_width_in(lb, "x-small", HEATMAP_DPI) for lb in labels) + 0.25
+    names = max(_text_width_in(c, "small", HEATMAP_DPI) for c in ctrls)
+    bottom = names * math.sin(math.radians(60)) + 0.35
+    width, height = 0.6 * len(ctrls) + 2.2, 0.3 * len(labels) + 1.2
+    w, h = left + width + 1.3, bottom + height + 0.4
+    fig = plt.figure(figsize=(w, h))
+    ax = fig.add_axes((left / w, bottom / h, width / w, height / h))
+    cax = fig.add_axes(((left + width + 0.2) / w, bottom / h, 0.2 / w, height / h))
     im = ax.imshow(np.log10(ratio), aspect="auto", cmap="YlOrRd", vmin=0.0, vmax=2.0)
     for i in range(len(labels)):
         for j in range(len(ctrls)):
@@ -331,9 +352,9 @@ def cost_heatmap(
     ax.set_xticklabels(ctrls, rotation=60, ha="right", fontsize="small")
     ax.set_yticks(range(len(labels)))
     ax.set_yticklabels(labels, fontsize="x-small")
-    fig.colorbar(im, ax=ax, label="log10(mean cost / best on the case)")
+    fig.colorbar(im, cax=cax, label="log10(mean cost / best on the case)")
     ax.set_title("cost relative to the best controller per case; text: successes/episodes")
-    _save(fig, path, 90)
+    _save(fig, path, HEATMAP_DPI)
     plt.close(fig)
     return path
 
@@ -455,7 +476,7 @@ def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
     a1.set_yticklabels(ctrls)
     a1.invert_yaxis()
     fig.suptitle(label)
-    fig.tight_layout()
+    _tight_layout(fig)
     _save(fig, path, 80)
     plt.close(fig)
     return path

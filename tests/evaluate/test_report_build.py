@@ -178,6 +178,40 @@ def test_pareto_figure_keeps_every_label_inside_its_canvas(
         assert not t.get_window_extent(renderer).overlaps(cax.get_window_extent(renderer))
 
 
+def test_cost_heatmap_keeps_every_name_inside_its_canvas(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Fixed margins from the measured names (no layout engine): long case names on the
+    left, long rotated controller names below, the title and the colour bar with its label
+    lie inside the figure at the saved resolution, and the colour bar is clear of the map."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from armbench.evaluate import figures
+
+    rows: list[dict[str, Any]] = []
+    cases = ["khan-quintic", "marques-interval-vertices/Km+J+B+-and-a-much-longer-case-name"]
+    for k in range(4):
+        name = f"a-controller-with-a-long-name-{k}" + ("-and-more-to-it" * (k % 2))
+        for scenario in cases:
+            for metric, value in [("cost", 1.0 + k), ("success", 1.0)]:
+                row = {"scenario": scenario, "controller": name, "seed": 1000, "joint": None}
+                rows.append(row | {"metric": metric, "value": value})
+    drawn: list[tuple[Any, int]] = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path, dpi: drawn.append((fig, dpi)))
+    figures.cost_heatmap(tmp_path / "h.png", rows)
+    fig, dpi = drawn[0]
+    fig.set_dpi(dpi)
+    canvas_agg = FigureCanvasAgg(fig)
+    canvas_agg.draw()
+    renderer = canvas_agg.get_renderer()
+    ax, cax = fig.axes
+    assert [t.get_text() for t in ax.get_yticklabels()] == cases
+    for box in [ax.get_tightbbox(renderer), cax.get_tightbbox(renderer)]:
+        assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1, box
+        assert fig.bbox.y0 <= box.y0 and box.y1 <= fig.bbox.y1, box
+    assert not ax.get_window_extent(renderer).overlaps(cax.get_tightbbox(renderer))
+
+
 def test_a_report_from_shared_tables_is_the_report_computed_alone(run: Path) -> None:
     rows, units, meta = _stored(run)
     alone = build_report(run, rows, meta, None)
