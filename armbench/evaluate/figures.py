@@ -116,41 +116,37 @@ def legend_width_in(labels: Sequence[str], ncol: int, dpi: float) -> float:
     :data:`RESPONSE_LEGEND_FONT` drawn at ``dpi``, from the labels' measured text widths and
     the legend's rcParams spacings (its layout, without drawing it)."""
     import matplotlib
+    from matplotlib.font_manager import FontProperties
 
-    em = _legend_em_in()
-    text = max(_text_width_in(lb, RESPONSE_LEGEND_FONT, dpi) for lb in labels)
+    prop = FontProperties(size=RESPONSE_LEGEND_FONT)
+    em = prop.get_size_in_points() / 72.0
+    text = max(_text_width_in(lb, prop, dpi) for lb in labels)
     rc = matplotlib.rcParams
     column = (rc["legend.handlelength"] + rc["legend.handletextpad"]) * em + text
     spacing = (ncol - 1) * rc["legend.columnspacing"] * em
-    return float(ncol * column + spacing + 2 * rc["legend.borderpad"] * em + 0.05)
-
-
-@functools.lru_cache(maxsize=1)
-def _legend_em_in() -> float:
-    from matplotlib.font_manager import FontProperties
-
-    return float(FontProperties(size=RESPONSE_LEGEND_FONT).get_size_in_points()) / 72.0
+    frame = 0.05  # the frame's line and pixel rounding
+    return float(ncol * column + spacing + 2 * rc["legend.borderpad"] * em + frame)
 
 
 @functools.lru_cache(maxsize=4096)
-def _text_width_in(label: str, size: str | float, dpi: float) -> float:
-    """Width [inch] of ``label`` at font ``size`` as Agg draws it at ``dpi`` (its own
-    measurement, hinting included; once per label, size and process: the figures of a run
-    share their controllers' and cases' names)."""
+def _text_width_in(label: str, prop: Any, dpi: float) -> float:
+    """Width [inch] of ``label`` in font ``prop`` (a ``FontProperties``; its hash holds the
+    resolved size and family, so a change of rcParams is a new entry) as Agg draws it at
+    ``dpi``: Agg's own measurement, hinting included, once per label, font and process (the
+    figures of a run share their controllers' and cases' names)."""
     from matplotlib.backends.backend_agg import RendererAgg
-    from matplotlib.font_manager import FontProperties
 
-    width = RendererAgg(1, 1, dpi).get_text_width_height_descent(
-        label, FontProperties(size=size), ismath=False
-    )[0]
+    width = RendererAgg(1, 1, dpi).get_text_width_height_descent(label, prop, ismath=False)[0]
     return float(width) / dpi
 
 
 def legend_columns(entries: int) -> int:
-    """Columns of a response figure's legend: as many rows as fit beside the output axes."""
+    """Columns of a response figure's legend: as many rows as fit beside the output axes
+    (the upper half of the figure, less its title and gap)."""
     import matplotlib
+    from matplotlib.font_manager import FontProperties
 
-    em = _legend_em_in()
+    em = FontProperties(size=RESPONSE_LEGEND_FONT).get_size_in_points() / 72.0
     row = (1.0 + matplotlib.rcParams["legend.labelspacing"]) * em
     rows = max(1, int((RESPONSE_AXES_IN[1] / 2 - 0.3) / row))
     return max(1, math.ceil(entries / rows))
@@ -336,8 +332,11 @@ def cost_heatmap(
     # fixed margins [inch] from the measured widths of the names (a layout engine would lay out
     # every cell's text twice more): case names on the left, controller names below at 60 deg,
     # then the colour bar and its label on the right
-    left = max(_text_width_in(lb, "x-small", HEATMAP_DPI) for lb in labels) + 0.25
-    names = max(_text_width_in(c, "small", HEATMAP_DPI) for c in ctrls)
+    from matplotlib.font_manager import FontProperties
+
+    case_font, name_font = FontProperties(size="x-small"), FontProperties(size="small")
+    left = max(_text_width_in(lb, case_font, HEATMAP_DPI) for lb in labels) + 0.25
+    names = max(_text_width_in(c, name_font, HEATMAP_DPI) for c in ctrls)
     bottom = names * math.sin(math.radians(60)) + 0.35
     width, height = 0.6 * len(ctrls) + 2.2, 0.3 * len(labels) + 1.2
     w, h = left + width + 1.3, bottom + height + 0.4

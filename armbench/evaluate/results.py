@@ -287,9 +287,13 @@ def sweep_stats(
     return dict(zip(keys, (worst, _cvar10(allc), lo, hi), strict=True))
 
 
+#: The tail of a sweep's CVaR: the worst 10 % of its episodes
+SWEEP_CVAR_ALPHA = 0.1
+
+
 def _cvar10(costs: np.ndarray) -> float:
     """CVaR 10 % of costs that may hold lost episodes (``inf`` is always in the worst tail)."""
-    return cvar(costs, 0.1) if np.all(np.isfinite(costs)) else math.inf
+    return cvar(costs, SWEEP_CVAR_ALPHA) if np.all(np.isfinite(costs)) else math.inf
 
 
 def _resampled_cvar10(by_seed: np.ndarray) -> Callable[..., np.ndarray]:
@@ -305,7 +309,7 @@ def _resampled_cvar10(by_seed: np.ndarray) -> Callable[..., np.ndarray]:
         if axis not in (-1, 1):
             raise ValueError(f"the resampled CVaR reduces the last axis, got axis={axis}")
         costs = by_seed[np.asarray(idx, dtype=np.intp)].reshape(len(idx), -1)
-        k = cvar_count(costs.shape[1], 0.1)
+        k = cvar_count(costs.shape[1], SWEEP_CVAR_ALPHA)
         out = np.full(idx.shape[0], math.inf)
         finite = np.all(np.isfinite(costs), axis=1)
         worst = np.ascontiguousarray(np.sort(costs[finite], axis=1)[:, ::-1][:, :k])
