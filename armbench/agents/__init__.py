@@ -9,6 +9,7 @@ rl_zoo3 experiment into that format.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
@@ -35,6 +36,43 @@ def shipped_agents() -> list[str]:
         if root.is_dir()
         else []
     )
+
+
+_GENERATION = re.compile(r"-v(\d+)$")
+
+
+def agent_generation(name: str) -> int:
+    """The generation of a shipped agent's name: ``N`` for ``<algo>-<task>-vN``, 0 without a
+    suffix (the first agents, trained on the task cost)."""
+    m = _GENERATION.search(name)
+    return int(m.group(1)) if m else 0
+
+
+def agent_lineage(name: str) -> str:
+    """``<algo>-<task>``: the name without its generation suffix."""
+    return _GENERATION.sub("", name)
+
+
+def newest_agents() -> list[str]:
+    """The newest generation of every ``<algo>-<task>`` among the shipped agents: what the
+    evaluator runs by default (older generations run when named, or by their group)."""
+    newest: dict[str, str] = {}
+    for name in shipped_agents():
+        line = agent_lineage(name)
+        if line not in newest or agent_generation(name) > agent_generation(newest[line]):
+            newest[line] = name
+    return sorted(newest.values())
+
+
+def agent_groups() -> dict[str, list[str]]:
+    """Named groups of shipped agents for ``--controllers``: ``agents`` (the newest generation,
+    the default), ``agents-vN`` (generation ``N``; ``agents-v0`` are the first, cost-reward
+    agents, kept to show what naive RL does on these plants) and ``agents-all``."""
+    names = shipped_agents()
+    groups = {"agents": newest_agents(), "agents-all": names}
+    for gen in sorted({agent_generation(n) for n in names}):
+        groups[f"agents-v{gen}"] = [n for n in names if agent_generation(n) == gen]
+    return groups
 
 
 def load(name_or_path: str | Path, env: Any | None = None) -> LearnedPolicy:

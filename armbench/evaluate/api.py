@@ -15,7 +15,13 @@ from typing import Any
 
 import armbench
 from armbench.baselines.targets import ControllerSpecError
-from armbench.evaluate.controllers import ControllerSpec, default_controllers, probe, resolve
+from armbench.evaluate.controllers import (
+    ControllerSpec,
+    default_controllers,
+    expand_groups,
+    probe,
+    resolve,
+)
 from armbench.evaluate.episodes import design_env
 from armbench.evaluate.figures import start_figures, write_figures
 from armbench.evaluate.notices import notify
@@ -32,6 +38,8 @@ from armbench.evaluate.runner import (
 )
 from armbench.evaluate.scenarios import Case, Scenario, select, suite
 from armbench.evaluate.storage import ResultsLock, check_writable
+from armbench.evaluate.tables import LeaderboardRow, to_pandas, write_summary_tables
+from armbench.evaluate.timing import DecisionTime
 
 DEFAULT_OUT = Path("armbench-results")
 #: Evaluation seeds are FIRST_SEED, FIRST_SEED + 1, ...: away from the seeds training uses
@@ -44,22 +52,63 @@ MAX_SEEDS = 10_000
 
 @dataclass(frozen=True)
 class Evaluation:
-    """What a finished evaluation returns (everything is also in ``out_dir``)."""
+    """What a finished evaluation returns (everything is also in ``out_dir``).
+
+    Attributes
+    ----------
+    out_dir : Path
+        The results directory.
+    rows : list of dict
+        ``results.csv``'s tidy rows (controller, scenario, seed, metric, joint, value).
+    units : list of UnitResult
+        Every unit's stored result.
+    report : str
+        ``report.md``'s markdown.
+    wall_time_s : float
+        The run's wall time [s].
+    reused : int
+        Units loaded from an earlier (interrupted or identical) run.
+    leaderboard : list of LeaderboardRow
+        ``leaderboard.csv``: every task's leaderboard (:mod:`armbench.evaluate.tables`).
+    decision_times : list of DecisionTime
+        ``decision_time.csv``: each controller's decision time per task.
+    """
 
     out_dir: Path
-    rows: list[Row]
-    units: list[UnitResult]
-    report: str
+    rows: list[Row] = field(repr=False)
+    units: list[UnitResult] = field(repr=False)
+    report: str = field(repr=False)
     wall_time_s: float
-    reused: int  # units loaded from an earlier (interrupted or identical) run
+    reused: int
+    leaderboard: list[LeaderboardRow] = field(default_factory=list, repr=False)
+    decision_times: list[DecisionTime] = field(default_factory=list, repr=False)
     #: the report's per-task statistics of ``rows`` (for printing leaderboards without
     #: computing them again)
     tables: TaskTables | None = field(default=None, repr=False, compare=False)
+
+    def __repr__(self) -> str:
+        return (
+            f"Evaluation(out_dir={str(self.out_dir)!r}, rows={len(self.rows)}, "
+            f"units={len(self.units)}, reused={self.reused}, "
+            f"wall_time_s={self.wall_time_s:.1f})"
+        )
 
     @property
     def controller_steps(self) -> int:
         """Controller decisions simulated for the results (stored units included)."""
         return sum(u.controller_steps for u in self.units)
+
+    def to_pandas(self, table: str = "results") -> Any:
+        """``results``, ``leaderboard`` or ``decision_time`` as a ``pandas.DataFrame``
+        (:func:`armbench.evaluate.tables.to_pandas`; needs ``armbench[pandas]``)."""
+        records: dict[str, Sequence[Any]] = {
+            "results": self.rows,
+            "leaderboard": self.leaderboard,
+            "decision_time": self.decision_times,
+        }
+        if table not in records:
+            raise ValueError(f"unknown table {table!r}; choose one of {', '.join(sorted(records))}")
+        return to_pandas(records[table])
 
 
 def plan(
@@ -165,8 +214,10 @@ def evaluate(
         controllers), shipped agents, agent directories, ``module:attr`` import paths,
         controller objects (SB3's ``predict``), factories ``env -> controller``, SB3 models or
         :class:`armbench.agents.SB3Model`; each optionally as a ``(display_name, entry)`` pair
-        (or ``"NAME=SPEC"``). Default: every classical baseline, every registered or plugin
-        controller and every shipped agent, each where it applies. See
+        (or ``"NAME=SPEC"``), and the agent groups ``agents`` (the newest generation),
+        ``agents-v0``, ``agents-v2``, ``agents-all`` (:func:`armbench.agents.agent_groups`).
+        Default: every classical baseline, every registered or plugin controller and the newest
+        generation of every shipped agent, each where it applies. See
         :mod:`armbench.evaluate.controllers` and the contract in
         :mod:`armbench.baselines.catalog`.
     seeds : int, optional
@@ -209,6 +260,7 @@ def evaluate(
     n_jobs = available_cpus() if jobs is None else jobs
     if not isinstance(n_jobs, int) or n_jobs < 1:
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
+    controllers = expand_groups(controllers) if controllers else controllers
     texts = [c for c in controllers or () if isinstance(c, str)]
     if len(set(texts)) != len(texts):
         twice = sorted({c for c in texts if texts.count(c) > 1})
@@ -272,7 +324,10 @@ def evaluate(
         write_atomic(out / "run.json", json.dumps(meta, indent=1) + "\n")
         finished = [r.as_dict() for r in results]
         text, tables = _write_outputs(out, rows, meta, finished, n_jobs if figures else 0)
-    return Evaluation(out, rows, results, text, time.perf_counter() - start, reused, tables)
+        board, times = write_summary_tables(out, tables, finished)
+    return Evaluation(
+        out, rows, results, text, time.perf_counter() - start, reused, board, times, tables
+    )
 
 
 def _write_outputs(
@@ -339,7 +394,9 @@ def report(out_dir: str | Path) -> str:
     units = unit_files(out, meta.get("unit_keys"))
     tables = TaskTables.build(rows)
     drawn = write_figures(out, rows, units=units, cells=tables.cells)
-    return build_report(out, rows, meta, drawn, units, tables)
+    text = build_report(out, rows, meta, drawn, units, tables)
+    write_summary_tables(out, tables, units)
+    return text
 
 
 __all__ = ["Evaluation", "evaluate", "leaderboard_markdown", "plan", "report"]

@@ -24,7 +24,7 @@ import inspect
 import pickle
 import re
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -33,7 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench._names import unknown_name
-from armbench.agents import load, shipped_agents
+from armbench.agents import agent_groups, load, newest_agents, shipped_agents
 from armbench.agents.artifact import AgentFileError
 from armbench.agents.importing import SB3Model, export_sb3, is_sb3_model, write_imported
 from armbench.baselines import make
@@ -536,8 +536,10 @@ def check_action(action: Any, shape: tuple[int, ...], name: str, task: str) -> n
 
 
 def default_controllers() -> list[ControllerSpec]:
-    """Every classical baseline, every registered or plugin controller, every shipped agent
-    (each runs where it applies). A baseline whose optional solver is not installed (``mpc``
+    """Every classical baseline, every registered or plugin controller and the newest
+    generation of every shipped agent (:func:`armbench.agents.newest_agents`; each runs where
+    it applies; the older generations run when named or by group, ``agents-v0``). A
+    baseline whose optional solver is not installed (``mpc``
     without ``armbench[mpc]``) is left out with a one-line notice; the opt-in ones
     (``registry.OPT_IN``: ``nmpc``) run only when named."""
     classical = []
@@ -554,5 +556,18 @@ def default_controllers() -> list[ControllerSpec]:
     return (
         [resolve(name) for name in classical]
         + [resolve(name) for name in registered()]
-        + [resolve(name) for name in shipped_agents()]
+        + [resolve(name) for name in newest_agents()]
     )
+
+
+def expand_groups(entries: Sequence[Any]) -> list[Any]:
+    """``entries`` with every agent group name (``agents``, ``agents-v0``, ...; see
+    :func:`armbench.agents.agent_groups`) replaced by its agents, in order, each once."""
+    groups = agent_groups()
+    out: list[Any] = []
+    for entry in entries:
+        members = groups.get(entry) if isinstance(entry, str) else None
+        for item in members if members is not None else [entry]:
+            if not (isinstance(item, str) and item in out):
+                out.append(item)
+    return out

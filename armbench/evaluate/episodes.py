@@ -12,7 +12,6 @@ sees the noisy, quantised, possibly delayed measurement). Definitions of the met
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections import deque
@@ -76,7 +75,6 @@ class Episodes:
     cost: FloatArray
     controller_diverged: npt.NDArray[np.bool_]
     steps: int
-    decision_time_s: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(0))
     solver_failures: FloatArray | None = None
 
     def failures(self) -> FloatArray:
@@ -113,10 +111,35 @@ def task_band(task: str) -> float | None:
     return TASKS[task].success_band if task in TASKS else None
 
 
-#: Decisions timed per episode batch when the episodes run in the compiled loop (the loop
-#: itself is not timed step by step: these calls of the controller's ``predict`` on the
-#: batch's first observations give its decision time).
-TIMED_DECISIONS = 32
+#: Single-observation ``predict`` calls timed per unit (:func:`time_decisions`): enough for
+#: a p99 that is the 10th-largest of its sample, not the largest.
+TIMED_DECISIONS = 1000
+#: ... unless they take longer than this wall time [s] (a slow controller: ``nmpc``), ...
+TIMING_BUDGET_S = 0.5
+#: ... but never fewer calls than this.
+MIN_TIMED_DECISIONS = 50
+
+
+@dataclass(frozen=True)
+class DecisionTiming:
+    """Wall times of single-observation decisions (:func:`time_decisions`).
+
+    Attributes
+    ----------
+    times_s : (K,) array
+        Wall time of each ``predict`` call on one observation [s].
+    decision_period_s : float
+        The time between two decisions of the controller [s]: the env's period times its
+        ``action_repeat`` (an agent that decides every 10th step has 10 periods).
+    wait_share : float
+        The share of the timed wall time the thread waited on the run queue for a CPU (0: the
+        host let it run throughout, and where the kernel does not tell; well above 0: other
+        work had the CPU, so the times are not the controller's own).
+    """
+
+    times_s: FloatArray
+    decision_period_s: float
+    wait_share: float
 
 
 def compiled_law(policy: Any) -> AffineLaw | ModelLaw | None:
@@ -167,7 +190,6 @@ def simulate(
         np.concatenate([p.cost for p in parts]),
         np.concatenate([p.controller_diverged for p in parts]),
         sum(p.steps for p in parts),
-        np.concatenate([p.decision_time_s for p in parts]),
         np.concatenate([p.failures() for p in parts]),
     )
 
@@ -232,11 +254,9 @@ def _simulate_batch(
     start = np.ones(b, dtype=bool)
     seen = obs.copy()
     steps = 0
-    decision_s = np.zeros(horizon)
     failures = np.zeros(b)
     for k in range(horizon):
         seen[alive] = history[0][alive]  # finished rows keep their last observation
-        tick = time.perf_counter()
         try:
             action, state = policy.predict(seen, state, episode_start=start, deterministic=True)
         except ControllerDivergedError:
@@ -245,7 +265,6 @@ def _simulate_batch(
             ctrl_div[:] = True
             length[alive] = k
             break
-        decision_s[k] = (time.perf_counter() - tick) / b
         counts = episode_diagnostics(policy, b)
         if counts is not None:  # rows whose episode ended keep the count they ended with
             failures[alive] = counts[alive]
@@ -266,8 +285,7 @@ def _simulate_batch(
         if not alive.any():
             break
     trajectories = _trajectories(ys, rs, us, length, lost | ctrl_div, y0, sim.umax, dt)
-    timed = decision_s[: max(int(length.max()), 0)]
-    return Episodes(seeds, trajectories, cost, ctrl_div, steps, timed, failures)
+    return Episodes(seeds, trajectories, cost, ctrl_div, steps, failures)
 
 
 def _trajectories(
@@ -314,7 +332,6 @@ def _simulate_compiled(
     venv, sim, y0, ys, rs, us = bt.venv, bt.sim, bt.y0, bt.ys, bt.rs, bt.us
     length, lost, ctrl_div, cost = bt.length, bt.lost, bt.ctrl_div, bt.cost
     b, n, dt, horizon = len(seeds), sim.n, config.dt, config.max_episode_steps
-    decision_s = _decision_times(policy, bt.obs)
     arrays = (
         sim.kind,
         sim.x,
@@ -359,21 +376,50 @@ def _simulate_compiled(
             np.asarray(rate_step, dtype=np.float64), delay_steps, horizon, *records, cost,
         )  # fmt: skip
     trajectories = _trajectories(ys, rs, us, length, lost | ctrl_div, y0, sim.umax, dt)
-    return Episodes(seeds, trajectories, cost, ctrl_div, int(steps), decision_s, np.zeros(b))
+    return Episodes(seeds, trajectories, cost, ctrl_div, int(steps), np.zeros(b))
 
 
-def _decision_times(policy: Any, obs: npt.NDArray[np.float32]) -> FloatArray:
-    """Wall time per row of :data:`TIMED_DECISIONS` ``predict`` calls on ``obs`` [s]."""
-    b = obs.shape[0]
+def time_decisions(policy: Any, config: TaskConfig, seeds: Sequence[int]) -> DecisionTiming:
+    """Time ``predict`` as a real controller decides: one observation per call.
+
+    The calls cycle through the initial observations of ``seeds`` (at most 8 of them), with
+    the state each call returns, until :data:`TIMED_DECISIONS` calls or
+    :data:`TIMING_BUDGET_S` of wall time, whichever comes first (at least
+    :data:`MIN_TIMED_DECISIONS`). The time the thread waited on the kernel's run queue over
+    the same wall time tells whether the host let it run (:attr:`DecisionTiming.wait_share`;
+    a controller that sleeps or waits on I/O does not count as waiting for a CPU). Called
+    after the episodes, so that a controller's own warm starts cannot change their results.
+    """
+    bt = _Batch.start(config, tuple(seeds[:8]), 0)
+    rows = np.ascontiguousarray(bt.obs)
     times = np.zeros(TIMED_DECISIONS)
     state: Any = None
-    start = np.ones(b, dtype=bool)
-    for k in range(TIMED_DECISIONS):
+    start = np.ones(1, dtype=bool)
+    wall0, wait0 = time.perf_counter(), run_queue_wait_s()
+    k = 0
+    while k < TIMED_DECISIONS:
+        obs = rows[k % rows.shape[0]][None, :]
         tick = time.perf_counter()
         _, state = policy.predict(obs, state, episode_start=start, deterministic=True)
-        times[k] = (time.perf_counter() - tick) / b
-        start = np.zeros(b, dtype=bool)
-    return times
+        times[k] = time.perf_counter() - tick
+        start = np.zeros(1, dtype=bool)
+        k += 1
+        if k >= MIN_TIMED_DECISIONS and time.perf_counter() - wall0 > TIMING_BUDGET_S:
+            break
+    wall, wait1 = time.perf_counter() - wall0, run_queue_wait_s()
+    share = (wait1 - wait0) / wall if wait0 is not None and wait1 is not None and wall else 0.0
+    steps = max(1, int(getattr(policy, "action_repeat", 1) or 1))
+    return DecisionTiming(times[:k], config.dt * steps, min(1.0, max(0.0, share)))
+
+
+def run_queue_wait_s() -> float | None:
+    """The time this thread has waited on the kernel's run queue for a CPU [s], from Linux's
+    ``/proc/thread-self/schedstat`` (its second field, in ns); None where it is not there."""
+    try:
+        with open("/proc/thread-self/schedstat", encoding="ascii") as f:
+            return int(f.read().split()[1]) * 1e-9
+    except (OSError, IndexError, ValueError):
+        return None
 
 
 def episode_success(traj: Trajectory, band: float, window_s: float) -> bool:
@@ -479,14 +525,14 @@ class CaseRun:
     ----------
     steps : int
         Controller steps simulated (all seeds, the disturbance-free twin included).
-    decision_time_s : (K,) array
-        The controller's decision time per step and episode [s] (chunks and twin concatenated).
+    timing : DecisionTiming
+        The controller's single-observation decision times (:func:`time_decisions`).
     first : Trajectory
         The first seed's trajectory (the report's response figure).
     """
 
     steps: int
-    decision_time_s: FloatArray
+    timing: DecisionTiming
     first: Trajectory
 
 
@@ -509,7 +555,7 @@ def run_case(
     )
 
     rows: list[tuple[int, str, int | None, float]] = []
-    steps, times = 0, []
+    steps = 0
     first: list[Trajectory] = []  # the first seed's trajectory only
     for lo in range(0, len(seeds), chunk):
         part = list(seeds[lo : lo + chunk])
@@ -519,6 +565,5 @@ def run_case(
         for ran in (episodes, twin):  # the twin's simulated steps (and decisions) count too
             if ran is not None:
                 steps += ran.steps
-                times.append(ran.decision_time_s)
         first = first or [episodes.trajectories[0]]
-    return rows, CaseRun(steps, np.concatenate(times), first[0])
+    return rows, CaseRun(steps, time_decisions(policy, config, seeds), first[0])

@@ -16,6 +16,7 @@ import numpy as np
 from armbench.evaluate.results import CellStats, cell_table, index, wilson
 from armbench.evaluate.runner import Row, die_with_parent, make_executor
 from armbench.evaluate.scenarios import SCENARIOS
+from armbench.evaluate.styles import Style, axis_labels, controller_styles
 from armbench.files import write_atomic
 
 MAX_RESPONSE_FIGURES = 120
@@ -74,12 +75,18 @@ def _safe(label: str) -> str:
 def leaderboard_figure(
     path: Path, rows: Sequence[Row], cells: Mapping[tuple[str, str], CellStats] | None = None
 ) -> Path:
-    """Success rate per controller and category (horizontal grouped bars; ``cells``: a
-    :func:`~armbench.evaluate.results.cell_table` of ``rows``, to reuse)."""
+    """Success rate per controller and category (horizontal grouped bars, ordered by overall
+    success rate; ``cells``: a :func:`~armbench.evaluate.results.cell_table` of ``rows``, to
+    reuse)."""
     from armbench.evaluate.report import CATEGORIES, leaderboard
 
     plt = _plt()
-    leaders = leaderboard(rows, cells)
+    # ordered by success rate over every episode (not by the pooled rank: controllers that
+    # apply to several tasks ran other cases than the agents, so their ranks do not compare)
+    leaders = sorted(
+        leaderboard(rows, cells),
+        key=lambda ld: (-ld.successes / max(ld.episodes, 1), ld.controller),
+    )
     fig, ax = plt.subplots(figsize=(8, 0.45 * len(leaders) + 1.5))
     height = 0.8 / len(CATEGORIES)
     for k, cat in enumerate(CATEGORIES):
@@ -92,7 +99,8 @@ def leaderboard_figure(
     ax.set_yticklabels([ld.controller for ld in leaders])
     ax.invert_yaxis()
     ax.set_xlim(0, 1)
-    ax.set_xlabel("success rate")
+    ax.set_xlabel("success rate [-] (successful episodes / episodes)")
+    ax.set_title("Success rate per category, all tasks pooled (ordered by overall success)")
     ax.legend(loc="lower right", fontsize="small")
     _tight_layout(fig)
     _save(fig, path, 90)
@@ -202,36 +210,72 @@ def response_figure(
     label: str,
     curves: Mapping[str, Mapping[str, Any]],
     canvases: ResponseCanvases | None = None,
+    styles: Mapping[str, Style] | None = None,
 ) -> Path:
     """Outputs vs reference (one row per joint) and inputs of every controller on one case,
     the legend in a column right of the outputs, clear of the curves (``canvases``: kept
-    canvases to draw on; None: a figure of its own)."""
+    canvases to draw on; None: a figure of its own; ``styles``: the run's
+    :func:`~armbench.evaluate.styles.controller_styles`, default: of these curves).
+
+    Axes carry the plant's joints and units (:func:`~armbench.evaluate.styles.axis_labels`).
+    An input panel where a few controllers' inputs are far larger than the others' is scaled
+    to the others (:func:`input_range`); the clipped ones are named in the panel."""
+    from armbench.evaluate.report import task_of
+
     if canvases is None:
         with ResponseCanvases() as own:
-            return response_figure(path, label, curves, own)
+            return response_figure(path, label, curves, own, styles)
+    styles = controller_styles(curves) if styles is None else styles
     first = next(iter(curves.values()))
     n = np.asarray(first["y"]).shape[1]
     names = [*sorted(curves), "reference"]
     ncol = legend_columns(len(names))
     legend_in = legend_width_in(names, ncol, RESPONSE_DPI) + RESPONSE_LEGEND_GAP_IN
     fig, axes = canvases.blank(n, legend_in)
+    labels = axis_labels(task_of(label), n)
+    spans = [
+        input_range(
+            {c: float(np.nanmax(np.abs(np.asarray(tr["u"])[:, j]))) for c, tr in curves.items()}
+        )
+        for j in range(n)
+    ]
     for ctrl, tr in sorted(curves.items()):
         t = np.asarray(tr["t"])
         y, u = np.asarray(tr["y"]), np.asarray(tr["u"])
+        kw = styles[ctrl].line_kwargs()
         for j in range(n):
-            axes[0, j].plot(t, y[:, j], lw=1.0, label=ctrl)
-            axes[1, j].plot(t, u[:, j], lw=0.8)
+            axes[0, j].plot(t, y[:, j], lw=1.0, label=ctrl, **kw)
+            span = spans[j]
+            faint = span is not None and ctrl in span[1]  # off scale: drawn faint, behind
+            axes[1, j].plot(
+                t, u[:, j], lw=0.5 if faint else 0.8, alpha=0.15 if faint else 1.0,
+                zorder=1 if faint else 2, **kw,
+            )  # fmt: skip
     for j in range(n):
         axes[0, j].plot(
             np.asarray(first["t"]), np.asarray(first["r"])[:, j], "k--", lw=1.0, label="reference"
         )
-        axes[0, j].set_ylabel(f"y{j + 1} (output units)")
-        axes[1, j].set_ylabel(f"u{j + 1} (input units)")
+        axes[0, j].set_ylabel(labels.outputs[j])
+        axes[1, j].set_ylabel(labels.inputs[j])
         axes[1, j].set_xlabel("t [s]")
         umax = float(np.asarray(first["u_max"])[j])
         if math.isfinite(umax):
             for sgn in (-1, 1):
                 axes[1, j].axhline(sgn * umax, color="grey", lw=0.6, ls=":")
+        span = spans[j]
+        if span is not None:
+            limit, clipped = span
+            axes[1, j].set_ylim(-limit, limit)
+            axes[1, j].text(
+                0.01,
+                0.98,
+                "off scale (faint): " + ", ".join(clipped),
+                transform=axes[1, j].transAxes,
+                va="top",
+                fontsize="x-small",
+                bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1.0},
+                zorder=5,
+            )
     top_right = axes[0, n - 1]
     gap = RESPONSE_LEGEND_GAP_IN / top_right.get_position().width / fig.get_size_inches()[0]
     top_right.legend(
@@ -243,7 +287,43 @@ def response_figure(
     )
     fig.suptitle(f"{label} (first seed)")
     _save(fig, path, RESPONSE_DPI)
+    for ax in axes[1]:  # the kept canvas: the next figure starts without this one's text
+        for text in list(ax.texts):
+            text.remove()
+        ax.set_ylim(auto=True)
     return path
+
+
+#: An input panel leaves off scale the controllers whose largest input is more than this many
+#: times the median of the controllers' largest inputs.
+OFF_SCALE_RATIO = 3.0
+
+
+def input_range(peaks: Mapping[str, float]) -> tuple[float, list[str]] | None:
+    """The half-range of an input panel that keeps the typical controllers readable.
+
+    ``peaks``: each controller's largest ``|u|`` on the joint (input units). The controllers
+    whose peak exceeds :data:`OFF_SCALE_RATIO` times the median peak (a saturating or
+    chattering input) are drawn off scale, named in the panel; the panel spans 1.15 times the
+    largest peak of the others. None: no controller is that far out, the full range is
+    readable.
+
+    Examples
+    --------
+    >>> input_range({"a": 10.0, "b": 12.0, "c": 200.0})
+    (13.799999999999999, ['c'])
+    >>> input_range({"a": 10.0, "b": 12.0}) is None
+    True
+    """
+    finite = {c: p for c, p in peaks.items() if math.isfinite(p)}
+    if len(finite) < 2:
+        return None
+    median = float(np.median(list(finite.values())))
+    loud = sorted(c for c, p in finite.items() if p > OFF_SCALE_RATIO * median)
+    quiet = [p for c, p in finite.items() if c not in loud]
+    if not loud or not quiet or max(quiet) <= 0.0:
+        return None
+    return 1.15 * max(quiet), loud
 
 
 def _yerr(values: np.ndarray, ci: np.ndarray) -> np.ndarray:
@@ -315,6 +395,7 @@ def cost_heatmap(
     if not labels or not ctrls:
         return None
     ratio = np.full((len(labels), len(ctrls)), np.nan)
+    lost = np.zeros((len(labels), len(ctrls)), dtype=bool)
     text = [["" for _ in ctrls] for _ in labels]
     for i, lb in enumerate(labels):
         stats = {c: cells[(c, lb)] for c in ctrls if (c, lb) in groups}
@@ -323,11 +404,19 @@ def cost_heatmap(
         for j, c in enumerate(ctrls):
             if c in stats:
                 st = stats[c]
+                rel = "–"
                 if best > 0 and math.isfinite(st.cost_mean):
                     ratio[i, j] = st.cost_mean / best
+                    rel = f"{ratio[i, j]:.3g}x"
                 elif math.isinf(st.cost_mean):
-                    ratio[i, j] = 1e3  # lost episodes: the darkest colour
-                text[i][j] = f"{st.successes}/{st.episodes}"
+                    lost[i, j] = True
+                    rel = "lost"
+                text[i][j] = f"{st.successes}/{st.episodes}\n{rel}"
+    finite = ratio[np.isfinite(ratio)]
+    # the colour scale spans the data (at least 1 to 100x): 10^4x no longer looks like 100x
+    top = max(2.0, math.ceil(math.log10(finite.max()))) if finite.size else 2.0
+    shown = np.log10(ratio)
+    shown[lost] = top + 1.0  # above the scale: the colour bar's "lost" end
     plt = _plt()
     # fixed margins [inch] from the measured widths of the names (a layout engine would lay out
     # every cell's text twice more): case names on the left, controller names below at 60 deg,
@@ -338,21 +427,30 @@ def cost_heatmap(
     left = max(_text_width_in(lb, case_font, HEATMAP_DPI) for lb in labels) + 0.25
     names = max(_text_width_in(c, name_font, HEATMAP_DPI) for c in ctrls)
     bottom = names * math.sin(math.radians(60)) + 0.35
-    width, height = 0.6 * len(ctrls) + 2.2, 0.3 * len(labels) + 1.2
+    width, height = 0.75 * len(ctrls) + 2.2, 0.45 * len(labels) + 1.2
     w, h = left + width + 1.3, bottom + height + 0.4
     fig = plt.figure(figsize=(w, h))
     ax = fig.add_axes((left / w, bottom / h, width / w, height / h))
     cax = fig.add_axes(((left + width + 0.2) / w, bottom / h, 0.2 / w, height / h))
-    im = ax.imshow(np.log10(ratio), aspect="auto", cmap="YlOrRd", vmin=0.0, vmax=2.0)
+    cmap = plt.get_cmap("YlOrRd").with_extremes(over="black", bad="white")
+    norm = plt.Normalize(0.0, top)
+    im = ax.imshow(shown, aspect="auto", cmap=cmap, norm=norm)
     for i in range(len(labels)):
         for j in range(len(ctrls)):
-            ax.text(j, i, text[i][j], ha="center", va="center", fontsize=6, color="k")
+            v = shown[i, j]
+            r, g, b, _ = cmap(norm(v)) if math.isfinite(v) else (1.0, 1.0, 1.0, 1.0)
+            dark = 0.299 * r + 0.587 * g + 0.114 * b < 0.5  # the cell's luminance
+            ax.text(
+                j, i, text[i][j], ha="center", va="center", fontsize=7,
+                color="white" if dark else "black", linespacing=1.1,
+            )  # fmt: skip
     ax.set_xticks(range(len(ctrls)))
     ax.set_xticklabels(ctrls, rotation=60, ha="right", fontsize="small")
     ax.set_yticks(range(len(labels)))
     ax.set_yticklabels(labels, fontsize="x-small")
-    fig.colorbar(im, cax=cax, label="log10(mean cost / best on the case)")
-    ax.set_title("cost relative to the best controller per case; text: successes/episodes")
+    bar = fig.colorbar(im, cax=cax, extend="max")
+    bar.set_label("log10(mean cost / best on the case) [-]; black: lost episodes")
+    ax.set_title("Cost relative to the best controller per case; text: successes/episodes, ratio")
     _save(fig, path, HEATMAP_DPI)
     plt.close(fig)
     return path
@@ -367,7 +465,7 @@ def is_learned(controller: str) -> bool:
 
 def pareto_points(rows: Sequence[Row]) -> dict[str, tuple[float, float, float]]:
     """Per controller: mean tracking and rate terms of the score over its finished episodes,
-    and its success rate on the robustness cases (``nan`` if it ran none)."""
+    and its success rate over all its episodes of these rows (``nan`` if it has none)."""
     from armbench.evaluate.report import category
 
     vals: dict[str, dict[str, list[float]]] = {}
@@ -378,7 +476,7 @@ def pareto_points(rows: Sequence[Row]) -> dict[str, tuple[float, float, float]]:
         v = float(r["value"])
         if r["metric"] in ("score_tracking", "score_rate") and math.isfinite(v):
             per[r["metric"]].append(v)
-        elif r["metric"] == "success" and category(r["scenario"]) == "robustness":
+        elif r["metric"] == "success":
             per["ok"].append(v)
     return {
         c: (
@@ -400,37 +498,60 @@ def pareto_front(points: Mapping[str, tuple[float, float]]) -> list[str]:
     return sorted(front, key=lambda c: points[c])
 
 
-def pareto_figure(path: Path, task: str, rows: Sequence[Row]) -> Path | None:
+def successful_front(points: Mapping[str, tuple[float, float, float]]) -> list[str]:
+    """The Pareto front among the controllers with the task's highest success rate: one that
+    missed the band more often is never on it, however low its terms."""
+    rates = [v[2] for v in points.values() if math.isfinite(v[2])]
+    if not rates:
+        return pareto_front({c: (v[0], v[1]) for c, v in points.items()})
+    top = max(rates)
+    return pareto_front({c: (v[0], v[1]) for c, v in points.items() if v[2] == top})
+
+
+def pareto_figure(
+    path: Path, task: str, rows: Sequence[Row], styles: Mapping[str, Style] | None = None
+) -> Path | None:
     """Tracking against input rate (the score's two terms, log-log) of every controller on one
-    task; colour: success rate on the task's robustness cases; circles classical, triangles
-    learned; the line joins the Pareto front; dotted lines are equal tracking + rate."""
+    task: each controller in its run-wide colour (``styles``), circles classical, triangles
+    learned, filled where it met the success band on every episode, hollow where it missed
+    some; the line joins the Pareto front of the most successful controllers
+    (:func:`successful_front`); dotted lines are equal tracking + rate. The names are placed
+    clear of each other by adjustText."""
+    from adjustText import adjust_text
+    from matplotlib.ticker import LogLocator, NullFormatter
+
     pts = {
         c: v for c, v in pareto_points(rows).items() if math.isfinite(v[0]) and math.isfinite(v[1])
     }
     pts = {c: v for c, v in pts.items() if v[0] > 0 and v[1] > 0}
     if not pts:
         return None
+    styles = controller_styles(pts) if styles is None else styles
     plt = _plt()
     # fixed margins [inch] (the size is fixed; a layout engine would measure every log tick
-    # label twice more): the axes, then the colour bar and its label on the right
+    # label twice more)
     w, h = 7.5, 5.5
     fig = plt.figure(figsize=(w, h))
-    ax = fig.add_axes((0.85 / w, 0.55 / h, 5.2 / w, (h - 0.95) / h))
-    cax = fig.add_axes((6.25 / w, 0.55 / h, 0.2 / w, (h - 0.95) / h))
-    cmap = plt.get_cmap("viridis")
+    ax = fig.add_axes((0.85 / w, 0.55 / h, (w - 1.1) / w, (h - 0.95) / h))
     xs = np.array([v[0] for v in pts.values()])
     ys = np.array([v[1] for v in pts.values()])
     x_lo, x_hi = xs.min() / 2, xs.max() * 2
+    texts = []
     for c, (x, y, ok) in sorted(pts.items()):
-        learned = is_learned(c)
-        colour = "lightgrey" if math.isnan(ok) else cmap(ok)
-        ax.scatter(x, y, s=90, c=[colour], marker="^" if learned else "o", edgecolors="k", zorder=3)
-        # names in the right half of the (log) axis go to the left of their point: either
-        # way a name of up to about 45 characters stays inside the axes
-        right = math.log(x / x_lo) > 0.5 * math.log(x_hi / x_lo)
-        offset, align = ((-5, 4), "right") if right else ((5, 4), "left")
-        ax.annotate(c, (x, y), textcoords="offset points", xytext=offset, ha=align, fontsize=7)
-    front = pareto_front({c: (v[0], v[1]) for c, v in pts.items()})
+        colour = styles[c].colour if c in styles else "grey"
+        full = math.isfinite(ok) and ok == 1.0
+        ax.scatter(
+            x,
+            y,
+            s=80,
+            marker="^" if is_learned(c) else "o",
+            facecolors=colour if full else "white",
+            edgecolors=colour,
+            linewidths=1.5,
+            zorder=3,
+        )
+        texts.append(ax.text(x, y, c, fontsize=7, zorder=4))
+    front = successful_front(pts)
     ax.plot([pts[c][0] for c in front], [pts[c][1] for c in front], "k-", lw=0.8, zorder=2)
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -440,14 +561,18 @@ def pareto_figure(path: Path, task: str, rows: Sequence[Row]) -> Path | None:
         ax.plot(grid, level - grid, ":", color="grey", lw=0.5, zorder=1)
     ax.set_xlim(x_lo, x_hi)
     ax.set_ylim(ys.min() / 2, ys.max() * 2)
-    ax.set_xlabel("tracking: mean (error / success band)^2 per step")
-    ax.set_ylabel("input rate: mean |du| / (bandwidth x limit x dt) per step")
-    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1))
-    fig.colorbar(sm, cax=cax, label="success rate on the robustness cases (grey: none run)")
-    ax.scatter([], [], marker="o", c="w", edgecolors="k", label="classical")
-    ax.scatter([], [], marker="^", c="w", edgecolors="k", label="learned")
-    ax.legend(loc="upper right", fontsize="small")
+    for axis in (ax.xaxis, ax.yaxis):  # labels at 1, 2, 5 x 10^k only: no colliding minors
+        axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+        axis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel("tracking term: mean (error / success band)^2 per step [-]")
+    ax.set_ylabel("input-rate term: mean |du| / (bandwidth x limit x dt) per step [-]")
+    ax.scatter([], [], marker="o", c="grey", label="classical")
+    ax.scatter([], [], marker="^", c="grey", label="learned")
+    ax.scatter([], [], marker="o", facecolors="white", edgecolors="grey", label="missed the band")
+    ax.plot([], [], "k-", lw=0.8, label="Pareto front (most successful)")
+    ax.legend(loc="upper right", fontsize="x-small")
     ax.set_title(f"{task}: tracking against input rate (lower left is better)")
+    adjust_text(texts, ax=ax, expand=(1.1, 1.3), arrowprops={"arrowstyle": "-", "lw": 0.4})
     _save(fig, path, 90)
     plt.close(fig)
     return path
@@ -468,9 +593,14 @@ def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
     y = np.arange(len(ctrls))
     disk = [vals[c]["disk_margin"] if vals[c].get("stable", 1.0) else 0.0 for c in ctrls]
     a1.barh(y, np.nan_to_num(disk, posinf=2.0))
-    a1.set_xlabel("disk margin (0: unstable linearisation)")
-    a2.barh(y, [vals[c].get("peak_sensitivity_db", np.nan) for c in ctrls])
-    a2.set_xlabel("peak |S| [dB]")
+    a1.set_xlabel("disk margin [-] (0: unstable linearisation)")
+    peaks = [vals[c].get("peak_sensitivity_db", math.nan) for c in ctrls]
+    a2.barh(y, [p if math.isfinite(p) else 0.0 for p in peaks])
+    for k, p in enumerate(peaks):  # no bar is not 0 dB: say why there is none
+        if not math.isfinite(p):
+            a2.text(0.02, k, "no peak |S| (unstable loop)", transform=a2.get_yaxis_transform(),
+                    va="center", fontsize="small", color="dimgrey")  # fmt: skip
+    a2.set_xlabel("peak |S| [dB] (lower is better)")
     a1.set_yticks(y)
     a1.set_yticklabels(ctrls)
     a1.invert_yaxis()
@@ -489,6 +619,11 @@ class FigureInputs:
     rows: Sequence[Row]
     cells: Mapping[tuple[str, str], CellStats]
     responses: Mapping[str, Mapping[str, Any]]  # scenario label -> controller -> trace
+
+    @functools.cached_property
+    def styles(self) -> dict[str, Style]:
+        """One style per controller of the run, the same in every figure."""
+        return controller_styles({r["controller"] for r in self.rows})
 
 
 #: A figure worker's inputs and its kept response canvases, set once by its initialiser
@@ -539,12 +674,12 @@ def draw_figure(
         return cost_heatmap(d / "cost_heatmap.png", rows, cells)
     if kind == "pareto":
         sel = [r for r in rows if task_of(r["scenario"]) == key]
-        return pareto_figure(d / f"pareto_{_safe(key)}.png", key, sel)
+        return pareto_figure(d / f"pareto_{_safe(key)}.png", key, sel, inputs.styles)
     if kind == "margins":
         return margins_figure(d / f"margins_{_safe(key)}.png", key, rows)
     if kind == "response":
         path = d / f"response_{_safe(key)}.png"
-        return response_figure(path, key, inputs.responses[key], canvases)
+        return response_figure(path, key, inputs.responses[key], canvases, inputs.styles)
     if kind == "robustness":
         return robustness_figure(d / f"robustness_{_safe(key)}.png", key, rows, cells)
     raise ValueError(f"unknown figure kind {kind!r}")

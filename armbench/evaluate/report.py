@@ -35,8 +35,10 @@ from armbench.evaluate.stats import (
     best_group,
     deduplicate,
     iqm_interval,
+    min_blocks,
     pairwise_tests,
     rank_intervals,
+    untestable,
 )
 from armbench.evaluate.storage import decode_trace
 from armbench.evaluate.timing import decision_time_markdown, decision_times
@@ -119,6 +121,21 @@ def score_blocks(rows: Sequence[Row]) -> dict[str, dict[tuple[str, int], float]]
     return dict(out)
 
 
+def success_blocks(rows: Sequence[Row]) -> dict[str, dict[tuple[str, int], bool]]:
+    """``{controller: {(case label, seed): met the success band}}`` of the episode rows (a
+    failed unit has no ``success`` row: it is missing here, which counts as a miss)."""
+    out: dict[str, dict[tuple[str, int], bool]] = defaultdict(dict)
+    for r in rows:
+        if (
+            r["metric"] == "success"
+            and r["seed"] is not None
+            and r["joint"] is None
+            and category(r["scenario"]) != "linear"
+        ):
+            out[r["controller"]][(r["scenario"], int(r["seed"]))] = float(r["value"]) == 1.0
+    return dict(out)
+
+
 Cells = Mapping[tuple[str, str], CellStats]
 
 
@@ -131,13 +148,18 @@ def _cells_of(rows: Sequence[Row], cells: Cells | None) -> Cells:
 
 
 def leaderboard(rows: Sequence[Row], cells: Cells | None = None) -> list[Leader]:
-    """Leaderboard lines, best first: by mean rank over cases of the controller's mean score
-    (the benchmark score, lower is better; a lost episode makes a case's mean ``inf``), with a
-    stratified-bootstrap interval of each position (:func:`armbench.evaluate.stats.rank_intervals`).
-    Ties: higher success rate first, then name. ``cells``: a :func:`cell_table` of ``rows`` (or
-    of rows that include them), to reuse."""
+    """Leaderboard lines, best first: by mean rank over cases, where a controller's rank on a
+    case is by its missed episodes first (fewer is better) and then by its mean score (the
+    benchmark score, lower is better; a lost episode makes a case's mean ``inf``): a controller
+    that misses the success band never outranks one that meets it on the same episodes
+    (:mod:`armbench.evaluate.stats`). With a stratified-bootstrap interval of each position
+    (:func:`armbench.evaluate.stats.rank_intervals`). Ties: higher success rate first, then
+    name. ``cells``: a :func:`cell_table` of ``rows`` (or of rows that include them), to
+    reuse."""
     cells = {k: v for k, v in _cells_of(rows, cells).items() if category(k[1]) != "linear"}
-    ranks = {r.controller: r for r in rank_intervals(score_blocks(rows))}
+    ranks = {
+        r.controller: r for r in rank_intervals(score_blocks(rows), successes=success_blocks(rows))
+    }
     leaders = []
     for ctrl in sorted({c for c, _ in cells}):
         mine = [(label, st) for (c, label), st in cells.items() if c == ctrl]
@@ -213,8 +235,11 @@ def leaderboards_by_task(rows: Sequence[Row], tables: TaskTables | None = None) 
     tables = TaskTables.build(rows) if tables is None else tables
     parts = []
     for task, sel in tables.tasks.items():
-        table = task_leaderboard_markdown(sel, cells=tables.cells, stats=tables.statistics[task])
+        st = tables.statistics[task]
+        table = task_leaderboard_markdown(sel, cells=tables.cells, stats=st)
         parts += [f"### {task}", "", table, ""]
+        if st.untestable:
+            parts += [untestable_note(st), ""]
     return "\n".join(parts).rstrip()
 
 
@@ -236,6 +261,16 @@ def leaderboard_markdown(rows: Sequence[Row], cells: Cells | None = None) -> str
     return "\n".join(lines)
 
 
+def untestable_note(st: TaskStatistics) -> str:
+    """The line under a task's leaderboard whose paired tests cannot reject."""
+    pairs = len(st.tests)
+    return (
+        f"*Not testable*: too few matched episodes, n = {st.blocks} per pair; the two-sided "
+        f"Wilcoxon test with Holm's adjustment over {pairs} pairs needs at least {st.needed} "
+        "to separate any controller from the best (more seeds: `--seeds`)."
+    )
+
+
 def _position(ld: Leader) -> str:
     if not ld.position:
         return "–"
@@ -246,12 +281,18 @@ def _position(ld: Leader) -> str:
 
 @dataclass(frozen=True)
 class TaskStatistics:
-    """The paired comparison of one task's controllers."""
+    """The paired comparison of one task's controllers (``untestable``: the controllers whose
+    test against the best cannot reject with this many matched episodes; ``blocks``: matched
+    episodes per pair; ``needed``: the fewest that can reject, :func:`~armbench.evaluate.stats.
+    min_blocks`)."""
 
     tests: list[PairwiseTest]
     best: str | None
     group: set[str]
     iqm: dict[str, tuple[float, float, float]]  # relative score: (iqm, low, high)
+    untestable: frozenset[str] = frozenset()
+    blocks: int = 0
+    needed: int = 0
 
 
 def task_statistics(
@@ -263,9 +304,14 @@ def task_statistics(
     blocks = score_blocks(rows)
     board = leaderboard(rows, cells)
     best = board[0].controller if board and blocks else None
-    tests = pairwise_tests(deduplicate(blocks))
+    tests = pairwise_tests(deduplicate(blocks), success_blocks(rows), alpha)
     group = best_group(best, tests, alpha) if best is not None else set()
-    return TaskStatistics(tests, best, group, _relative_iqm(blocks))
+    lost = untestable(best, tests) if best is not None else set()
+    n = max((t.blocks for t in tests), default=0)
+    needed = min_blocks(len(tests), alpha) if tests else 0
+    return TaskStatistics(
+        tests, best, group - lost, _relative_iqm(blocks), frozenset(lost), n, needed
+    )
 
 
 def _relative_iqm(
@@ -317,7 +363,15 @@ def task_leaderboard_markdown(
         cats = " | ".join(_pct(*ld.by_category[c]) for c in CATEGORIES)
         q = st.iqm.get(ld.controller)
         iq = f"{_fmt(q[0])} [{_fmt(q[1])}, {_fmt(q[2])}]" if q else "–"
-        mark = "best" if ld.controller == st.best else ("yes" if ld.controller in st.group else "")
+        mark = (
+            "best"
+            if ld.controller == st.best
+            else "not testable"
+            if ld.controller in st.untestable
+            else "yes"
+            if ld.controller in st.group
+            else ""
+        )
         lines.append(
             f"| {ld.controller} | {_position(ld)} | {mark} | {_fmt(ld.mean_rank)} | {iq} "
             f"| {ld.cases} | {ld.episodes} | {_pct(ld.successes, ld.episodes)} | {ld.diverged} "
@@ -541,13 +595,13 @@ def build_report(
         "",
         "Success: no divergence and every joint's true error within the scenario's band over "
         "the final window (see `armbench scenarios`). Intervals: Wilson 95 % for success "
-        "rates, bootstrap 95 % for mean scores and costs. Mean score rank: average over cases "
-        "of the controller's rank by mean score among the controllers run on that case; "
-        "position: its place by mean rank, with a 95 % interval from a stratified bootstrap "
-        "(seeds resampled within each case; none with fewer than "
-        f"{MIN_SEEDS_FOR_INTERVALS} seeds per case, where a bootstrap cannot give one). With "
-        "N matched episodes no two-sided Wilcoxon p-value is below 2 / 2^N: the quick suite's "
-        "2 seeds cannot tell controllers apart.",
+        "rates, bootstrap 95 % for mean scores and costs. **Success comes first**: on each "
+        "case a controller's rank is by its missed episodes first (fewer is better), then by "
+        "its mean score, so a controller that misses the band never outranks one that meets "
+        "it on the same episodes. Mean rank: the average of these ranks over the cases the "
+        "controller ran; position: its place by mean rank, with a 95 % interval from a "
+        "stratified bootstrap (seeds resampled within each case; none with fewer than "
+        f"{MIN_SEEDS_FOR_INTERVALS} seeds per case, where a bootstrap cannot give one).",
         "",
         "## Leaderboard by task",
         "",
@@ -555,10 +609,15 @@ def build_report(
         f"are matched. `≈ best`: the controllers whose two-sided Wilcoxon signed-rank test "
         f"against the best on the matched episodes is not significant at {ALPHA:g} after "
         "Holm's adjustment over all pairs of the task (`yes`): statistically "
-        "indistinguishable from the best. The test asks whether one controller is "
+        "indistinguishable from the best. The paired difference is lexicographic too: where "
+        "one episode met the band and the other did not, the one that met it is better by "
+        "more than any score difference. The test asks whether one controller is "
         "consistently better episode by episode: a controller that wins some cases and loses "
         "others can rank lower and still be `yes`, one that is slightly but always worse is "
-        "not. `score IQM / best`: interquartile mean over the "
+        "not. With N matched episodes no two-sided Wilcoxon p-value is below 2 / 2^N, and "
+        "Holm multiplies the smallest by the number of pairs: where even the clearest "
+        "difference could not be significant the column says `not testable`, never `yes`. "
+        "`score IQM / best`: interquartile mean over the "
         "task's episodes of the score relative to the best mean score of each case, with a "
         "95 % stratified bootstrap interval (Agarwal et al. 2021).",
         "",
@@ -603,10 +662,13 @@ def build_report(
         lines += [
             "## Decision time",
             "",
-            "Wall time of the controller's `predict` per step on this machine, per episode "
-            "(a batched call is divided by its episodes); a controller whose p99 exceeds the "
-            "control period is not real-time at that period (the simulation holds the plant "
-            "while it decides).",
+            "Wall time of the controller's `predict` on one observation, as a real controller "
+            "decides for one plant, on this machine (up to 1,000 calls or 0.5 s per unit; also "
+            "in `decision_time.csv`). The period is the controller's decision period: the "
+            "env's period times its `action_repeat`. A controller whose p99 exceeds it is not "
+            "real-time at that period (the simulation holds the plant while it decides); "
+            "where the timing process waited for a CPU more than a fifth of the time, the host "
+            "was too loaded for that verdict and the table says so.",
             "",
             *timing,
             "",

@@ -108,8 +108,9 @@ def json_lines(items: Sequence[Any]) -> str:
     return "[\n" + ",\n".join(map(json.dumps, items)) + "\n]\n"
 
 
-def read_tables(out_dir: Path) -> list[Row]:
+def read_tables(out_dir: str | Path) -> list[Row]:
     """The rows stored in ``out_dir`` (``results.json``, else ``results.csv``)."""
+    out_dir = Path(out_dir)
     js, cs = out_dir / "results.json", out_dir / "results.csv"
     if js.is_file():
         return from_json_list(json.loads(js.read_text()))

@@ -38,6 +38,7 @@ from armbench.envs.signals import Disturbance
 from armbench.evaluate.controllers import ControllerSpec
 from armbench.evaluate.episodes import (
     EPISODE_METRICS,
+    DecisionTiming,
     design_env,
     joint_metric_names,
     run_case,
@@ -251,24 +252,26 @@ def _run_unit(unit: Unit) -> UnitResult:
             time.perf_counter() - start,
             episodes.steps,
             _trace(episodes.first),
-            decision_timing(episodes.decision_time_s, unit.scenario.config(unit.case).dt),
+            decision_timing(episodes.timing),
         )
     except Exception as exc:  # any failure of a controller is a result of its unit
         message = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"
         return error_result(unit, message, time.perf_counter() - start)
 
 
-def decision_timing(times_s: np.ndarray, period_s: float) -> dict[str, float] | None:
-    """Median and 99th percentile of the controller's decision time per step [us], and the
-    control period [us] (None when nothing was timed)."""
-    if times_s.size == 0:
+def decision_timing(timing: DecisionTiming) -> dict[str, float] | None:
+    """Median and 99th percentile of the controller's single-observation decision time [us],
+    its decision period [us], the number of decisions timed and the share of their wall time
+    the process waited for a CPU (None when nothing was timed)."""
+    if timing.times_s.size == 0:
         return None
-    median, p99 = np.percentile(times_s, [50.0, 99.0]) * 1e6
+    median, p99 = np.percentile(timing.times_s, [50.0, 99.0]) * 1e6
     return {
         "decision_time_us_median": float(median),
         "decision_time_us_p99": float(p99),
-        "control_period_us": float(period_s * 1e6),
-        "decisions_timed": int(times_s.size),
+        "decision_period_us": float(timing.decision_period_s * 1e6),
+        "decisions_timed": int(timing.times_s.size),
+        "wait_share": float(timing.wait_share),
     }
 
 

@@ -682,6 +682,14 @@ def _times(value: Any, factor: float) -> Any:
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (*_document(), *_beyond())}
 
+#: Seeds of the quick suite (the main job). Each of its tasks runs one case, so the matched
+#: episodes per pair are the seeds. With the default controllers a task has up to 13 of them,
+#: 78 pairs; the two-sided exact Wilcoxon test Holm-adjusted over 78 pairs can reject only with
+#: at least ``stats.min_blocks(78) = 12`` matched episodes (``78 * 2 / 2**12 < 0.05``), so 12
+#: seeds are the fewest with which the report's "≈ best" verdicts can say anything; a test
+#: checks this against the default controllers.
+QUICK_SEEDS = 12
+
 #: Suites: scenario names (``name`` = all cases, ``name/label`` = one case) and the default
 #: number of seeds.
 SUITES: dict[str, tuple[tuple[str, ...], int]] = {
@@ -695,7 +703,7 @@ SUITES: dict[str, tuple[tuple[str, ...], int]] = {
             "block-coulomb-disturbance",
             "marques-inverted-linear",
         ),
-        2,
+        QUICK_SEEDS,
     ),
     "standard": (tuple(SCENARIOS), 10),
     "robustness": (

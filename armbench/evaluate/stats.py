@@ -14,14 +14,33 @@ controller. The unit of comparison is such a matched episode ``(case, seed)``, a
 - :func:`iqm_interval`: the interquartile mean with a stratified bootstrap interval, after
   Agarwal et al., *Deep Reinforcement Learning at the Edge of the Statistical Precipice*
   (NeurIPS 2021). Their ``rliable`` package is not a dependency: its release 1.2.0 needs
-  ``arch < 8``, which does not import with pandas 3 (what pip installs today); the
-  computation here is ``scipy.stats.trim_mean`` and a resampling loop, and a test checks it
-  against ``rliable`` where that package imports.
+  ``arch < 8``, which does not import with pandas 3; the computation here is
+  ``scipy.stats.trim_mean`` and a resampling loop, and a test checks it against ``rliable``
+  (the test extra ``armbench[stats-oracles]`` installs it with pandas < 3).
 
 Conventions: scores are "lower is better"; a lost episode scores ``inf`` and a unit that failed
 (no score, ``nan``) counts as ``inf`` too: worse than any finished episode, tied with other
 losses. Cases whose episodes are the same for every seed (no noise, no random draws) count as
 one block, not as as many blocks as seeds: identical replicates are no evidence.
+
+**Success comes first** (given ``successes``, ``{controller: {(case, seed): bool}}``, whether
+the episode met the task's success band). The comparison is lexicographic:
+
+- in a block, an episode that met the band beats one that missed it, whatever the scores (the
+  paired difference is ``-inf`` or ``+inf``, the largest in magnitude); between two episodes
+  with the same outcome the scores decide;
+- on a case, controllers are ranked by their number of missed episodes first, then by mean
+  score (:func:`lexicographic_case_ranks`).
+
+So a controller that misses the band never outranks one that meets it on the same episodes,
+and the paired test can separate an always-failing controller from the best however close its
+score is.
+
+**Testability.** With ``n`` matched blocks the smallest two-sided exact Wilcoxon p-value is
+``2 / 2**n`` (every difference of one sign); Holm over ``m`` pairs multiplies the smallest by
+``m``. A pair whose smallest attainable adjusted p-value is not below ``alpha`` cannot be
+separated whatever the data: :attr:`PairwiseTest.testable` is false and the report prints
+"not testable" rather than "indistinguishable". :func:`min_blocks` gives the ``n`` needed.
 """
 
 from __future__ import annotations
@@ -37,6 +56,28 @@ from scipy import stats
 FloatArray = npt.NDArray[np.float64]
 #: ``{controller: {(case label, seed): score}}``
 Blocks = Mapping[str, Mapping[tuple[str, int], float]]
+#: ``{controller: {(case label, seed): met the task's success band}}``
+Successes = Mapping[str, Mapping[tuple[str, int], bool]]
+
+
+def min_blocks(pairs: int, alpha: float = 0.05) -> int:
+    """The fewest matched blocks ``n`` with which a two-sided exact Wilcoxon test, Holm-adjusted
+    over ``pairs`` pairs, can reject at ``alpha``: the least ``n`` with
+    ``pairs * 2 / 2**n < alpha``.
+
+    Examples
+    --------
+    >>> min_blocks(1), min_blocks(55), min_blocks(78)
+    (6, 12, 12)
+    """
+    if pairs < 1:
+        raise ValueError(f"pairs must be at least 1, got {pairs}")
+    if not 0 < alpha < 1:
+        raise ValueError(f"alpha must be in (0, 1), got {alpha}")
+    n = 1
+    while pairs * 2.0 ** (1 - n) >= alpha:
+        n += 1
+    return n
 
 
 def holm(pvalues: Sequence[float] | FloatArray) -> FloatArray:
@@ -63,13 +104,25 @@ def holm(pvalues: Sequence[float] | FloatArray) -> FloatArray:
     return adjusted
 
 
-def _matched(a: Mapping[tuple[str, int], float], b: Mapping[tuple[str, int], float]) -> FloatArray:
-    """Score differences ``a - b`` over the blocks both have; two losses are a tie (0)."""
+def _matched(
+    a: Mapping[tuple[str, int], float],
+    b: Mapping[tuple[str, int], float],
+    sa: Mapping[tuple[str, int], bool] | None = None,
+    sb: Mapping[tuple[str, int], bool] | None = None,
+) -> FloatArray:
+    """Score differences ``a - b`` over the blocks both have; two losses are a tie (0). Given
+    the successes ``sa``/``sb``: where one met the band and the other did not, the difference
+    is ``-inf`` (``a`` met it) or ``+inf`` (``b`` met it), whatever the scores."""
     keys = sorted(set(a) & set(b))
     x = np.array([_worst_if_nan(a[k]) for k in keys], dtype=np.float64)
     y = np.array([_worst_if_nan(b[k]) for k in keys], dtype=np.float64)
     both_lost = np.isinf(x) & np.isinf(y)
-    return np.where(both_lost, 0.0, x - np.where(both_lost, 0.0, y))
+    d = np.where(both_lost, 0.0, x - np.where(both_lost, 0.0, y))
+    if sa is not None and sb is not None:
+        ok_a = np.array([bool(sa.get(k, False)) for k in keys], dtype=bool)
+        ok_b = np.array([bool(sb.get(k, False)) for k in keys], dtype=bool)
+        d = np.where(ok_a & ~ok_b, -math.inf, np.where(ok_b & ~ok_a, math.inf, d))
+    return np.asarray(d, dtype=np.float64)
 
 
 def _worst_if_nan(v: float) -> float:
@@ -93,7 +146,9 @@ def wilcoxon_p(differences: Sequence[float] | FloatArray) -> float:
 
 @dataclass(frozen=True)
 class PairwiseTest:
-    """One pair of controllers on matched blocks (``median_difference``: of ``a - b``)."""
+    """One pair of controllers on matched blocks (``median_difference``: of ``a - b``;
+    ``testable``: the smallest attainable Holm-adjusted p-value with this many blocks is below
+    the ``alpha`` the tests were made for, see :func:`min_blocks`)."""
 
     a: str
     b: str
@@ -101,6 +156,7 @@ class PairwiseTest:
     median_difference: float
     p_value: float
     p_holm: float
+    testable: bool = True
 
 
 def deduplicate(blocks: Blocks) -> dict[str, dict[tuple[str, int], float]]:
@@ -122,7 +178,9 @@ def deduplicate(blocks: Blocks) -> dict[str, dict[tuple[str, int], float]]:
     return out
 
 
-def pairwise_tests(blocks: Blocks) -> list[PairwiseTest]:
+def pairwise_tests(
+    blocks: Blocks, successes: Successes | None = None, alpha: float = 0.05
+) -> list[PairwiseTest]:
     """Wilcoxon signed-rank tests of every pair of controllers, Holm-adjusted over the pairs.
 
     Parameters
@@ -130,12 +188,24 @@ def pairwise_tests(blocks: Blocks) -> list[PairwiseTest]:
     blocks : mapping
         ``{controller: {(case, seed): score}}`` of one task (run through
         :func:`deduplicate` first).
+    successes : mapping, optional
+        ``{controller: {(case, seed): bool}}``: with it the comparison is lexicographic, success
+        first (module docstring).
+    alpha : float
+        The level the tests will be read at: it decides :attr:`PairwiseTest.testable`.
     """
     names = sorted(blocks)
     pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1 :]]
-    diffs = [_matched(blocks[a], blocks[b]) for a, b in pairs]
+    ok = successes or {}
+    diffs = [
+        _matched(blocks[a], blocks[b], ok.get(a), ok.get(b))
+        if successes is not None
+        else _matched(blocks[a], blocks[b])
+        for a, b in pairs
+    ]
     raw = [wilcoxon_p(d) for d in diffs]
     adjusted = holm(raw) if raw else np.array([])
+    needed = min_blocks(len(pairs), alpha) if pairs else 0
     return [
         PairwiseTest(
             a,
@@ -144,13 +214,15 @@ def pairwise_tests(blocks: Blocks) -> list[PairwiseTest]:
             float(np.median(d)) if d.size else math.nan,
             p,
             float(q),
+            d.size >= needed,
         )
         for (a, b), d, p, q in zip(pairs, diffs, raw, adjusted, strict=True)
     ]
 
 
 def best_group(best: str, tests: Sequence[PairwiseTest], alpha: float = 0.05) -> set[str]:
-    """``best`` and every controller whose Holm-adjusted test against it has ``p >= alpha``."""
+    """``best`` and every controller whose Holm-adjusted test against it has ``p >= alpha``
+    (an untestable pair is in the group too: nothing separates it; see :func:`untestable`)."""
     if not 0 < alpha < 1:
         raise ValueError(f"alpha must be in (0, 1), got {alpha}")
     group = {best}
@@ -160,9 +232,17 @@ def best_group(best: str, tests: Sequence[PairwiseTest], alpha: float = 0.05) ->
     return group
 
 
-def _case_arrays(blocks: Blocks, names: Sequence[str]) -> dict[str, FloatArray]:
-    """Per case, a (controllers, seeds) array of scores: ``inf`` for a lost episode or a failed
-    unit, ``nan`` for a controller that did not run the case at all."""
+def untestable(best: str, tests: Sequence[PairwiseTest]) -> set[str]:
+    """The controllers whose test against ``best`` has too few blocks to reject at all."""
+    return {t.b if t.a == best else t.a for t in tests if best in (t.a, t.b) and not t.testable}
+
+
+def _case_arrays(
+    blocks: Blocks, names: Sequence[str], successes: Successes | None = None
+) -> dict[str, tuple[FloatArray, FloatArray]]:
+    """Per case, (controllers, seeds) arrays of scores (``inf`` for a lost episode or a failed
+    unit) and of misses (1 where the episode missed the success band, 0 where it met it; all 0
+    without ``successes``); ``nan`` in both for a controller that did not run the case."""
     seeds_of: dict[str, set[int]] = {}
     for per in blocks.values():
         for case, s in per:
@@ -171,23 +251,49 @@ def _case_arrays(blocks: Blocks, names: Sequence[str]) -> dict[str, FloatArray]:
     for case in sorted(seeds_of):
         seeds = sorted(seeds_of[case])
         arr = np.full((len(names), len(seeds)), math.nan)
+        miss = np.full((len(names), len(seeds)), math.nan)
         for i, name in enumerate(names):
             per = blocks[name]
+            ok = (successes or {}).get(name, {})
             if any((case, s) in per for s in seeds):
                 arr[i] = [_worst_if_nan(per.get((case, s), math.nan)) for s in seeds]
-        out[case] = arr
+                miss[i] = [
+                    0.0 if successes is None or ok.get((case, s), False) else 1.0 for s in seeds
+                ]
+        out[case] = (arr, miss)
     return out
 
 
-def mean_ranks(case_means: FloatArray) -> FloatArray:
-    """Mean over cases of each controller's rank by mean score (1 = lowest; ties share the
-    mean rank; ``inf`` ranks last and ties with other ``inf``).
+def mean_ranks(case_means: FloatArray, case_misses: FloatArray | None = None) -> FloatArray:
+    """Mean over cases of each controller's rank on the case (1 = best; ties share the mean
+    rank; ``inf`` ranks last and ties with other ``inf``).
 
     ``case_means`` has shape (controllers, cases) or (..., controllers, cases); ``nan`` marks a
-    controller that did not run a case: it is left out of that case's ranking.
+    controller that did not run a case: it is left out of that case's ranking. With
+    ``case_misses`` (the same shape: missed episodes per case) the rank on a case is
+    lexicographic (:func:`lexicographic_case_ranks`), else by mean score alone.
     """
-    ranks = stats.rankdata(case_means, axis=-2, nan_policy="omit")
+    if case_misses is None:
+        ranks = stats.rankdata(case_means, axis=-2, nan_policy="omit")
+    else:
+        ranks = lexicographic_case_ranks(case_misses, case_means)
     return np.asarray(np.nanmean(ranks, axis=-1), dtype=np.float64)
+
+
+def lexicographic_case_ranks(misses: FloatArray, means: FloatArray) -> FloatArray:
+    """Ranks along axis -2 (controllers) by fewer missed episodes first, then lower mean score.
+
+    ``misses`` holds whole counts (``nan``: did not run). The score rank ``r`` lies in
+    ``[1, n]`` for ``n`` controllers, so the key ``misses * (n + 1) + r`` orders by misses
+    first (one miss more outweighs any score rank) and keeps the score order within equal
+    misses; ties in both share the mean rank.
+    """
+    n = means.shape[-2]
+    score_rank = stats.rankdata(means, axis=-2, nan_policy="omit")
+    return np.asarray(
+        stats.rankdata(misses * (n + 1) + score_rank, axis=-2, nan_policy="omit"),
+        dtype=np.float64,
+    )
 
 
 def _positions(mean_rank: FloatArray) -> FloatArray:
@@ -212,13 +318,18 @@ MIN_SEEDS_FOR_INTERVALS = 5
 
 
 def rank_intervals(
-    blocks: Blocks, confidence: float = 0.95, n_resamples: int = 1000, seed: int = 0
+    blocks: Blocks,
+    confidence: float = 0.95,
+    n_resamples: int = 1000,
+    seed: int = 0,
+    successes: Successes | None = None,
 ) -> list[RankSummary]:
-    """Positions by mean score rank over cases, with stratified-bootstrap intervals.
+    """Positions by mean rank over cases, with stratified-bootstrap intervals.
 
     A controller's rank on a case is by its mean score over the case's seeds, among the
-    controllers that ran the case. Each resample draws, within every case, as many seeds as it
-    has, with replacement (``np.random.default_rng(seed)``); a drawn seed brings every
+    controllers that ran the case; with ``successes``, by its missed episodes first
+    (lexicographic, module docstring). Each resample draws, within every case, as many seeds
+    as it has, with replacement (``np.random.default_rng(seed)``); a drawn seed brings every
     controller's episode (the episodes are matched). The interval is the percentile interval of
     the position (no interpolation); none if a case has fewer than
     :data:`MIN_SEEDS_FOR_INTERVALS` seeds. Returned best first.
@@ -226,21 +337,25 @@ def rank_intervals(
     if not 0 < confidence < 1:
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
     names = sorted(blocks)
-    arrays = _case_arrays(blocks, names)
+    arrays = _case_arrays(blocks, names, successes)
     if not names or not arrays:
         return []
     rng = np.random.default_rng(seed)
-    point = np.stack([a.mean(axis=1) for a in arrays.values()], axis=-1)  # (ctrl, cases)
+    point = np.stack([a.mean(axis=1) for a, _ in arrays.values()], axis=-1)  # (ctrl, cases)
+    point_miss = np.stack([m.sum(axis=1) for _, m in arrays.values()], axis=-1)
     boot = np.empty((n_resamples, len(names), len(arrays)))
-    for j, a in enumerate(arrays.values()):
+    boot_miss = np.empty((n_resamples, len(names), len(arrays)))
+    for j, (a, m) in enumerate(arrays.values()):
         idx = rng.integers(0, a.shape[1], size=(n_resamples, a.shape[1]))
         boot[:, :, j] = a[:, idx].mean(axis=2).T  # (resamples, ctrl)
-    mean_rank = mean_ranks(point)
-    draws = _positions(mean_ranks(boot))
+        boot_miss[:, :, j] = m[:, idx].sum(axis=2).T
+    lexicographic = successes is not None
+    mean_rank = mean_ranks(point, point_miss if lexicographic else None)
+    draws = _positions(mean_ranks(boot, boot_miss if lexicographic else None))
     q = [(1 - confidence) / 2, (1 + confidence) / 2]
     lo, hi = np.quantile(draws, q, axis=0, method="inverted_cdf")
     pos = _positions(mean_rank)
-    enough = min(a.shape[1] for a in arrays.values()) >= MIN_SEEDS_FOR_INTERVALS
+    enough = min(a.shape[1] for a, _ in arrays.values()) >= MIN_SEEDS_FOR_INTERVALS
     out = [
         RankSummary(
             n, float(mean_rank[i]), int(pos[i]), (int(lo[i]), int(hi[i])) if enough else None

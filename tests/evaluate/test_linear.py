@@ -214,6 +214,54 @@ def test_multivariable_margins_and_peaks_equal_analytic() -> None:
 NETWORK_AGENTS = [n for n in shipped_agents() if load(n).meta.get("action_mode") != "rate"]
 
 
+def forward_rounding_bound(agent, o: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """An a-priori bound of the rounding error of one float64 evaluation of the agent's
+    unsaturated map ``o -> scale * squash(net((o - mean) / std))`` (the units of ``scale``,
+    shape ``(n_actions,)``), in any summation order.
+
+    Higham's bound for a dot product of length ``n``, ``|fl(w . x) - w . x| <= gamma_n |w| . |x|``
+    with ``gamma_n = n eps / (1 - n eps)``, propagated through the layers: an affine layer adds
+    ``gamma_{n+1} (|W| |x| + |b|)`` to ``|W| e``, ``tanh`` (slope <= 1) adds 2 ulp of its value
+    (libm's and torch's tanh are within about one ulp), ReLU and hardtanh add nothing. Two
+    implementations (numpy's, torch's) each lie within the bound of the exact value, so they
+    differ by at most twice it: the tolerance comes from the computation's conditioning (the
+    cancellation ``|W| |x|`` against ``W x``), not from the machine.
+    """
+    eps = np.finfo(np.float64).eps
+    d = len(agent.obs_names)
+    mean = np.zeros(d) if agent.obs_mean is None else np.asarray(agent.obs_mean, float)
+    std = np.ones(d) if agent.obs_std is None else np.asarray(agent.obs_std, float)
+    x = (np.asarray(o, float) - mean) / std
+    err = 3 * eps * (np.abs(o) + np.abs(mean)) / std  # the subtraction, the division
+    for layer in agent.layers:
+        if layer.kind == "linear":
+            n = layer.w.shape[1] + 1
+            gamma = n * eps / (1 - n * eps)
+            err = np.abs(layer.w) @ err + gamma * (np.abs(layer.w) @ np.abs(x) + np.abs(layer.b))
+            x = layer.w @ x + layer.b
+        elif layer.kind == "tanh":
+            x = np.tanh(x)
+            err = err + 2 * eps * np.abs(x)
+        elif layer.kind == "relu":
+            x = np.maximum(x, 0.0)
+        elif layer.kind == "hardtanh":
+            x = np.clip(x, layer.low, layer.high)
+        else:
+            raise ValueError(f"no rounding bound for a layer of kind {layer.kind!r}")
+    if agent.squash == "tanh":
+        x = np.tanh(x)
+        err = err + 2 * eps * np.abs(x)
+    return np.asarray(scale * err + eps * np.abs(scale * x), dtype=np.float64)
+
+
+def physical_scale(agent, env) -> np.ndarray:
+    """Physical input per unit of the agent's action on ``env`` (its ``u_max`` unless it acts
+    in the env's normalised units, times the env's ``u_max`` if the env normalises)."""
+    base = env.unwrapped
+    own = np.ones(agent.n_actions) if agent.normalized_actions else np.asarray(agent.u_max, float)
+    return own * (np.asarray(base.sim.umax, float) if base.normalize_actions else 1.0)
+
+
 @pytest.mark.parametrize("name", NETWORK_AGENTS)
 def test_autograd_equals_finite_differences(name: str) -> None:
     env = agent_env(name)
@@ -225,7 +273,9 @@ def test_autograd_equals_finite_differences(name: str) -> None:
         ad = controller_jacobian(pmap, env, o, method="autograd")
         fd = controller_jacobian(pmap, env, o, method="finite-difference")
         assert ad.method == "autograd" and fd.method == "finite-difference"
-        np.testing.assert_allclose(ad.u, fd.u, rtol=1e-12, atol=1e-12)
+        # two float64 evaluations of one map in other summation orders (torch, numpy)
+        bound = 2 * forward_rounding_bound(agent, o, physical_scale(agent, env))
+        assert np.all(np.abs(ad.u - fd.u) <= bound), (ad.u - fd.u, bound)
         scale = np.abs(ad.du_do).max()
         assert scale > 0.0
         np.testing.assert_allclose(fd.du_do, ad.du_do, rtol=1e-6, atol=1e-8 * scale)
@@ -245,14 +295,14 @@ def test_the_chain_rule_equals_autograd(name: str) -> None:
     pmap = policy_map(agent, env)
     o_eq = np.asarray(find_equilibrium(pmap, env).observation)
     rng = np.random.default_rng(1)
-    u_scale = float(np.max(agent.u_max))  # the input near an equilibrium is a cancellation
     for spread in (0.0, 0.3, 3.0):
         o = o_eq + spread * rng.standard_normal(o_eq.shape) * pmap.fd_scale
         cr = controller_jacobian(pmap, env, o)  # auto
         ad = controller_jacobian(pmap, env, o, method="autograd")
         assert cr.method == "analytic"
         scale = max(np.abs(ad.du_do).max(), 1e-300)
-        np.testing.assert_allclose(cr.u, ad.u, rtol=1e-12, atol=1e-13 * u_scale)
+        bound = 2 * forward_rounding_bound(agent, o, physical_scale(agent, env))
+        assert np.all(np.abs(cr.u - ad.u) <= bound), (cr.u - ad.u, bound)
         # the two sum in other orders: rounding, amplified where hidden units saturate
         np.testing.assert_allclose(cr.du_do, ad.du_do, rtol=1e-9, atol=1e-11 * scale)
 
@@ -287,7 +337,10 @@ def test_torch_actor_matches_numpy_network() -> None:
 
     with torch.no_grad():
         out = torch_actor(agent)(torch.tensor(x)).numpy()
-    np.testing.assert_allclose(out, agent.actions(x), rtol=1e-12, atol=1e-12)  # tanh: no clip
+    ours = agent.actions(x)  # tanh: no clip
+    for k in range(x.shape[0]):
+        bound = 2 * forward_rounding_bound(agent, x[k], np.ones(agent.n_actions))
+        assert np.all(np.abs(out[k] - ours[k]) <= bound), (out[k] - ours[k], bound)
 
 
 def test_autograd_only_for_learned_policies() -> None:

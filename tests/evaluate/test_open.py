@@ -19,7 +19,7 @@ from armbench.evaluate import get_scenario
 from armbench.evaluate.controllers import resolve
 from armbench.evaluate.episodes import design_env
 from armbench.evaluate.notices import EvaluationNotice
-from armbench.evaluate.timing import decision_time_markdown, decision_times
+from armbench.evaluate.timing import DecisionTime, decision_time_markdown, decision_times
 
 #: these tests check results, not pictures (the report's figures: test_runner.py's report test)
 evaluate = functools.partial(draw_and_evaluate, figures=False)
@@ -238,10 +238,22 @@ def test_decision_time_is_recorded_and_a_slow_controller_is_flagged(tmp_path: Pa
     timing = {u.key.split("__")[0]: u.timing for u in result.units}
     assert timing["slow"] is not None and timing["pd"] is not None
     assert timing["slow"]["decision_time_us_median"] >= 1200.0
-    assert timing["slow"]["control_period_us"] == pytest.approx(1000.0)
+    assert timing["slow"]["decision_period_us"] == pytest.approx(1000.0)
     assert "| slow | marques-stable |" in result.report
     line = next(x for x in result.report.splitlines() if x.startswith("| slow | marques-stable"))
-    assert "**not real-time**" in line
+    (slow,) = [
+        t
+        for t in decision_times(
+            [
+                {"rows": u.rows, "timing": u.timing}
+                for u in result.units
+                if u.key.startswith("slow")
+            ],
+            lambda _: "marques-stable",
+        )
+    ]
+    # a loaded host (the sleeping thread waits for a CPU when it wakes) gives no verdict
+    assert ("no verdict: host loaded" if slow.loaded else "**not real-time**") in line
     # results tables stay deterministic: timing is not a row
     assert not any("decision" in r["metric"] for r in result.rows)
 
@@ -253,7 +265,7 @@ def test_decision_time_aggregation_by_hand() -> None:
             "timing": {
                 "decision_time_us_median": m,
                 "decision_time_us_p99": p,
-                "control_period_us": 10000.0,
+                "decision_period_us": 10000.0,
             },
         }
         for m, p in ((10.0, 50.0), (30.0, 20000.0), (20.0, 40.0))
@@ -265,6 +277,64 @@ def test_decision_time_aggregation_by_hand() -> None:
     assert "**not real-time**: median > period (3.0x)" in decision_time_markdown([slow])[2]
     fast = dataclasses.replace(t, p99_us=10000.0)
     assert decision_time_markdown([fast])[2].endswith("| yes |")
+
+
+def test_a_batched_slow_controller_is_flagged(tmp_path: Path) -> None:
+    """A controller that takes 3 ms per call and accepts a batch of 4 seeds: divided by the
+    rows it looked like 0.75 ms, inside the 1 ms period; timed on one observation at a time
+    it is not real-time. It busy-waits, so the process does not wait for a CPU."""
+    import time
+
+    class SlowBatch:
+        version = "1"
+
+        def __init__(self, env: Any) -> None:
+            self.inner = make("pd", env)
+
+        def predict(
+            self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+        ) -> Any:
+            end = time.perf_counter() + 0.003
+            while time.perf_counter() < end:
+                pass
+            return self.inner.predict(obs, state, episode_start, deterministic)
+
+    result = evaluate(
+        scenarios=["marques-steps-stable/1V"],
+        controllers=[("slowbatch", SlowBatch)],
+        seeds=4,
+        out_dir=tmp_path,
+        jobs=1,
+        figures=False,
+    )
+    (unit,) = result.units
+    assert unit.timing is not None and unit.timing["decision_time_us_median"] >= 3000.0
+    (t,) = decision_times([{"rows": unit.rows, "timing": unit.timing}], lambda _: "marques")
+    assert not t.real_time
+    assert t.verdict().startswith("no verdict" if t.loaded else "**not real-time**")
+
+
+def test_the_verdict_uses_the_decision_period_and_the_host_load() -> None:
+    """An agent deciding every 10th step of a 1 ms task has 10 ms: 3 ms fits. A p99 over the
+    period while the process waited for a CPU half the time is no verdict."""
+    from armbench.agents import load
+    from armbench.evaluate.episodes import time_decisions
+    from armbench.evaluate.scenarios import get_scenario
+
+    agent = load("sac-marques-inverted")
+    scenario = get_scenario("marques-steps-inverted")
+    config = scenario.config(scenario.cases[0])
+    timing = time_decisions(agent, config, [1000, 1001])
+    assert agent.action_repeat == 10
+    assert timing.decision_period_s == pytest.approx(10 * config.dt)
+    assert timing.times_s.size >= 50 and 0.0 <= timing.wait_share <= 1.0
+    base = DecisionTime("a", "t", 3000.0, 3000.0, 10000.0, 1, 1000, 0.0)
+    assert base.verdict() == "yes"
+    over = dataclasses.replace(base, period_us=1000.0)
+    assert over.verdict().startswith("**not real-time**")
+    loaded = dataclasses.replace(over, wait_share=0.5)
+    assert loaded.verdict().startswith("no verdict: host loaded")
+    assert loaded.as_row()["real_time"] == "unknown" and over.as_row()["real_time"] == "no"
 
 
 def test_default_controllers_include_registered_ones(registry: list[str]) -> None:

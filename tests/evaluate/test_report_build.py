@@ -297,3 +297,39 @@ def test_figures_are_collected_once_and_not_after_they_were_stopped(run: Path, j
     stopped.close()
     with pytest.raises(RuntimeError, match="stopped"):
         stopped.result()
+
+
+def test_leaderboard_and_decision_time_csv_agree_with_the_report(run: Path) -> None:
+    """The tables as data: every task's leaderboard line and every decision-time line of
+    report.md is a row of leaderboard.csv / decision_time.csv, in the same order."""
+    import csv
+
+    from armbench.evaluate.tables import to_pandas
+
+    report = (run / "report.md").read_text()
+    board = list(csv.DictReader((run / "leaderboard.csv").open()))
+    times = list(csv.DictReader((run / "decision_time.csv").open()))
+    assert board and times
+    section = report.split("## Leaderboard by task")[1].split("## All tasks pooled")[0]
+    printed = [
+        line
+        for line in section.splitlines()
+        if line.startswith("| ") and not line.startswith("| controller")
+    ]
+    assert [x.split("|")[1].strip() for x in printed] == [r["controller"] for r in board]
+    for line, r in zip(printed, board, strict=True):
+        cells = [c.strip() for c in line.split("|")]
+        assert cells[2].split(" ")[0] == r["position"]
+        mark = {"no": ""}.get(r["versus_best"], r["versus_best"])
+        assert cells[3] == mark
+        assert int(cells[7]) == int(r["episodes"])
+        assert float(r["success_rate"]) == int(r["successes"]) / int(r["episodes"])
+    timing = report.split("## Decision time")[1]
+    for t in times:
+        line = next(
+            x for x in timing.splitlines() if x.startswith(f"| {t['controller']} | {t['task']} |")
+        )
+        assert f"| {int(t['decisions_timed'])} |" in line
+        assert float(t["decision_period_us"]) > 0
+    frame = to_pandas([{"controller": r["controller"], "task": r["task"]} for r in board])
+    assert list(frame.columns) == ["controller", "task"] and len(frame) == len(board)

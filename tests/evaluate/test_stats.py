@@ -35,7 +35,8 @@ def test_holm_against_a_hand_worked_example() -> None:
 
 
 def test_holm_matches_statsmodels() -> None:
-    multitest = pytest.importorskip("statsmodels.stats.multitest")
+    from statsmodels.stats import multitest  # the test extra (armbench[stats-oracles])
+
     p = np.random.default_rng(3).uniform(0, 0.2, size=12)
     np.testing.assert_allclose(holm(p), multitest.multipletests(p, method="holm")[1])
 
@@ -162,13 +163,12 @@ def test_iqm_by_hand_and_its_interval() -> None:
 
 
 def test_iqm_interval_agrees_with_rliable() -> None:
-    # where rliable imports (it needs arch < 8, which needs pandas < 3): the same point
-    # estimate and, up to Monte-Carlo error, the same stratified percentile interval
-    try:
-        from rliable import library as rly
-        from rliable import metrics
-    except Exception as exc:  # ImportError, or arch failing on pandas 3 (TypeError)
-        pytest.skip(f"rliable does not import here: {exc!r}")
+    # rliable from the test extra (armbench[stats-oracles], which pins pandas < 3 for its
+    # arch < 8): the same point estimate and, up to Monte-Carlo error, the same stratified
+    # percentile interval
+    from rliable import library as rly
+    from rliable import metrics
+
     x = np.random.default_rng(2).gamma(2.0, 1.0, size=(25, 3))
     np.random.seed(0)  # noqa: NPY002 (rliable's StratifiedBootstrap draws from the global generator)
     point, interval = rly.get_interval_estimates(
