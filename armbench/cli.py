@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import warnings
 from collections.abc import Callable, Sequence
@@ -384,19 +385,25 @@ def _expert(name: str) -> Any:
 
 
 def _cmd_controllers(args: argparse.Namespace) -> int:
+    from armbench.agents import agent_groups
     from armbench.evaluate.listing import controller_listing
 
     entries = controller_listing()
     if args.json:
         print(json.dumps([e.to_dict() for e in entries], indent=2))
         return 0
-    width = max(len(e.name) for e in entries)
+    width = max(len("name"), *(len(e.name) for e in entries))
+    print(f"{'name':<{width}}  {'kind':<10}  source")
     for e in entries:
         tasks = ", ".join(e.tasks) if e.tasks else "(none of the registered tasks)"
         print(f"{e.name:<{width}}  {e.kind:<10}  {e.source}")
         print(f"{'':<{width}}  tasks: {tasks}")
         if e.options:
             print(f"{'':<{width}}  options: {', '.join(e.options)}")
+    groups = agent_groups()
+    print(f"\nagent groups (--controllers GROUP): {', '.join(sorted(groups))}")
+    print("  the default runs `agents`, the newest generation; `agents-v0` are the first,")
+    print("  cost-reward agents, kept to show what naive RL does on these plants")
     return 0
 
 
@@ -566,7 +573,11 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         help="seeds per case, 1000 onwards (default: the suite's; 10 with --scenarios)",
     )
-    p_ev.add_argument("--out", default="armbench-results", help="results directory")
+    p_ev.add_argument(
+        "--out",
+        default="armbench-results",
+        help="results directory (default: armbench-results/ in the current directory)",
+    )
     p_ev.add_argument("--jobs", type=int, help="worker processes (default: CPU count)")
     p_ev.add_argument(
         "--scheduler",
@@ -778,6 +789,14 @@ def _show_notice(
     file: Any = None,
     line: str | None = None,
 ) -> None:
-    """Warnings as one line on stderr (``armbench: notice: ...``)."""
+    """Warnings as one line on stderr (``armbench: notice: ...``); terminal escape codes (the
+    colours Gymnasium's logger puts into its messages) only where stderr is a terminal."""
     label = "notice" if issubclass(category, UserWarning) else category.__name__
-    print(f"armbench: {label}: {message}", file=sys.stderr)
+    text = str(message)
+    if not sys.stderr.isatty():
+        text = _ANSI_ESCAPE.sub("", text)
+    print(f"armbench: {label}: {text}", file=sys.stderr)
+
+
+#: A terminal control sequence (colours: ``ESC [ 33 m``).
+_ANSI_ESCAPE = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")

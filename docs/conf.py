@@ -9,6 +9,7 @@ notebooks executed by myst-nb during the build.
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -91,6 +92,20 @@ def _markdown_headings(app, what, name, obj, options, lines):  # type: ignore[no
     lines[:] = out
 
 
+_NAN = re.compile(r"(?<![\w.])-?nan(?![\w])", re.IGNORECASE)
+
+
+def _no_nan_outputs(app, doctree, docname):  # type: ignore[no-untyped-def]
+    """An executed page that prints NaN fails the build: a tutorial's number is a claim."""
+    from docutils import nodes
+
+    for node in doctree.findall(nodes.literal_block):
+        if "output" in node.get("classes", []) and _NAN.search(node.astext()):
+            line = next(x for x in node.astext().splitlines() if _NAN.search(x))
+            raise RuntimeError(f"{docname}: an executed cell printed NaN: {line.strip()!r}")
+
+
 def setup(app):  # type: ignore[no-untyped-def]
+    app.connect("doctree-resolved", _no_nan_outputs)
     # before numpydoc (priority 500) parses the sections
     app.connect("autodoc-process-docstring", _markdown_headings, priority=400)

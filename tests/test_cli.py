@@ -38,7 +38,7 @@ def test_evaluate_prints_the_leaderboard_and_writes_the_report(
     out = capsys.readouterr().out
     lines = [ln for ln in out.splitlines() if ln.startswith("| ") and "controller" not in ln]
     names = {ln.split("|")[1].strip() for ln in lines}
-    assert {"marques-hinf", "lqr", "ppo-marques-inverted", "sac-marques-inverted"} <= names
+    assert {"marques-hinf", "lqr", "ppo-marques-inverted-v2", "sac-marques-inverted-v2"} <= names
     assert (tmp_path / "report.md").is_file() and (tmp_path / "results.csv").is_file()
     assert not (tmp_path / "figures").exists()
     assert main(["report", str(tmp_path)]) == 0  # draws the figures from the stored results
@@ -131,13 +131,18 @@ def test_design_and_evaluate_name_their_loop_and_agree_on_the_same_one(
     assert pm[0] == pytest.approx(61.8, abs=0.05)
     design_pm = {m["channel"]: m["phase_margin_deg"] for m in ours["margins_at_plant_input"]}
     assert design_pm[0] == pytest.approx(64.2, abs=0.05)  # the continuous loop: another loop
-    # the report names the loop of its linear tables the same way
+    # the report names the loop of its linear tables the same way, with each controller's T
     from armbench.evaluate import evaluate
+    from armbench.evaluate.closedloop import EVALUATOR_LOOP
 
     res = evaluate(
         scenarios=["bhadra-upright-linear"], controllers=["lqr"], out_dir=tmp_path, figures=False
     )
-    assert f"Loop: {lin.loop}; broken at the plant input." in res.report
+    loop = lin.loop.removeprefix("discrete-time at T = 0.01 s, ")
+    assert loop == EVALUATOR_LOOP
+    assert f"Loop: discrete-time at each controller's decision period T, {loop}" in res.report
+    row = next(x for x in res.report.splitlines() if x.startswith("| lqr | "))
+    assert row.split("|")[2].strip() == "0.01"
 
 
 def test_design_lqg_and_loopshaping_fields(
@@ -253,3 +258,14 @@ def test_design_help_after_a_name_lists_its_design_options(
     with pytest.raises(SystemExit):
         main(["design", "no-such-controller", "--help"])
     assert "'no-such-controller' has no typed design options" in capsys.readouterr().out
+
+
+def test_warnings_lose_terminal_colours_when_stderr_is_not_a_terminal(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Gymnasium colours its deprecation messages; into a file or pipe they print plain."""
+    from armbench.cli import _show_notice
+
+    _show_notice("\x1b[33mWARN: out of date\x1b[0m", DeprecationWarning, "f.py", 1)
+    err = capsys.readouterr().err
+    assert err == "armbench: DeprecationWarning: WARN: out of date\n"

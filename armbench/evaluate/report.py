@@ -393,7 +393,7 @@ def pairwise_markdown(rows: Sequence[Row], tables: TaskTables | None = None) -> 
         p = {(t.a, t.b): t for t in tests} | {(t.b, t.a): t for t in tests}
         blocks = max((t.blocks for t in tests), default=0)
         parts += [
-            f"### {task} ({blocks} matched episodes per pair)",
+            f"### {task} ({blocks} matched episode{'' if blocks == 1 else 's'} per pair)",
             "",
             "| | " + " | ".join(names[1:]) + " |",
             "|---|" + "---:|" * (len(names) - 1),
@@ -407,6 +407,17 @@ def pairwise_markdown(rows: Sequence[Row], tables: TaskTables | None = None) -> 
     return "\n".join(parts).rstrip()
 
 
+def _units(task: str) -> tuple[str, str]:
+    """The output and input units of ``task``'s plant (``output``/``input`` if unknown)."""
+    from armbench.envs.params import plant_quantities
+    from armbench.envs.tasks import TASKS
+
+    if task not in TASKS:
+        return "output", "input"
+    q = plant_quantities(TASKS[task].plant)
+    return q.output_unit, q.input_unit
+
+
 def _scenario_tables(rows: Sequence[Row], cells: Cells) -> list[str]:
     groups = index(rows)
     labels = sorted({label for _, label in groups if category(label) != "linear"})
@@ -414,14 +425,16 @@ def _scenario_tables(rows: Sequence[Row], cells: Cells) -> list[str]:
     for label in labels:
         base = label.partition("/")[0]
         desc = SCENARIOS[base].description if base in SCENARIOS else ""
+        yu, uu = _units(task_of(label))
         out += [
             f"### {label}",
             "",
             desc,
             "",
             "| controller | success | lost | score [95 % CI] | tracking | effort | rate "
-            "| cost [95 % CI] | IAE | overshoot % | settling s | ss error | peak input "
-            "| saturated | input TV/s | dist. error RMS | recovery s |",
+            f"| cost [95 % CI] | IAE [{yu} s] | overshoot [%] | settling [s] "
+            f"| ss error [{yu}] | peak input [{uu}] | saturated [-] | input TV [{uu}/s] "
+            f"| dist. error RMS [{yu}] | recovery [s] |",
             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         ]
         entries = [(c, cells[(c, lb)]) for c, lb in groups if lb == label]
@@ -457,15 +470,15 @@ def _scenario_tables(rows: Sequence[Row], cells: Cells) -> list[str]:
 
 
 def _linear_loop_name(label: str) -> str:
-    """The loop a ``*-linear`` scenario's rows are of (discrete at the control period)."""
+    """The loop a ``*-linear`` scenario's rows are of (discrete at each controller's decision
+    period)."""
     from armbench.evaluate.closedloop import EVALUATOR_LOOP
 
-    base, _, case_label = label.partition("/")
-    scenario = SCENARIOS.get(base)
-    if scenario is None:
-        return EVALUATOR_LOOP
-    case = next((c for c in scenario.cases if c.label == case_label), scenario.cases[0])
-    return f"discrete-time at T = {scenario.config(case).dt:g} s, {EVALUATOR_LOOP}"
+    return f"discrete-time at each controller's decision period T, {EVALUATOR_LOOP}"
+
+
+#: Digits of the linear table's values: a spectral radius of 0.9996 must not read "1".
+LINEAR_DIGITS = {"spectral_radius": 6, "fragility_stable_fraction": 3}
 
 
 def _linear_tables(rows: Sequence[Row]) -> list[str]:
@@ -476,20 +489,26 @@ def _linear_tables(rows: Sequence[Row]) -> list[str]:
         out += [
             f"### {label}",
             "",
-            f"Loop: {_linear_loop_name(label)}; broken at the plant input.",
+            f"Loop: {_linear_loop_name(label)}; broken at the plant input. T is the env's "
+            "period times the controller's `action_repeat` (an agent that decides every 10th "
+            "step is analysed at 10 periods).",
             "",
-            "| controller | " + " | ".join(h for _, h in LINEAR_COLUMNS) + " |",
-            "|---|" + "---:|" * len(LINEAR_COLUMNS),
+            "| controller | T [s] | " + " | ".join(h for _, h in LINEAR_COLUMNS) + " |",
+            "|---|---:|" + "---:|" * len(LINEAR_COLUMNS),
         ]
         for (ctrl, lb), grp in sorted(groups.items()):
             if lb != label:
                 continue
             vals = linear_values(grp)
             if vals.get("error") == 1.0:
-                out.append(f"| {ctrl} | " + " | ".join("error" for _ in LINEAR_COLUMNS) + " |")
+                out.append(
+                    f"| {ctrl} | – | " + " | ".join("error" for _ in LINEAR_COLUMNS) + " |"
+                )
                 continue
-            cells = " | ".join(_fmt(vals.get(k, math.nan)) for k, _ in LINEAR_COLUMNS)
-            out.append(f"| {ctrl} | {cells} |")
+            cells = " | ".join(
+                _fmt(vals.get(k, math.nan), LINEAR_DIGITS.get(k, 3)) for k, _ in LINEAR_COLUMNS
+            )
+            out.append(f"| {ctrl} | {_fmt(vals.get('decision_period_s', math.nan))} | {cells} |")
         out.append("")
     return out
 

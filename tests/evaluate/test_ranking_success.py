@@ -144,3 +144,26 @@ def test_with_enough_seeds_a_failing_controller_is_separated_from_the_best() -> 
         line.split("|")[1].strip(): line.split("|")[3].strip() for line in table.splitlines()[2:]
     }
     assert marks == {"best": "best", "near-and-successful": "yes", "near-but-failing": ""}
+
+
+def test_the_linear_table_prints_each_controllers_decision_period() -> None:
+    """An agent deciding every 10th step of the 1 ms [Marques] task is analysed at 10 ms: the
+    table says so per controller (it said the env's 1 ms for every loop), and a spectral
+    radius of 0.9996 is not rounded to 1."""
+    from armbench.evaluate.report import _linear_tables
+
+    def lin(ctrl: str, period: float, rho: float) -> list[dict]:
+        metrics = {"error": 0.0, "decision_period_s": period, "spectral_radius": rho}
+        return [
+            {"controller": ctrl, "scenario": "marques-inverted-linear", "seed": None,
+             "metric": m, "joint": None, "value": v}
+            for m, v in metrics.items()
+        ]  # fmt: skip
+
+    text = "\n".join(
+        _linear_tables(lin("sac-marques-inverted", 0.01, 0.9996) + lin("lqr", 0.001, 0.5))
+    )
+    agent = next(x for x in text.splitlines() if x.startswith("| sac-marques-inverted |"))
+    lqr = next(x for x in text.splitlines() if x.startswith("| lqr |"))
+    assert agent.split("|")[2].strip() == "0.01" and lqr.split("|")[2].strip() == "0.001"
+    assert "0.9996" in agent
