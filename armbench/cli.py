@@ -201,8 +201,8 @@ def _format_design(summary: dict[str, object]) -> str:
             if k != "realisation":
                 lines.append(f"  gain.{k}: {v}")
     lines.append("  closed-loop poles (s-plane):")
-    for re, im in summary["closed_loop_poles"]:  # type: ignore[attr-defined]
-        lines.append(f"    {re:+.5g} {im:+.5g}j")
+    for real, im in summary["closed_loop_poles"]:  # type: ignore[attr-defined]
+        lines.append(f"    {real:+.5g} {im:+.5g}j")
     lines.append("  margins at the plant input (channel: GM dB, lower GM dB, PM deg, disk):")
     for m in summary["margins_at_plant_input"]:  # type: ignore[attr-defined]
         lines.append(

@@ -501,9 +501,7 @@ def _linear_tables(rows: Sequence[Row]) -> list[str]:
                 continue
             vals = linear_values(grp)
             if vals.get("error") == 1.0:
-                out.append(
-                    f"| {ctrl} | – | " + " | ".join("error" for _ in LINEAR_COLUMNS) + " |"
-                )
+                out.append(f"| {ctrl} | – | " + " | ".join("error" for _ in LINEAR_COLUMNS) + " |")
                 continue
             cells = " | ".join(
                 _fmt(vals.get(k, math.nan), LINEAR_DIGITS.get(k, 3)) for k, _ in LINEAR_COLUMNS
