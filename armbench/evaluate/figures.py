@@ -78,25 +78,28 @@ def leaderboard_figure(
     """Success rate per controller and category (horizontal grouped bars, ordered by overall
     success rate; ``cells``: a :func:`~armbench.evaluate.results.cell_table` of ``rows``, to
     reuse)."""
-    from armbench.evaluate.report import CATEGORIES, leaderboard
+    from armbench.evaluate.report import CATEGORIES, category_counts
 
     plt = _plt()
     # ordered by success rate over every episode (not by the pooled rank: controllers that
-    # apply to several tasks ran other cases than the agents, so their ranks do not compare)
-    leaders = sorted(
-        leaderboard(rows, cells),
-        key=lambda ld: (-ld.successes / max(ld.episodes, 1), ld.controller),
-    )
-    fig, ax = plt.subplots(figsize=(8, 0.45 * len(leaders) + 1.5))
+    # apply to several tasks ran other cases than the agents, so their ranks do not compare;
+    # and no ranking is computed here: the report's statistics are computed once, elsewhere)
+    counts = category_counts(cell_table(rows) if cells is None else cells)
+
+    def overall(ctrl: str) -> float:
+        succ = sum(s for s, _ in counts[ctrl].values())
+        return succ / max(1, sum(n for _, n in counts[ctrl].values()))
+
+    names = sorted(counts, key=lambda c: (-overall(c), c))
+    fig, ax = plt.subplots(figsize=(8, 0.45 * len(names) + 1.5))
     height = 0.8 / len(CATEGORIES)
     for k, cat in enumerate(CATEGORIES):
         rates = [
-            (ld.by_category[cat][0] / ld.by_category[cat][1]) if ld.by_category[cat][1] else 0.0
-            for ld in leaders
+            (counts[c][cat][0] / counts[c][cat][1]) if counts[c][cat][1] else 0.0 for c in names
         ]
-        ax.barh(np.arange(len(leaders)) + k * height, rates, height, label=cat)
-    ax.set_yticks(np.arange(len(leaders)) + 0.4 - height / 2)
-    ax.set_yticklabels([ld.controller for ld in leaders])
+        ax.barh(np.arange(len(names)) + k * height, rates, height, label=cat)
+    ax.set_yticks(np.arange(len(names)) + 0.4 - height / 2)
+    ax.set_yticklabels(names)
     ax.invert_yaxis()
     ax.set_xlim(0, 1)
     ax.set_xlabel("success rate [-] (successful episodes / episodes)")

@@ -147,6 +147,20 @@ def _cells_of(rows: Sequence[Row], cells: Cells | None) -> Cells:
     return {k: cells[k] for k in {(r["controller"], r["scenario"]) for r in rows}}
 
 
+def category_counts(cells: Cells) -> dict[str, dict[str, tuple[int, int]]]:
+    """``{controller: {category: (successes, episodes)}}`` over the episode cells (the
+    leaderboard's category columns and the success figure; no ranking needed)."""
+    out: dict[str, dict[str, list[int]]] = {}
+    for (ctrl, label), st in sorted(cells.items()):
+        cat = category(label)
+        if cat == "linear":
+            continue
+        per = out.setdefault(ctrl, {c: [0, 0] for c in CATEGORIES})
+        per[cat][0] += st.successes
+        per[cat][1] += st.episodes
+    return {c: {k: (v[0], v[1]) for k, v in per.items()} for c, per in out.items()}
+
+
 def leaderboard(rows: Sequence[Row], cells: Cells | None = None) -> list[Leader]:
     """Leaderboard lines, best first: by mean rank over cases, where a controller's rank on a
     case is by its missed episodes first (fewer is better) and then by its mean score (the
@@ -155,29 +169,27 @@ def leaderboard(rows: Sequence[Row], cells: Cells | None = None) -> list[Leader]
     (:mod:`armbench.evaluate.stats`). With a stratified-bootstrap interval of each position
     (:func:`armbench.evaluate.stats.rank_intervals`). Ties: higher success rate first, then
     name. ``cells``: a :func:`cell_table` of ``rows`` (or of rows that include them), to
-    reuse."""
+    reuse. The bootstrap makes this the report's costliest statistic: a report computes it
+    once per task and once pooled (:class:`TaskTables`) and passes the lines on."""
     cells = {k: v for k, v in _cells_of(rows, cells).items() if category(k[1]) != "linear"}
     ranks = {
         r.controller: r for r in rank_intervals(score_blocks(rows), successes=success_blocks(rows))
     }
+    counts = category_counts(cells)
     leaders = []
     for ctrl in sorted({c for c, _ in cells}):
-        mine = [(label, st) for (c, label), st in cells.items() if c == ctrl]
-        cats: dict[str, tuple[int, int]] = {}
-        for cat in CATEGORIES:
-            sel = [st for label, st in mine if category(label) == cat]
-            cats[cat] = (sum(s.successes for s in sel), sum(s.episodes for s in sel))
+        mine = [st for (c, _), st in cells.items() if c == ctrl]
         rk = ranks.get(ctrl)
         leaders.append(
             Leader(
                 ctrl,
                 len(mine),
-                sum(s.episodes for _, s in mine),
-                sum(s.successes for _, s in mine),
-                sum(s.diverged for _, s in mine),
-                sum(s.errors for _, s in mine),
+                sum(s.episodes for s in mine),
+                sum(s.successes for s in mine),
+                sum(s.diverged for s in mine),
+                sum(s.errors for s in mine),
                 rk.mean_rank if rk else math.nan,
-                cats,
+                counts[ctrl],
                 rk.position if rk else 0,
                 rk.position_ci if rk else None,
             )
@@ -215,6 +227,7 @@ class TaskTables:
     cells: Cells
     tasks: dict[str, list[Row]]
     statistics: dict[str, TaskStatistics]
+    pooled: tuple[Leader, ...] = ()  # the leaderboard of all tasks' rows
 
     @classmethod
     def build(
@@ -225,7 +238,7 @@ class TaskTables:
         cells = cell_table(rows) if cells is None else cells
         tasks = rows_by_task(rows)
         stats = {t: task_statistics(sel, alpha, cells) for t, sel in tasks.items()}
-        return cls(cells, tasks, stats)
+        return cls(cells, tasks, stats, tuple(leaderboard(rows, cells)))
 
 
 def leaderboards_by_task(rows: Sequence[Row], tables: TaskTables | None = None) -> str:
@@ -243,15 +256,18 @@ def leaderboards_by_task(rows: Sequence[Row], tables: TaskTables | None = None) 
     return "\n".join(parts).rstrip()
 
 
-def leaderboard_markdown(rows: Sequence[Row], cells: Cells | None = None) -> str:
+def leaderboard_markdown(
+    rows: Sequence[Row], cells: Cells | None = None, board: Sequence[Leader] | None = None
+) -> str:
     """The leaderboard as a markdown table (any rows; for one task's rows see
-    :func:`task_leaderboard_markdown`)."""
+    :func:`task_leaderboard_markdown`; ``board``: :func:`leaderboard` of ``rows``, to
+    reuse)."""
     lines = [
         "| controller | position [95 % CI] | mean score rank | cases | episodes "
         "| success [95 % CI] | diverged | errors | tracking | disturbance | robustness |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for ld in leaderboard(rows, cells):
+    for ld in leaderboard(rows, cells) if board is None else board:
         cats = " | ".join(_pct(*ld.by_category[c]) for c in CATEGORIES)
         lines.append(
             f"| {ld.controller} | {_position(ld)} | {_fmt(ld.mean_rank)} | {ld.cases} "
@@ -293,6 +309,7 @@ class TaskStatistics:
     untestable: frozenset[str] = frozenset()
     blocks: int = 0
     needed: int = 0
+    board: tuple[Leader, ...] = ()  # the task's leaderboard lines, best first
 
 
 def task_statistics(
@@ -310,7 +327,7 @@ def task_statistics(
     n = max((t.blocks for t in tests), default=0)
     needed = min_blocks(len(tests), alpha) if tests else 0
     return TaskStatistics(
-        tests, best, group - lost, _relative_iqm(blocks), frozenset(lost), n, needed
+        tests, best, group - lost, _relative_iqm(blocks), frozenset(lost), n, needed, tuple(board)
     )
 
 
@@ -359,7 +376,7 @@ def task_leaderboard_markdown(
         "| disturbance | robustness |",
         "|---|---:|:---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for ld in leaderboard(rows, cells):
+    for ld in st.board:
         cats = " | ".join(_pct(*ld.by_category[c]) for c in CATEGORIES)
         q = st.iqm.get(ld.controller)
         iq = f"{_fmt(q[0])} [{_fmt(q[1])}, {_fmt(q[2])}]" if q else "–"
@@ -387,7 +404,7 @@ def pairwise_markdown(rows: Sequence[Row], tables: TaskTables | None = None) -> 
     parts = []
     for task, sel in tables.tasks.items():
         tests = tables.statistics[task].tests
-        names = [ld.controller for ld in leaderboard(sel, tables.cells)]
+        names = [ld.controller for ld in tables.statistics[task].board]
         if len(names) < 2:
             continue
         p = {(t.a, t.b): t for t in tests} | {(t.b, t.a): t for t in tests}
@@ -645,7 +662,7 @@ def build_report(
         "Controllers that apply to several tasks ran more (and different) cases than the agents, "
         "which run on their own task only: compare within a task above.",
         "",
-        leaderboard_markdown(rows, tables.cells),
+        leaderboard_markdown(rows, tables.cells, tables.pooled),
         "",
         *[
             f"![{p.stem}](figures/{p.name})"

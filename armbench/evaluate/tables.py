@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
-from armbench.evaluate.report import CATEGORIES, TaskTables, leaderboard, task_of
+from armbench.evaluate.report import CATEGORIES, TaskTables, task_of
 from armbench.evaluate.timing import DecisionTime, decision_times
 from armbench.files import write_atomic
 
@@ -71,9 +71,9 @@ class LeaderboardRow:
 def leaderboard_rows(tables: TaskTables) -> list[LeaderboardRow]:
     """Every task's leaderboard, best first within each task, in task order."""
     out = []
-    for task, sel in tables.tasks.items():
+    for task in tables.tasks:
         st = tables.statistics[task]
-        for ld in leaderboard(sel, tables.cells):
+        for ld in st.board:
             if ld.controller == st.best:
                 verdict = "best"
             elif ld.controller in st.untestable:
