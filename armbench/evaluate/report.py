@@ -402,7 +402,7 @@ def pairwise_markdown(rows: Sequence[Row], tables: TaskTables | None = None) -> 
     :func:`leaderboards_by_task`'s)."""
     tables = TaskTables.build(rows) if tables is None else tables
     parts = []
-    for task, sel in tables.tasks.items():
+    for task in tables.tasks:
         tests = tables.statistics[task].tests
         names = [ld.controller for ld in tables.statistics[task].board]
         if len(names) < 2:
