@@ -207,7 +207,8 @@ def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Pa
     evaluated one), ``config.json`` (the resolved configuration and hyperparameters),
     ``run-config.json`` (what a resumed run must share), TensorBoard logs, evaluations and
     the checkpoints of :mod:`armbench.agents.checkpoints`; ``config.resume`` continues the
-    last complete checkpoint.
+    last complete checkpoint. Torch runs on one thread meanwhile (reproducible curves on
+    CPU); the caller's thread count is restored afterwards, whatever happens.
 
     Raises
     ------
@@ -219,6 +220,17 @@ def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Pa
         ``resume`` with options other than the run's; ``config.imitation`` without ``expert``.
     """
     import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _train_run(config, expert)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train_run(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Path:
+    """:func:`train`'s work, on one torch thread."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     _check_expert(config, expert)
@@ -229,7 +241,6 @@ def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Pa
         hp = parse_hyperparameters(config.algo, env_id, merged, source="overrides")
     n_envs = config.n_envs or hp.n_envs
     timesteps = config.timesteps or hp.n_timesteps
-    torch.set_num_threads(1)  # reproducible curves on CPU
     run = run_directory(config)
     algo_cls = _algo_class(config.algo)
     off_policy = config.algo in ("sac", "td3")

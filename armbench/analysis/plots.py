@@ -1,4 +1,4 @@
-"""Standard loop figures saved to files (matplotlib, non-interactive backend)."""
+"""Standard loop figures saved to files (matplotlib figures drawn by Agg, without pyplot)."""
 
 from __future__ import annotations
 
@@ -6,29 +6,21 @@ from pathlib import Path
 
 import control
 import numpy as np
+from matplotlib.figure import Figure
 
 from armbench.analysis.loops import Loop, Side, frequency_grid, pole_info, singular_values
-
-
-def _pyplot():  # type: ignore[no-untyped-def]
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from armbench.analysis.plotting import subplots
 
 
 def save_standard_figures(loop: Loop, out_dir: str | Path, title: str) -> list[Path]:
     """Singular values of ``L``, ``S``, ``T`` (input and output), Bode and Nyquist of each input
     channel's loop, the linear step response and the closed-loop pole map; returns the paths."""
-    plt = _pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     w = frequency_grid(loop, 800)
     paths: list[Path] = []
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig, axes = subplots(1, 2, figsize=(11, 4))
     sides: tuple[Side, Side] = ("input", "output")
     for ax, side in zip(axes, sides, strict=True):
         lp = loop.loop_input if side == "input" else loop.loop_output
@@ -44,9 +36,9 @@ def save_standard_figures(loop: Loop, out_dir: str | Path, title: str) -> list[P
         ax.set(title=f"{title}: loop at plant {side}", xlabel="ω [rad/s]", ylabel="dB")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
-    paths.append(_save(fig, out / "singular_values.png", plt))
+    paths.append(_save(fig, out / "singular_values.png"))
 
-    fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    fig, (ax_m, ax_p) = subplots(2, 1, figsize=(7, 6), sharex=True)
     li = loop.loop_input
     z = 1j * w if not li.dt else np.exp(1j * w * li.dt)
     resp_all = np.asarray(li(z))
@@ -59,9 +51,9 @@ def save_standard_figures(loop: Loop, out_dir: str | Path, title: str) -> list[P
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
-    paths.append(_save(fig, out / "bode.png", plt))
+    paths.append(_save(fig, out / "bode.png"))
 
-    fig, ax = plt.subplots(figsize=(5, 5))
+    fig, ax = subplots(figsize=(5, 5))
     for ch in range(li.ninputs):
         resp = np.asarray(li(1j * w if not li.dt else np.exp(1j * w * li.dt)))
         val = resp if resp.ndim == 1 else resp[ch, ch]
@@ -71,9 +63,9 @@ def save_standard_figures(loop: Loop, out_dir: str | Path, title: str) -> list[P
     ax.set(title=f"{title}: Nyquist (diagonal of L_i)", xlim=(-4, 2), ylim=(-3, 3))
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    paths.append(_save(fig, out / "nyquist.png", plt))
+    paths.append(_save(fig, out / "nyquist.png"))
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = subplots(figsize=(6, 4))
     t_cl = loop.complementary_sensitivity("output")
     info = pole_info(loop)
     slow = np.max(info.time_constant_s[np.isfinite(info.time_constant_s)], initial=1.0)
@@ -87,9 +79,9 @@ def save_standard_figures(loop: Loop, out_dir: str | Path, title: str) -> list[P
     ax.set(title=f"{title}: linear step response", xlabel="t [s]", ylabel="output")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    paths.append(_save(fig, out / "step.png", plt))
+    paths.append(_save(fig, out / "step.png"))
 
-    fig, ax = plt.subplots(figsize=(5, 4))
+    fig, ax = subplots(figsize=(5, 4))
     poles = info.poles
     s_poles = np.log(poles.astype(complex)) / loop.dt if loop.dt else poles
     ax.plot(s_poles.real, s_poles.imag, "x", label="closed-loop poles (s-plane)")
@@ -102,12 +94,11 @@ def save_standard_figures(loop: Loop, out_dir: str | Path, title: str) -> list[P
     ax.set(title=f"{title}: pole-zero map", xlabel="Re [1/s]", ylabel="Im [rad/s]")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    paths.append(_save(fig, out / "poles.png", plt))
+    paths.append(_save(fig, out / "poles.png"))
     return paths
 
 
-def _save(fig, path: Path, plt) -> Path:  # type: ignore[no-untyped-def]
+def _save(fig: Figure, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from armbench.analysis.plotting import new_figure, subplots
 from armbench.evaluate.results import CellStats, cell_table, index, wilson
 from armbench.evaluate.runner import Row, die_with_parent, make_executor
 from armbench.evaluate.scenarios import SCENARIOS
@@ -23,15 +24,6 @@ MAX_RESPONSE_FIGURES = 120
 #: zlib level of the PNG files: 3 takes about half the encoding time of Pillow's default 6
 #: for files about 5 % larger (measured on the 65 response figures of a standard run).
 PNG_COMPRESS_LEVEL = 3
-
-
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _save(fig: Any, path: Path, dpi: int) -> None:
@@ -80,7 +72,6 @@ def leaderboard_figure(
     reuse)."""
     from armbench.evaluate.report import CATEGORIES, category_counts
 
-    plt = _plt()
     # ordered by success rate over every episode (not by the pooled rank: controllers that
     # apply to several tasks ran other cases than the agents, so their ranks do not compare;
     # and no ranking is computed here: the report's statistics are computed once, elsewhere)
@@ -91,7 +82,7 @@ def leaderboard_figure(
         return succ / max(1, sum(n for _, n in counts[ctrl].values()))
 
     names = sorted(counts, key=lambda c: (-overall(c), c))
-    fig, ax = plt.subplots(figsize=(8, 0.45 * len(names) + 1.5))
+    fig, ax = subplots(figsize=(8, 0.45 * len(names) + 1.5))
     height = 0.8 / len(CATEGORIES)
     for k, cat in enumerate(CATEGORIES):
         rates = [
@@ -107,7 +98,6 @@ def leaderboard_figure(
     ax.legend(loc="lower right", fontsize="small")
     _tight_layout(fig)
     _save(fig, path, 90)
-    plt.close(fig)
     return path
 
 
@@ -179,8 +169,7 @@ class ResponseCanvases:
         """``(figure, axes (2, n_joints))`` with no lines and fresh data limits, ``legend_in``
         [inch] wider than the axes need (a column on the right for the legend)."""
         if n_joints not in self._figures:
-            plt = _plt()
-            fig, axes = plt.subplots(2, n_joints, sharex=True, squeeze=False)
+            fig, axes = subplots(2, n_joints, sharex=True, squeeze=False)
             self._figures[n_joints] = (fig, axes)
         fig, axes = self._figures[n_joints]
         w, h = RESPONSE_AXES_IN
@@ -196,9 +185,6 @@ class ResponseCanvases:
 
     def close(self) -> None:
         """Release the kept figures."""
-        plt = _plt()
-        for fig, _ in self._figures.values():
-            plt.close(fig)
         self._figures.clear()
 
     def __enter__(self) -> ResponseCanvases:
@@ -355,8 +341,7 @@ def robustness_figure(
     if not ctrls or len(labels) < 2:
         return None
     cells = cell_table(rows) if cells is None else cells
-    plt = _plt()
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (a1, a2) = subplots(1, 2, figsize=(11, 4))
     x = np.arange(len(labels))
     for ctrl in ctrls:
         stats = [cells[(ctrl, lb)] if (ctrl, lb) in groups else None for lb in labels]
@@ -379,7 +364,6 @@ def robustness_figure(
     fig.suptitle(name)
     _tight_layout(fig)
     _save(fig, path, 80)
-    plt.close(fig)
     return path
 
 
@@ -420,7 +404,6 @@ def cost_heatmap(
     top = max(2.0, math.ceil(math.log10(finite.max()))) if finite.size else 2.0
     shown = np.log10(ratio)
     shown[lost] = top + 1.0  # above the scale: the colour bar's "lost" end
-    plt = _plt()
     # fixed margins [inch] from the measured widths of the names (a layout engine would lay out
     # every cell's text twice more): case names on the left, controller names below at 60 deg,
     # then the colour bar and its label on the right
@@ -432,11 +415,14 @@ def cost_heatmap(
     bottom = names * math.sin(math.radians(60)) + 0.35
     width, height = 0.75 * len(ctrls) + 2.2, 0.45 * len(labels) + 1.2
     w, h = left + width + 1.3, bottom + height + 0.4
-    fig = plt.figure(figsize=(w, h))
+    fig = new_figure(figsize=(w, h))
     ax = fig.add_axes((left / w, bottom / h, width / w, height / h))
     cax = fig.add_axes(((left + width + 0.2) / w, bottom / h, 0.2 / w, height / h))
-    cmap = plt.get_cmap("YlOrRd").with_extremes(over="black", bad="white")
-    norm = plt.Normalize(0.0, top)
+    from matplotlib import colormaps
+    from matplotlib.colors import Normalize
+
+    cmap = colormaps["YlOrRd"].with_extremes(over="black", bad="white")
+    norm = Normalize(0.0, top)
     im = ax.imshow(shown, aspect="auto", cmap=cmap, norm=norm)
     for i in range(len(labels)):
         for j in range(len(ctrls)):
@@ -455,7 +441,6 @@ def cost_heatmap(
     bar.set_label("log10(mean cost / best on the case) [-]; black: lost episodes")
     ax.set_title("Cost relative to the best controller per case; text: successes/episodes, ratio")
     _save(fig, path, HEATMAP_DPI)
-    plt.close(fig)
     return path
 
 
@@ -530,11 +515,10 @@ def pareto_figure(
     if not pts:
         return None
     styles = controller_styles(pts) if styles is None else styles
-    plt = _plt()
     # fixed margins [inch] (the size is fixed; a layout engine would measure every log tick
     # label twice more)
     w, h = 7.5, 5.5
-    fig = plt.figure(figsize=(w, h))
+    fig = new_figure(figsize=(w, h))
     ax = fig.add_axes((0.85 / w, 0.55 / h, (w - 1.1) / w, (h - 0.95) / h))
     xs = np.array([v[0] for v in pts.values()])
     ys = np.array([v[1] for v in pts.values()])
@@ -577,7 +561,6 @@ def pareto_figure(
     ax.set_title(f"{task}: tracking against input rate (lower left is better)")
     adjust_text(texts, ax=ax, expand=(1.1, 1.3), arrowprops={"arrowstyle": "-", "lw": 0.4})
     _save(fig, path, 90)
-    plt.close(fig)
     return path
 
 
@@ -591,8 +574,7 @@ def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
     if not vals:
         return None
     ctrls = sorted(vals)
-    plt = _plt()
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 0.35 * len(ctrls) + 1.5), sharey=True)
+    fig, (a1, a2) = subplots(1, 2, figsize=(11, 0.35 * len(ctrls) + 1.5), sharey=True)
     y = np.arange(len(ctrls))
     disk = [vals[c]["disk_margin"] if vals[c].get("stable", 1.0) else 0.0 for c in ctrls]
     a1.barh(y, np.nan_to_num(disk, posinf=2.0))
@@ -610,7 +592,6 @@ def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
     fig.suptitle(label)
     _tight_layout(fig)
     _save(fig, path, 80)
-    plt.close(fig)
     return path
 
 

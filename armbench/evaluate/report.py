@@ -6,7 +6,6 @@ Built only from stored results (``results.json`` and the unit files' traces), so
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 from collections import defaultdict
@@ -28,7 +27,7 @@ from armbench.evaluate.results import (
     wilson,
 )
 from armbench.evaluate.runner import Row
-from armbench.evaluate.scenarios import SCENARIOS
+from armbench.evaluate.scenarios import SCENARIOS, Scenario
 from armbench.evaluate.stats import (
     MIN_SEEDS_FOR_INTERVALS,
     PairwiseTest,
@@ -57,27 +56,41 @@ LINEAR_COLUMNS = (
 )
 
 
-@functools.cache  # the scenario registry is fixed at import: a label's task never changes
 def task_of(label: str) -> str:
     """The registered task a scenario label runs on (``?`` for an unknown scenario)."""
     scenario = SCENARIOS.get(label.partition("/")[0])
     return scenario.task if scenario is not None else "?"
 
 
-@functools.cache  # as task_of: called per row, and a case's config is validated on build
 def category(label: str) -> str:
-    """``tracking``, ``disturbance``, ``robustness`` or ``linear`` for a scenario label."""
+    """``tracking``, ``disturbance``, ``robustness`` or ``linear`` for a scenario label (read
+    from today's registry: a scenario registered or replaced later is seen)."""
     base, _, case_label = label.partition("/")
     scenario = SCENARIOS.get(base)
-    if scenario is None:
-        return "tracking"
+    return "tracking" if scenario is None else _scenario_category(scenario, case_label)
+
+
+#: ``(id(scenario), case label) -> (scenario, category)``: a case's category needs its
+#: validated config, built once per scenario object (the object is kept, so its id is not
+#: reused; a scenario replaced in the registry is a new object, a new entry)
+_CATEGORIES: dict[tuple[int, str], tuple[Scenario, str]] = {}
+
+
+def _scenario_category(scenario: Scenario, case_label: str) -> str:
+    key = (id(scenario), case_label)
+    hit = _CATEGORIES.get(key)
+    if hit is not None and hit[0] is scenario:
+        return hit[1]
     if scenario.kind == "linear":
-        return "linear"
-    if _ROBUST_TAGS & set(scenario.tags):
-        return "robustness"
-    case = next((c for c in scenario.cases if c.label == case_label), scenario.cases[0])
-    cfg = scenario.config(case)
-    return "disturbance" if cfg.disturbance != Disturbance() else "tracking"
+        cat = "linear"
+    elif _ROBUST_TAGS & set(scenario.tags):
+        cat = "robustness"
+    else:
+        case = next((c for c in scenario.cases if c.label == case_label), scenario.cases[0])
+        cfg = scenario.config(case)
+        cat = "disturbance" if cfg.disturbance != Disturbance() else "tracking"
+    _CATEGORIES[key] = (scenario, cat)
+    return cat
 
 
 @dataclass(frozen=True)

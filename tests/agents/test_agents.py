@@ -336,3 +336,15 @@ def test_every_headline_id_has_hyperparameters(algo: str) -> None:
         for reward in ("cost", "score"):
             cfg = TrainConfig(algo=algo, task=task, reward=reward)  # type: ignore[arg-type]
             assert load_hyperparameters(algo, cfg.env_id).n_timesteps > 0, (algo, cfg.env_id)
+
+
+def test_training_leaves_the_callers_torch_threads_unchanged(tmp_path: Path) -> None:
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        tiny_run(tmp_path, "ppo")
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
