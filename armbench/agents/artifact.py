@@ -44,6 +44,19 @@ MAX_ARCHIVE_MEMBERS = 256
 MAX_ABS_WEIGHT = 1e6
 #: Limit of a ``.npy`` header [bytes].
 NPY_HEADER_MAX = 10_000
+#: An agent's ``u_max`` (the scale of its actions) lies within this factor, either way, of its
+#: task's actuator limit (``TaskConfig.action_limit``); an agent of a task armbench does not
+#: know has ``0 < u_max <= MAX_ABS_SCALE``.
+U_MAX_RATIO = 100.0
+#: Limit of any scale of an agent file (``u_max`` of an unknown task, normalisation ``mean``
+#: and ``var``, ``hardtanh`` bounds).
+MAX_ABS_SCALE = 1e6
+#: Limit of ``rate_step`` (a normalised input lies in [-1, 1]: a larger step is meaningless).
+MAX_RATE_STEP = 2.0
+#: Limit of ``obs_normalization.clip`` (SB3's default is 10).
+MAX_OBS_CLIP = 1e4
+#: Range of ``obs_normalization.epsilon`` (SB3's default is 1e-8).
+OBS_EPSILON_RANGE = (1e-12, 1.0)
 
 
 class AgentFileError(ValueError):
@@ -266,12 +279,11 @@ def layer_specs(meta: dict[str, Any]) -> list[dict[str, Any]]:
             if not (
                 _is_number(low)
                 and _is_number(high)
-                and math.isfinite(low)
-                and math.isfinite(high)
-                and low < high
+                and -MAX_ABS_SCALE <= low < high <= MAX_ABS_SCALE
             ):
                 raise AgentFileError(
-                    f"layer {i}: hardtanh needs finite numbers low < high, got {low!r}, {high!r}"
+                    f"layer {i}: hardtanh needs numbers -{MAX_ABS_SCALE:g} <= low < high <= "
+                    f"{MAX_ABS_SCALE:g}, got {low!r}, {high!r}"
                 )
         elif kind not in ("tanh", "relu"):
             raise AgentFileError(
@@ -297,7 +309,14 @@ def check_metadata(meta: dict[str, Any], specs: list[dict[str, Any]]) -> None:
         raise AgentFileError(
             f"'obs_names' has {len(names)} entries but the first layer takes {n_in} inputs"
         )
-    _number_list(meta.get("u_max"), "u_max", n_out, "> 0", lambda a: bool(np.all(a > 0)))
+    low, high = u_max_range(meta.get("task"), n_out)
+    _number_list(
+        meta.get("u_max"),
+        "u_max",
+        n_out,
+        f"between {_fmt(low)} and {_fmt(high)} per entry ({_u_max_basis(meta.get('task'), n_out)})",
+        lambda a: bool(np.all((a >= low) & (a <= high))),
+    )
     if meta.get("squash") not in ("tanh", "clip"):
         raise AgentFileError(f"'squash' must be 'tanh' or 'clip', got {meta.get('squash')!r}")
     repeat = meta.get("action_repeat", 1)
@@ -311,16 +330,61 @@ def check_metadata(meta: dict[str, Any], specs: list[dict[str, Any]]) -> None:
         return
     if not isinstance(norm, dict):
         raise AgentFileError(f"'obs_normalization' must be an object or null, got {norm!r}")
-    _number_list(norm.get("mean"), "obs_normalization.mean", n_in, "finite", lambda a: True)
+    big = MAX_ABS_SCALE
     _number_list(
-        norm.get("var"), "obs_normalization.var", n_in, ">= 0", lambda a: bool(np.all(a >= 0))
+        norm.get("mean"),
+        "obs_normalization.mean",
+        n_in,
+        f"within [-{big:g}, {big:g}]",
+        lambda a: bool(np.all(np.abs(a) <= big)),
     )
-    for key in ("epsilon", "clip"):
+    _number_list(
+        norm.get("var"),
+        "obs_normalization.var",
+        n_in,
+        f"within [0, {big * big:g}]",
+        lambda a: bool(np.all((a >= 0) & (a <= big * big))),
+    )
+    bounds = {"epsilon": OBS_EPSILON_RANGE, "clip": (1e-6, MAX_OBS_CLIP)}
+    for key, (lo, hi) in bounds.items():
         value: Any = norm.get(key)
-        if not (_is_number(value) and math.isfinite(value) and value > 0):
+        if not (_is_number(value) and math.isfinite(value) and lo <= value <= hi):
             raise AgentFileError(
-                f"'obs_normalization.{key}' must be a finite number > 0, got {value!r}"
+                f"'obs_normalization.{key}' must be a number within [{lo:g}, {hi:g}], got {value!r}"
             )
+
+
+def _fmt(values: npt.NDArray[np.float64]) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in values) + "]"
+
+
+def _task_limits(task: Any, n: int) -> npt.NDArray[np.float64] | None:
+    """The actuator limits of a task armbench knows, when it has ``n`` inputs."""
+    from armbench.envs.tasks import TASKS
+
+    if not isinstance(task, str) or task not in TASKS:
+        return None
+    limits = np.atleast_1d(np.asarray(TASKS[task].action_limit, dtype=np.float64))
+    if limits.size == 1:
+        limits = np.repeat(limits, n)
+    return limits if limits.shape == (n,) else None
+
+
+def _u_max_basis(task: Any, n: int) -> str:
+    if _task_limits(task, n) is not None:
+        return f"{U_MAX_RATIO:g} times either side of task {task!r}'s actuator limits"
+    return f"task {task!r} is not an armbench task with {n} inputs: at most {MAX_ABS_SCALE:g}"
+
+
+def u_max_range(task: Any, n: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """The accepted ``u_max`` of an agent of ``task`` with ``n`` inputs: within
+    :data:`U_MAX_RATIO` either way of the task's actuator limits (an agent's action scale is
+    the limit it was trained with), or ``(0, MAX_ABS_SCALE]`` for a task armbench does not
+    know. A scale of 1e300 would turn every action into ``inf`` in float32."""
+    limits = _task_limits(task, n)
+    if limits is None:
+        return np.full(n, np.nextafter(0.0, 1.0)), np.full(n, MAX_ABS_SCALE)
+    return limits / U_MAX_RATIO, limits * U_MAX_RATIO
 
 
 #: the observation entries a rate agent adds, per joint: its previous input / u_max
@@ -334,7 +398,13 @@ def _check_action_mode(meta: dict[str, Any], names: list[str], n_out: int, repea
         raise AgentFileError(f"'action_mode' must be 'input' or 'rate', got {mode!r}")
     if mode == "input":
         return
-    _number_list(meta.get("rate_step"), "rate_step", n_out, "> 0", lambda a: bool(np.all(a > 0)))
+    _number_list(
+        meta.get("rate_step"),
+        "rate_step",
+        n_out,
+        f"within (0, {MAX_RATE_STEP:g}]",
+        lambda a: bool(np.all((a > 0) & (a <= MAX_RATE_STEP))),
+    )
     tail = [f"{RATE_INPUT_PREFIX}{j + 1}" for j in range(n_out)]
     if names[-n_out:] != tail:
         raise AgentFileError(

@@ -16,7 +16,9 @@ servo LQR of :mod:`armbench.baselines` have this form (their ``affine_law()``).
 controller's ``predict`` (:mod:`armbench.evaluate.episodes`): observations delayed by ``delay``
 steps, actions saturated at the controller's limits and cast to float32, rows whose episode
 ended parked with a zero input, a row whose controller output or state stops being finite
-stopped there (what the seed-by-seed re-run of the Python loop records). The plant step is
+stopped there (what the seed-by-seed re-run of the Python loop records), and a non-finite
+action (a controller output that is finite but overflows the float32 action or its scale) an
+error (``ValueError``), as ``env.step`` raises on one. The plant step is
 :func:`armbench.envs.stepper.step_batch`, the same compiled kernel the envs run.
 
 :func:`run_mlp_episodes` does the same for a feed-forward policy network (the learned
@@ -41,6 +43,25 @@ from armbench.envs.stepper import step_batch, true_tracking
 def _saturates(u, u_sat):
     """True where the saturated input differs from the command (the policies' test)."""
     return abs(u - u_sat) > 1e-12 * max(1.0, abs(u_sat))
+
+
+@jit_inline
+def _require_finite_actions(u_cmd, step):
+    """The action contract of ``env.step`` (:func:`armbench.envs.core.checked_actions`): a
+    non-finite input is an error (``ValueError``), never simulated or scored."""
+    rows, n = u_cmd.shape
+    for i in range(rows):
+        for q in range(n):
+            if not math.isfinite(u_cmd[i, q]):
+                raise ValueError(
+                    "the action of row "
+                    + str(i)
+                    + " at step "
+                    + str(step)
+                    + " is not finite (NaN/inf); actions must be finite actuator inputs "
+                    "(env.step rejects NaN/inf): check the controller's or agent's scales "
+                    "(u_max, normalisation)"
+                )
 
 
 #: layer kinds of a packed network (:func:`mlp_actions`)
@@ -238,6 +259,7 @@ def run_mlp_episodes(
         if rate or decide:  # between decisions the held action is sent: no forward pass
             a = mlp_actions(seen, net)
         _send_actions(a, decide, rate_step, out_scale, act_scale, alive, seen, held, u_cmd)
+        _require_finite_actions(u_cmd, k)
         live = _advance(
             k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
         )
@@ -397,6 +419,7 @@ def run_affine_episodes(
             xc[i] = xn
             for q in range(n):
                 u_cmd[i, q] = np.float64(np.float32(u_sat[q] / divisor[q])) * act_scale[q]
+        _require_finite_actions(u_cmd, k)
         total += _advance(
             k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
         )
@@ -556,6 +579,7 @@ def run_model_episodes(
             xc[i] = xn
             for q in range(n):
                 u_cmd[i, q] = np.float64(np.float32(u_sat[q] / divisor[q])) * act_scale[q]
+        _require_finite_actions(u_cmd, k)
         total += _advance(
             k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
         )
