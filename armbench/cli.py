@@ -148,7 +148,7 @@ def _split(text: str | None) -> list[str] | None:
 def _cmd_report(args: argparse.Namespace) -> int:
     from armbench.evaluate.api import report
 
-    text = report(args.dir)
+    text = report(args.dir, command="armbench " + " ".join(sys.argv[1:]))
     print(text if args.full else text.split("## All tasks pooled")[0].rstrip())
     return 0
 

@@ -38,7 +38,7 @@ from armbench.agents.imitation import (
 )
 from armbench.agents.importing import actor_layers, obs_normalization
 from armbench.agents.rate import RateAction, rate_vec_env_class
-from armbench.files import write_atomic
+from armbench.files import DirectoryLock, write_atomic
 
 
 def _algo_class(algo: str) -> Any:
@@ -217,9 +217,10 @@ def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Pa
         A fresh run (no ``resume``) into a run directory that holds an earlier run.
     ValueError
         ``resume`` with options other than the run's; ``config.imitation`` without ``expert``.
+    DirectoryBusyError
+        Another armbench command (a second ``train`` of the same run) holds the run directory.
     """
     import torch
-    from stable_baselines3.common.vec_env import VecNormalize
 
     _check_expert(config, expert)
     env_id = config.env_id
@@ -231,6 +232,21 @@ def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Pa
     timesteps = config.timesteps or hp.n_timesteps
     torch.set_num_threads(1)  # reproducible curves on CPU
     run = run_directory(config)
+    with DirectoryLock(run, what="--out or --seed"):  # from the first check to the last file
+        return _train_in(run, config, expert, hp, n_envs, timesteps)
+
+
+def _train_in(
+    run: Path,
+    config: TrainConfig,
+    expert: Callable[[Any], Any] | None,
+    hp: Any,
+    n_envs: int,
+    timesteps: int,
+) -> Path:
+    """:func:`train` into the locked run directory ``run``."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
     algo_cls = _algo_class(config.algo)
     off_policy = config.algo in ("sac", "td3")
     identity = run_identity(

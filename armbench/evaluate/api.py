@@ -328,18 +328,28 @@ def _planned_specs(specs: Sequence[ControllerSpec], units: Sequence[Unit]) -> li
     return [planned.get(s.name, s) for s in specs]
 
 
-def report(out_dir: str | Path) -> str:
-    """Rebuild ``report.md`` and the figures of a finished run from its stored results."""
+def report(out_dir: str | Path, command: str = "") -> str:
+    """Rebuild ``report.md`` and the figures of a finished run from its stored results,
+    holding the folder's lock (:class:`~armbench.evaluate.storage.ResultsLock`) throughout.
+
+    Raises
+    ------
+    ResultsBusyError
+        Another armbench command (an ``evaluate`` or ``report``) writes into the folder.
+    """
     from armbench.evaluate.results import read_tables
 
     out = Path(out_dir)
-    rows = read_tables(out)
-    meta_path = out / "run.json"
-    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
-    units = unit_files(out, meta.get("unit_keys"))
-    tables = TaskTables.build(rows)
-    drawn = write_figures(out, rows, units=units, cells=tables.cells)
-    return build_report(out, rows, meta, drawn, units, tables)
+    if not out.is_dir():
+        read_tables(out)  # its error names what is missing; the lock would create the folder
+    with ResultsLock(out, command or "armbench report"):  # as evaluate: one writer per folder
+        rows = read_tables(out)
+        meta_path = out / "run.json"
+        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        units = unit_files(out, meta.get("unit_keys"))
+        tables = TaskTables.build(rows)
+        drawn = write_figures(out, rows, units=units, cells=tables.cells)
+        return build_report(out, rows, meta, drawn, units, tables)
 
 
 __all__ = ["Evaluation", "evaluate", "leaderboard_markdown", "plan", "report"]

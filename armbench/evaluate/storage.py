@@ -6,9 +6,9 @@ exactly the ones the unit's definition implies — one per controller x case x s
 joint, the right controller and scenario, real numbers, flags in {0, 1}, non-negative
 quantities non-negative. A unit that fails is recomputed, and the report counts it.
 
-:class:`ResultsLock` holds an OS file lock (``fcntl.flock``) on ``OUT/.armbench.lock`` for the
-whole run: a second command into the same directory fails at once, naming the holder's PID and
-command.
+:class:`ResultsLock` (:class:`armbench.files.DirectoryLock`) holds an OS file lock
+(``fcntl.flock``) on ``OUT/.armbench.lock`` for the whole command (``evaluate`` and ``report``):
+a second command into the same directory fails at once, naming the holder's PID and command.
 """
 
 from __future__ import annotations
@@ -19,14 +19,14 @@ import hashlib
 import json
 import math
 import os
-import sys
 import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import numpy as np
+
+from armbench.files import DirectoryBusyError, DirectoryLock
 
 #: Whole-loop flags: 1.0 or 0.0.
 FLAG_METRICS = frozenset({"success", "diverged", "controller_diverged", "error"})
@@ -128,48 +128,8 @@ def check_writable(directory: Path) -> None:
         ) from exc
 
 
-class ResultsBusyError(ValueError):
-    """Another armbench command holds the results directory (the message names it)."""
-
-
-class ResultsLock:
-    """An exclusive OS lock on a results directory for the duration of a run."""
-
-    NAME = ".armbench.lock"
-
-    def __init__(self, directory: Path, command: str = "") -> None:
-        self.path = directory / self.NAME
-        self.command = command or " ".join(sys.argv)
-        self.fd: int | None = None
-
-    def __enter__(self) -> ResultsLock:
-        import fcntl
-
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 4096, 0).decode(errors="replace").strip()
-            os.close(fd)
-            raise ResultsBusyError(
-                f"{self.path.parent} is in use by another armbench run ({holder or 'unknown'}); "
-                "wait for it to finish or choose another --out"
-            ) from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid {os.getpid()}: {self.command}\n".encode(), 0)
-        self.fd = fd
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if self.fd is not None:
-            os.ftruncate(self.fd, 0)
-            os.close(self.fd)  # closing releases the lock
-            self.fd = None
+ResultsBusyError = DirectoryBusyError
+ResultsLock = DirectoryLock
 
 
 #: How a stored trace's arrays are written: float64, little-endian, C order, base64.

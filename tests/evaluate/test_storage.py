@@ -183,7 +183,7 @@ def test_a_second_run_into_a_locked_directory_fails_at_once(tmp_path: Path) -> N
             "    print(e); sys.exit(3)\n"
         )
         other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-        assert other.returncode == 3 and "in use by another armbench run" in other.stdout
+        assert other.returncode == 3 and "in use by another armbench command" in other.stdout
     with ResultsLock(tmp_path):  # released
         pass
 
