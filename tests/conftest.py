@@ -6,10 +6,14 @@ training of ``tests/agents/conftest.py``) are kept on one worker by an ``xdist_g
 """
 
 import os
+import tempfile
 
 import pytest
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+# the per-user results key of the stored units (armbench.evaluate.storage.results_key): one for
+# the session (its workers and subprocesses inherit it), never the user's own
+os.environ.setdefault("ARMBENCH_CONFIG_DIR", tempfile.mkdtemp(prefix="armbench-test-config-"))
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 #: session fixtures too expensive to build on every worker -> the group that shares them

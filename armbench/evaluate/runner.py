@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import hmac
 import json
 import math
 import os
@@ -53,6 +54,7 @@ from armbench.evaluate.storage import (
     encode_trace,
     encode_value,
     rows_digest,
+    rows_mac,
     validate_rows,
 )
 from armbench.files import write_atomic
@@ -147,6 +149,7 @@ class UnitResult:
             "controller_steps": self.controller_steps,
             "rows": [{**r, "value": encode_value(r["value"])} for r in self.rows],
             "rows_sha256": rows_digest(self.rows),
+            "rows_hmac": rows_mac(self.rows),
             "trace": None if self.trace is None else encode_trace(self.trace),
             "timing": self.timing,
         }
@@ -298,9 +301,15 @@ def error_result(unit: Unit, message: str, wall_time_s: float = 0.0) -> UnitResu
 
 
 def validate_unit(unit: Unit, data: dict[str, Any], result: UnitResult) -> str | None:
-    """Why a stored unit cannot be reused (None: it can): checksum, then schema."""
+    """Why a stored unit cannot be reused (None: it can): checksum, this user's HMAC
+    (:func:`~armbench.evaluate.storage.rows_mac`), then schema."""
     if data.get("rows_sha256") != rows_digest(result.rows):
         return "its rows do not match their checksum"
+    if not hmac.compare_digest(str(data.get("rows_hmac")), rows_mac(result.rows)):
+        return (
+            "its rows are not signed with this user's results key (edited, or written by "
+            "another user)"
+        )
     expected = None if unit.scenario.kind == "linear" else set(row_keys(unit))
     return validate_rows(result.rows, unit.controller.name, unit.label, expected)
 

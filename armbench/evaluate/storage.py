@@ -1,10 +1,18 @@
-"""Stored results that cannot lie, and one run at a time per results directory.
+"""Stored results that are checked before reuse, and one run at a time per results directory.
 
 A stored unit is reused only when its definition's fingerprint matches *and* the unit passes
-:func:`validate_unit`: the SHA-256 of its rows (written with them) matches, and the rows are
+:func:`validate_unit`: the SHA-256 of its rows (written with them) matches (accidents), their
+HMAC-SHA-256 under this user's secret key (:func:`results_key`, made on first use in
+:func:`config_dir`) matches (edits: a unit edited and re-checksummed without the key, or
+written by another user or machine, is recomputed), and the rows are
 exactly the ones the unit's definition implies — one per controller x case x seed x metric x
 joint, the right controller and scenario, real numbers, flags in {0, 1}, non-negative
 quantities non-negative. A unit that fails is recomputed, and the report counts it.
+
+Threat model: the key guards against anyone who cannot read the user's key file (another
+user, a results folder copied from elsewhere, a script that edits rows and recomputes
+:func:`rows_digest`). Code running as the user can read the key and forge a unit; a
+submission's ``verify`` rests on re-execution, not on these checks.
 
 :class:`ResultsLock` (:class:`armbench.files.DirectoryLock`) holds an OS file lock
 (``fcntl.flock``) on ``OUT/.armbench.lock`` for the whole command (``evaluate`` and ``report``):
@@ -15,10 +23,13 @@ from __future__ import annotations
 
 import base64
 import binascii
+import contextlib
 import hashlib
+import hmac
 import json
 import math
 import os
+import secrets
 import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -72,10 +83,86 @@ def decode_value(value: float | str | None) -> float:
     return float(value)
 
 
-def rows_digest(rows: Iterable[dict[str, Any]]) -> str:
-    """SHA-256 of the rows as stored (JSON, sorted keys; non-finite values encoded)."""
+def _canonical_rows(rows: Iterable[dict[str, Any]]) -> bytes:
     encoded = [{**r, "value": encode_value(float(r["value"]))} for r in rows]
-    return hashlib.sha256(json.dumps(encoded, sort_keys=True).encode()).hexdigest()
+    return json.dumps(encoded, sort_keys=True).encode()
+
+
+def rows_digest(rows: Iterable[dict[str, Any]]) -> str:
+    """SHA-256 of the rows as stored (JSON, sorted keys; non-finite values encoded): catches
+    accidents (a truncated or bit-flipped file), not edits: anyone can recompute it."""
+    return hashlib.sha256(_canonical_rows(rows)).hexdigest()
+
+
+def rows_mac(rows: Iterable[dict[str, Any]], key: bytes | None = None) -> str:
+    """HMAC-SHA-256 of the rows as stored under this user's results key (:func:`results_key`):
+    a unit edited and re-checksummed by anyone without that key fails it and is recomputed."""
+    return hmac.new(key or results_key(), _canonical_rows(rows), hashlib.sha256).hexdigest()
+
+
+#: Environment variable naming the directory of armbench's per-user configuration (default
+#: ``$XDG_CONFIG_HOME/armbench``, else ``~/.config/armbench``).
+CONFIG_DIR_VAR = "ARMBENCH_CONFIG_DIR"
+#: The file of the per-user results key, in that directory (32 random bytes, hex, mode 0600).
+KEY_FILE = "results-key"
+
+
+def config_dir() -> Path:
+    """armbench's per-user configuration directory (see :data:`CONFIG_DIR_VAR`)."""
+    explicit = os.environ.get(CONFIG_DIR_VAR)
+    if explicit:
+        return Path(explicit)
+    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+    return Path(base) / "armbench"
+
+
+def results_key() -> bytes:
+    """This user's secret key of the stored units, made on first use (32 random bytes in
+    ``config_dir()/results-key``, mode 0600; two processes making it at once agree on one).
+
+    Raises
+    ------
+    ResultsKeyError
+        The key file cannot be made or read, or is not a key (the message names the file).
+    """
+    path = config_dir() / KEY_FILE
+    cached = _KEY_CACHE.get(str(path))
+    if cached is not None:
+        return cached
+    try:
+        if not path.is_file():
+            _make_key(path)
+        with open(path, "rb") as f:
+            text = f.read(1024).strip()
+        key = bytes.fromhex(text.decode("ascii"))
+    except (OSError, ValueError) as exc:
+        raise ResultsKeyError(
+            f"cannot use the results key {path} ({exc}); delete it to make a new one (stored "
+            f"units are then recomputed once), or set {CONFIG_DIR_VAR} to a writable directory"
+        ) from exc
+    if len(key) < 16:
+        raise ResultsKeyError(f"the results key {path} is too short; delete it to make a new one")
+    _KEY_CACHE[str(path)] = key
+    return key
+
+
+_KEY_CACHE: dict[str, bytes] = {}
+
+
+class ResultsKeyError(ValueError):
+    """The per-user results key cannot be made or read."""
+
+
+def _make_key(path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".results-key.")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(secrets.token_hex(32) + "\n")
+        with contextlib.suppress(FileExistsError):  # another process made it first: theirs
+            os.link(tmp, path)  # atomic, and never over another process's key
+    finally:
+        os.unlink(tmp)
 
 
 def validate_rows(

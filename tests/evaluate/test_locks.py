@@ -66,15 +66,17 @@ def test_evaluate_holds_its_lock_until_the_last_file_is_written(tmp_path: Path) 
 def test_report_refuses_a_folder_another_command_writes(tmp_path: Path) -> None:
     # before: report took no lock and rewrote report.md and figures/ beside an evaluate
     evaluate(out_dir=tmp_path, figures=False, **KW)  # type: ignore[arg-type]
-    with ResultsLock(tmp_path, "armbench evaluate --suite standard"):
-        with pytest.raises(ResultsBusyError, match="armbench evaluate --suite standard"):
-            report(tmp_path)
+    with (
+        ResultsLock(tmp_path, "armbench evaluate --suite standard"),
+        pytest.raises(ResultsBusyError, match="armbench evaluate --suite standard"),
+    ):
+        report(tmp_path)
     report(tmp_path)  # released: fine
     assert lock_is_free(tmp_path / ResultsLock.NAME)
 
 
 def test_report_of_a_missing_folder_creates_nothing(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="holds no results.json"):
+    with pytest.raises(ValueError, match=r"holds no results\.json"):
         report(tmp_path / "missing")
     assert not (tmp_path / "missing").exists()
 
@@ -83,7 +85,9 @@ def test_a_second_train_into_the_same_run_is_refused_from_the_start(tmp_path: Pa
     # before: a second train started 1 s after the first (no checkpoint yet) overwrote it
     config = TrainConfig(algo="ppo", task="khan-tracking", out=str(tmp_path), timesteps=64)
     run = run_directory(config)
-    with DirectoryLock(run, "armbench train --algo ppo --task khan-tracking"):
-        with pytest.raises(DirectoryBusyError, match="armbench train --algo ppo"):
-            train(config)
+    with (
+        DirectoryLock(run, "armbench train --algo ppo --task khan-tracking"),
+        pytest.raises(DirectoryBusyError, match="armbench train --algo ppo"),
+    ):
+        train(config)
     assert sorted(p.name for p in run.iterdir()) == [DirectoryLock.NAME]  # nothing written

@@ -157,16 +157,56 @@ def test_a_report_leaves_out_a_malformed_trace_and_says_so(tmp_path: Path, trace
 
 
 def test_a_tampered_unit_with_a_forged_checksum_fails_the_schema(tmp_path: Path) -> None:
-    from armbench.evaluate.storage import rows_digest
+    from armbench.evaluate.storage import rows_digest, rows_mac
 
     evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
     path = pd_unit(tmp_path)
     data = json.loads(path.read_text())
     next(r for r in data["rows"] if r["metric"] == "success")["value"] = 7.0
     data["rows_sha256"] = rows_digest(data["rows"])
+    data["rows_hmac"] = rows_mac(data["rows"])  # even with the user's key, the schema holds
     path.write_text(json.dumps(data))
     with pytest.warns(EvaluationNotice, match="success = 7.0 is not a 0/1 flag"):
         evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
+
+
+def test_an_edited_cost_with_a_recomputed_checksum_is_recomputed(tmp_path: Path) -> None:
+    # before: rows_digest is public, so an edited cost re-checksummed with it was reused
+    from armbench.evaluate.storage import rows_digest
+
+    first = evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
+    path = pd_unit(tmp_path)
+    data = json.loads(path.read_text())
+    cost = next(r for r in data["rows"] if r["metric"] == "cost")
+    true_cost, cost["value"] = cost["value"], 0.0
+    data["rows_sha256"] = rows_digest(data["rows"])
+    path.write_text(json.dumps(data))
+    with pytest.warns(EvaluationNotice, match="not signed with this user's results key"):
+        again = evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
+    assert again.reused == first.reused + 1  # the other unit only
+    rows = json.loads(path.read_text())["rows"]
+    assert next(r for r in rows if r["metric"] == "cost")["value"] == true_cost
+
+
+def test_the_results_key_is_made_once_private_and_shared(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from armbench.evaluate import storage
+
+    monkeypatch.setenv(storage.CONFIG_DIR_VAR, str(tmp_path / "cfg"))
+    key = storage.results_key()
+    path = tmp_path / "cfg" / storage.KEY_FILE
+    assert len(key) == 32 and path.stat().st_mode & 0o077 == 0
+    storage._KEY_CACHE.clear()
+    assert storage.results_key() == key  # read back, not made anew
+    rows = [{"controller": "a", "scenario": "s", "seed": 1, "metric": "cost", "joint": None,
+             "value": 1.0}]  # fmt: skip
+    assert storage.rows_mac(rows) != storage.rows_mac(rows, b"another user's key" * 2)
+    path.write_text("not hex")
+    storage._KEY_CACHE.clear()
+    with pytest.raises(storage.ResultsKeyError, match="delete it to make a new one"):
+        storage.results_key()
+    storage._KEY_CACHE.clear()
 
 
 def test_a_second_run_into_a_locked_directory_fails_at_once(tmp_path: Path) -> None:
