@@ -78,7 +78,24 @@ def _import_file(path: Path, target: str) -> Any:
         raise ControllerSpecError(f"controller {target!r}: {path} is not a Python file")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
-    spec.loader.exec_module(module)
+    folder = str(resolved.parent)
+    added = folder not in sys.path
+    if added:  # its sibling modules import, for this import only
+        sys.path.insert(0, folder)
+    try:
+        spec.loader.exec_module(module)
+    except ModuleNotFoundError as exc:
+        del sys.modules[name]
+        raise ControllerSpecError(
+            f"controller {target!r}: {path} imports a module that is not found ({exc}); keep "
+            f"its modules beside it in {resolved.parent}, or install the package it needs"
+        ) from exc
+    except BaseException:
+        del sys.modules[name]
+        raise
+    finally:
+        if added and folder in sys.path:
+            sys.path.remove(folder)
     return module
 
 
@@ -103,9 +120,18 @@ def import_path(obj: Any) -> str | None:
     return f"{module}:{qualname}" if found is obj else None
 
 
+#: Limits of the sources :func:`code_digest` hashes beside the defining file (beyond either,
+#: only the modules of the same folder or package that are loaded are hashed).
+MAX_SOURCE_FILES = 2000
+MAX_SOURCE_BYTES = 64 << 20
+
+
 def code_digest(obj: Any) -> str | None:
-    """SHA-256 of the source file that defines ``obj`` (a function, a class, or an instance's
-    class); None when there is no such file (a notebook cell, the interactive prompt)."""
+    """SHA-256 of the sources that define ``obj`` (a function, a class, or an instance's
+    class): its file and every other Python file its own folder (a plain folder: its ``*.py``
+    files) or its top-level package (every ``*.py`` under it) contributes, so a change in a
+    sibling module (a gain kept in ``gains.py``) changes the digest. None when there is no
+    source file (a notebook cell, the interactive prompt)."""
     target = obj if inspect.isfunction(obj) or inspect.isclass(obj) else type(obj)
     target = getattr(target, "func", target)  # functools.partial
     try:
@@ -114,4 +140,45 @@ def code_digest(obj: Any) -> str | None:
         return None
     if path is None or not Path(path).is_file():
         return None
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    own = Path(path).resolve()
+    root, files = _source_files(own)
+    sha = hashlib.sha256()
+    for file in files:
+        try:
+            data = file.read_bytes()
+        except OSError:  # a file that vanished or cannot be read: its name still counts
+            data = b"<unreadable>"
+        sha.update(str(file.relative_to(root)).encode() + b"\0" + data + b"\0")
+    return sha.hexdigest()
+
+
+def _source_files(own: Path) -> tuple[Path, list[Path]]:
+    """The root and the sorted Python files of ``own``'s package or folder (``own`` always)."""
+    root = own.parent
+    recursive = (root / "__init__.py").is_file()
+    while (root.parent / "__init__.py").is_file():
+        root = root.parent
+    pattern = "**/*.py" if recursive else "*.py"
+    files: set[Path] = {own}
+    size = 0
+    for file in root.glob(pattern):
+        if len(files) > MAX_SOURCE_FILES or size > MAX_SOURCE_BYTES:
+            files = {own} | _loaded_files(root)
+            break
+        if file.is_file():
+            files.add(file.resolve() if file.is_symlink() else file)
+            size += file.stat().st_size
+    inside = sorted(f for f in files if f.is_relative_to(root))
+    return root, inside
+
+
+def _loaded_files(root: Path) -> set[Path]:
+    """The source files under ``root`` of the modules this process has loaded."""
+    found = set()
+    for module in list(sys.modules.values()):
+        name = getattr(module, "__file__", None)
+        if isinstance(name, str) and name.endswith(".py"):
+            path = Path(name).resolve()
+            if path.is_relative_to(root):
+                found.add(path)
+    return found

@@ -464,7 +464,8 @@ PROBE_ROWS = 8
 def probe(spec: ControllerSpec, design_env: Any) -> tuple[str, bool]:
     """Check user code against the contract on ``design_env`` and fingerprint its behaviour.
 
-    Builds the controller, asks it for actions on :data:`PROBE_ROWS` reset observations one at
+    Builds the controller, asks it for actions on :data:`PROBE_ROWS` observations
+    (:func:`probe_observations`: every entry non-zero) one at
     a time (shape, dtype and finiteness checked against the env's action space), then once as a
     batch. Returns the SHA-256 of the single-observation actions and whether the batch call
     gave the same actions.
@@ -474,7 +475,6 @@ def probe(spec: ControllerSpec, design_env: Any) -> tuple[str, bool]:
     ControllerSpecError
         The factory or ``predict`` raised, or the actions do not fit the env.
     """
-    from armbench.envs.vector import ArmVectorEnv
 
     base = design_env.unwrapped
     task = base.task.name
@@ -488,17 +488,18 @@ def probe(spec: ControllerSpec, design_env: Any) -> tuple[str, bool]:
             f"{type(exc).__name__}: {exc}"
         ) from exc
     inner = policy.policy if isinstance(policy, PerSeedPolicy) else policy
-    obs, _ = ArmVectorEnv(PROBE_ROWS, task=base.task).reset(seed=0)
+    obs = probe_observations(base.task)
     shape = tuple(design_env.action_space.shape)
     single = []
     for row in obs:
         try:
-            action, _ = inner.predict(row, None, episode_start=np.ones(1, bool), deterministic=True)
+            out = inner.predict(row, None, episode_start=np.ones(1, bool), deterministic=True)
         except Exception as exc:  # the user's predict: named with its type
             raise ControllerSpecError(
                 f"controller {spec.name!r}: predict() failed on an observation of task "
                 f"{task!r}: {type(exc).__name__}: {exc}"
             ) from exc
+        action = predict_action(out, spec.name)
         single.append(check_action(action, shape, spec.name, task))
     actions = np.stack(single)
     batched = False
@@ -511,6 +512,31 @@ def probe(spec: ControllerSpec, design_env: Any) -> tuple[str, bool]:
     except Exception:
         batched = False
     return hashlib.sha256(actions.astype(np.float64).tobytes()).hexdigest(), batched
+
+
+def predict_action(out: Any, name: str) -> Any:
+    """The action of a ``predict`` result, which SB3's contract makes ``(action, state)``."""
+    if isinstance(out, tuple) and len(out) == 2:
+        return out[0]
+    kind = f"an array of shape {np.shape(out)}" if isinstance(out, np.ndarray) else type(out)
+    raise ControllerSpecError(
+        f"controller {name!r}: predict() returned {kind}, but the policy contract (SB3's) is "
+        "a tuple (action, state); return (action, None) from a controller without state"
+    )
+
+
+def probe_observations(task: Any) -> npt.NDArray[np.float32]:
+    """:data:`PROBE_ROWS` observations of ``task`` with every entry non-zero: reset
+    observations (seed 0) whose zero entries (an integral of the error, a reference rate at
+    rest) are drawn from ``+-[0.05, 0.5]`` (seeded), so that a controller's dependence on any
+    observation entry shows in its probe actions."""
+    from armbench.envs.vector import ArmVectorEnv
+
+    obs, _ = ArmVectorEnv(PROBE_ROWS, task=task).reset(seed=0)
+    rng = np.random.default_rng(20240917)
+    draw = rng.uniform(0.05, 0.5, obs.shape) * rng.choice([-1.0, 1.0], obs.shape)
+    out = np.where(np.abs(obs) < 1e-3, draw, obs).astype(np.float32)
+    return np.ascontiguousarray(out)
 
 
 def check_action(action: Any, shape: tuple[int, ...], name: str, task: str) -> np.ndarray:
