@@ -17,7 +17,7 @@ import armbench
 from armbench.baselines.targets import ControllerSpecError
 from armbench.evaluate.controllers import ControllerSpec, default_controllers, probe, resolve
 from armbench.evaluate.episodes import design_env
-from armbench.evaluate.figures import start_figures, write_figures
+from armbench.evaluate.figures import prune_stale_figures, start_figures, write_figures
 from armbench.evaluate.notices import notify
 from armbench.evaluate.report import TaskTables, build_report, leaderboard_markdown, unit_files
 from armbench.evaluate.results import cell_table, sort_rows, write_tables
@@ -291,6 +291,8 @@ def _write_outputs(
         if figure_jobs
         else None
     )
+    if drawing is None and (out / "figures").is_dir():
+        prune_stale_figures(out / "figures", [])  # the report links none: none of ours stay
     with drawing if drawing is not None else contextlib.nullcontext():
         tables = TaskTables.build(rows, cells=cells)
         write_tables(rows, out)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import io
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -591,7 +592,9 @@ class FigureDrawing:
                 drawn = [f.result() for f in self._futures]
             finally:
                 self.close()
-        return [p for p in drawn if p is not None]
+        paths = [p for p in drawn if p is not None]
+        prune_stale_figures(self._inputs.fig_dir, paths)
+        return paths
 
     def close(self) -> None:
         """Stop the workers (what is not drawn yet is cancelled)."""
@@ -605,6 +608,30 @@ class FigureDrawing:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+#: The list of the figures armbench drew last into a ``figures/`` folder (JSON, names only).
+FIGURE_LIST = ".armbench-figures.json"
+
+
+def prune_stale_figures(fig_dir: Path, drawn: Sequence[Path]) -> list[Path]:
+    """Delete the figures an earlier run drew into ``fig_dir`` that this one did not (a rerun
+    with another selection), and record this run's: only files armbench listed as its own
+    are removed, never a file a user put there. Returns the removed files."""
+    listing = fig_dir / FIGURE_LIST
+    names = {p.name for p in drawn}
+    try:
+        earlier = json.loads(listing.read_text()) if listing.is_file() else []
+    except (OSError, ValueError):
+        earlier = []
+    removed = []
+    for name in earlier if isinstance(earlier, list) else []:
+        path = fig_dir / str(name)
+        if str(name) not in names and Path(str(name)).name == str(name) and path.is_file():
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    write_atomic(listing, json.dumps(sorted(names)) + "\n")
+    return removed
 
 
 def start_figures(
