@@ -334,12 +334,21 @@ def stored_results(
             continue
         fingerprint = unit.fingerprint()  # outside the try: its errors are not the file's
         try:
-            data = json.loads(path.read_text())
+            with open(path, "rb") as f:  # bounded: a unit file is far below the limit
+                raw = f.read(MAX_UNIT_BYTES + 1)
+            if len(raw) > MAX_UNIT_BYTES:
+                raise ValueError(f"above {MAX_UNIT_BYTES} bytes")
+            data = json.loads(raw)
             if data["fingerprint"] != fingerprint or data["status"] != "ok":
                 continue  # stale (another definition or armbench) or an error to retry
             result = UnitResult.from_json(data)
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError):
-            rejected[unit.key] = "the file is damaged"
+        except (KeyError, TypeError, ValueError, AttributeError, RecursionError) as exc:
+            # ValueError: JSONDecodeError, UnicodeDecodeError; RecursionError: JSON nested
+            # deeper than Python's recursion limit
+            rejected[unit.key] = f"the file is damaged ({type(exc).__name__})"
+            continue
+        except OSError as exc:  # unreadable (mode 000): recomputed and replaced by rename
+            rejected[unit.key] = f"the file cannot be read ({exc.strerror})"
             continue
         reason = validate_unit(unit, data, result)
         if reason is None:
@@ -347,6 +356,32 @@ def stored_results(
         else:
             rejected[unit.key] = reason
     return done, rejected
+
+
+#: Size limit of a unit file read back [bytes] (a unit of 10,000 seeds is a few MB).
+MAX_UNIT_BYTES = 256 << 20
+
+
+def check_unit_paths(units_dir: Path, units: Sequence[Unit]) -> None:
+    """Before any work: ``units_dir`` is writable and every unit to compute can be written
+    (its path is free or a regular file, which the atomic rename replaces whatever its mode).
+
+    Raises
+    ------
+    ValueError
+        The folder is not writable, or a unit's path is a directory or another non-file.
+    """
+    from armbench.evaluate.storage import check_writable
+
+    check_writable(units_dir)
+    for unit in units:
+        path = units_dir / f"{unit.key}.json"
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            kind = "a symlink" if path.is_symlink() else "a directory or special file"
+            raise ValueError(
+                f"{path} is {kind}, not a unit file, so its result could not be stored; "
+                "remove it and run the command again"
+            )
 
 
 def load_finished(units_dir: Path, units: Sequence[Unit]) -> dict[str, UnitResult]:
@@ -467,6 +502,7 @@ def run_units(
     units_dir.mkdir(parents=True, exist_ok=True)
     done = load_finished(units_dir, units) if stored is None else dict(stored)
     todo = [u for u in units if u.key not in done]
+    check_unit_paths(units_dir, todo)
     total, count = len(units), len(done)
 
     expected = {u.key: u.fingerprint() for u in todo}
