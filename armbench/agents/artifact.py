@@ -15,8 +15,11 @@ resuming training with SB3, but :func:`armbench.agents.load` never opens them.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import math
+import os
+import stat
 import tokenize
 import zipfile
 import zlib
@@ -131,41 +134,104 @@ def write_agent(directory: Path, meta: dict[str, Any], layers: list[Layer]) -> P
 
 
 def read_agent(directory: Path) -> tuple[dict[str, Any], list[Layer]]:
-    """Read and verify an agent directory: sizes, hashes, format, layers and their chaining.
+    """Read and verify an agent directory: file kinds, sizes, hashes, format, layers and their
+    chaining.
 
     Raises
     ------
     AgentFileError
-        For every malformed directory: a missing file, a file above its size limit
-        (:data:`MAX_JSON_BYTES`, :data:`MAX_WEIGHTS_BYTES`), JSON nested deeper than
+        For every malformed directory: a missing file, a file that is not a regular file inside
+        the directory (a FIFO, a device, a symlink leading out of it), a file above its size
+        limit (:data:`MAX_JSON_BYTES`, :data:`MAX_WEIGHTS_BYTES`), JSON nested deeper than
         :data:`MAX_JSON_DEPTH` or not of the documented schema, a hash that differs from
         ``manifest.json``, an unreadable archive, an array above :data:`MAX_ARRAY_ELEMENTS` or
         of another shape or dtype than its layer states, layers that do not chain, an
-        observation normalisation or ``u_max`` of the wrong length, non-finite numbers or
-        negative variances. Nothing is read before its size is checked.
+        observation normalisation or ``u_max`` of the wrong length or out of its range,
+        non-finite numbers or negative variances. Every file is read once, with its size
+        limit, and parsed from what was hashed.
     """
     if not directory.is_dir():
         raise AgentFileError(f"agent directory {directory} does not exist")
-    manifest = read_json(directory / "manifest.json")
+    manifest = parse_json(directory / "manifest.json", read_bounded(directory, "manifest.json"))
     if not isinstance(manifest, dict):
         raise AgentFileError(f"{directory}/manifest.json must be a JSON object of file -> hash")
+    data = {}
     for name in FILES:
-        path = directory / name
-        if not path.is_file():
-            raise AgentFileError(f"{directory}: {name} is missing")
-        limit = MAX_WEIGHTS_BYTES if name == "weights.npz" else MAX_JSON_BYTES
-        _check_size(path, limit)
-        if manifest.get(name) != sha256(path):
+        data[name] = read_bounded(directory, name)
+        if manifest.get(name) != hashlib.sha256(data[name]).hexdigest():
             raise AgentFileError(
-                f"{path}: SHA-256 does not match manifest.json (corrupt, truncated or modified "
-                "file); re-export the agent or restore the file"
+                f"{directory / name}: SHA-256 does not match manifest.json (corrupt, truncated "
+                "or modified file); re-export the agent or restore the file"
             )
-    return read_verified(directory)
+    return _parse_agent(directory, data["agent.json"], data["weights.npz"])
 
 
 def read_verified(directory: Path) -> tuple[dict[str, Any], list[Layer]]:
-    """Read an agent directory whose hashes were checked (see :func:`read_agent`)."""
-    meta = read_json(directory / "agent.json")
+    """Read an agent directory without its manifest check (see :func:`read_agent`)."""
+    return _parse_agent(
+        directory, read_bounded(directory, "agent.json"), read_bounded(directory, "weights.npz")
+    )
+
+
+def _limit(name: str) -> int:
+    return MAX_WEIGHTS_BYTES if name == "weights.npz" else MAX_JSON_BYTES
+
+
+def read_bounded(directory: Path, name: str) -> bytes:
+    """The bytes of ``directory/name``, which must be a regular file inside ``directory`` (a
+    symlink may point within it), read with its size limit; never blocks on a FIFO.
+
+    Raises
+    ------
+    AgentFileError
+        Missing, not a regular file, outside the directory, above the limit, or unreadable.
+    """
+    path = directory / name
+    limit = _limit(name)
+    try:
+        real = path.resolve(strict=True)
+    except (OSError, RuntimeError):  # missing, a dangling or looping symlink
+        raise AgentFileError(f"{directory}: {name} is missing") from None
+    if not real.is_relative_to(directory.resolve()):
+        raise AgentFileError(
+            f"{path} is a symlink to {real}, outside the agent directory; an agent's files "
+            "are regular files inside it: copy the file in"
+        )
+    try:
+        fd = os.open(real, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as e:
+        raise AgentFileError(f"{path}: missing or unreadable ({e.strerror})") from e
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise AgentFileError(
+                f"{path} is not a regular file (a FIFO, device or directory); an agent's files "
+                "are regular files: re-export the agent"
+            )
+        if info.st_size > limit:
+            _too_big(path, info.st_size, limit)
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            data = f.read(info.st_size + 1)  # read(n) allocates n bytes: the size, not the limit
+    except OSError as e:
+        raise AgentFileError(f"{path}: unreadable ({e.strerror})") from e
+    finally:
+        os.close(fd)
+    if len(data) != info.st_size:
+        raise AgentFileError(f"{path} changed while it was read; load the agent again")
+    return data
+
+
+def _too_big(path: Path, size: int, limit: int) -> None:
+    raise AgentFileError(
+        f"{path} is {size} bytes, above the limit of {limit} bytes for this file; it is "
+        "not an armbench agent (or a corrupt one): re-export the agent"
+    )
+
+
+def _parse_agent(
+    directory: Path, meta_bytes: bytes, weights: bytes
+) -> tuple[dict[str, Any], list[Layer]]:
+    meta = parse_json(directory / "agent.json", meta_bytes)
     if not isinstance(meta, dict):
         raise AgentFileError(f"{directory}/agent.json must be a JSON object")
     version = meta.get("format_version")
@@ -177,7 +243,7 @@ def read_verified(directory: Path) -> tuple[dict[str, Any], list[Layer]]:
     try:
         specs = layer_specs(meta)
         check_metadata(meta, specs)
-        arrays = read_weights(directory / "weights.npz", specs)
+        arrays = read_weights(io.BytesIO(weights), specs)
     except AgentFileError as e:
         raise AgentFileError(f"{directory}: {e}") from e
     layers = []
@@ -190,15 +256,6 @@ def read_verified(directory: Path) -> tuple[dict[str, Any], list[Layer]]:
         else:
             layers.append(Layer(kind))
     return meta, layers
-
-
-def _check_size(path: Path, limit: int) -> None:
-    size = path.stat().st_size
-    if size > limit:
-        raise AgentFileError(
-            f"{path} is {size} bytes, above the limit of {limit} bytes for this file; it is "
-            "not an armbench agent (or a corrupt one): re-export the agent"
-        )
 
 
 def json_depth_exceeds(text: str, limit: int) -> bool:
@@ -225,11 +282,16 @@ def json_depth_exceeds(text: str, limit: int) -> bool:
 
 
 def read_json(path: Path) -> Any:
-    """Parse a JSON file after checking its size and nesting depth (``AgentFileError``)."""
+    """Parse a JSON file of an agent directory (:func:`read_bounded`, :func:`parse_json`)."""
+    return parse_json(path, read_bounded(path.parent, path.name))
+
+
+def parse_json(path: Path, data: bytes) -> Any:
+    """Parse JSON bytes read from ``path`` after checking their nesting depth
+    (``AgentFileError``)."""
     try:
-        _check_size(path, MAX_JSON_BYTES)
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
         raise AgentFileError(f"{path}: missing or unreadable ({e})") from e
     if json_depth_exceeds(text, MAX_JSON_DEPTH):
         raise AgentFileError(
@@ -430,7 +492,9 @@ def _number_list(
         raise AgentFileError(f"'{what}' entries must be finite and {allowed}, got {value!r}")
 
 
-def read_weights(path: Path, specs: list[dict[str, Any]]) -> dict[str, npt.NDArray[np.float64]]:
+def read_weights(
+    path: Path | io.BytesIO, specs: list[dict[str, Any]]
+) -> dict[str, npt.NDArray[np.float64]]:
     """Read only the arrays the layers name, each checked (size, header, shape) before reading."""
     wanted: dict[str, tuple[int, ...]] = {}
     for i, entry in enumerate(specs):

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import shutil
 import signal
 import warnings
@@ -258,3 +259,59 @@ def test_fuzz_an_agent_file_loads_and_runs_or_is_refused(
 @given(edit=field_edits())
 def test_fuzz_agent_files_many(tmp_path: Path, edit: tuple[str, Any]) -> None:
     _fuzz_loader(tmp_path, edit)
+
+
+def _devzero(agent: Path, name: str) -> None:
+    (agent / name).unlink()
+    (agent / name).symlink_to("/dev/zero")
+
+
+def _fifo(agent: Path, name: str) -> None:
+    (agent / name).unlink()
+    os.mkfifo(agent / name)
+
+
+def _outside(agent: Path, name: str) -> None:
+    outside = agent.parent / f"outside-{name}"
+    shutil.copy(agent / name, outside)
+    (agent / name).unlink()
+    (agent / name).symlink_to(outside)
+
+
+def _directory(agent: Path, name: str) -> None:
+    (agent / name).unlink()
+    (agent / name).mkdir()
+
+
+def _dangling(agent: Path, name: str) -> None:
+    (agent / name).unlink()
+    (agent / name).symlink_to(agent / "nowhere")
+
+
+FILE_KINDS = {
+    "devzero": (_devzero, "is a symlink to /dev/zero, outside the agent directory"),
+    "fifo": (_fifo, "not a regular file"),
+    "outside": (_outside, "outside the agent directory"),
+    "directory": (_directory, "not a regular file"),
+    "dangling": (_dangling, "is missing"),
+}
+
+
+@pytest.mark.parametrize("name", ["manifest.json", "agent.json", "weights.npz"])
+@pytest.mark.parametrize("kind", sorted(FILE_KINDS))
+def test_agent_files_that_are_not_regular_files_inside_the_folder(
+    tmp_path: Path, name: str, kind: str
+) -> None:
+    # before: a symlink to /dev/zero read until MemoryError; a FIFO hung
+    agent = copy_agent(tmp_path)
+    make, match = FILE_KINDS[kind]
+    make(agent, name)
+    with time_limit(10), pytest.raises(AgentFileError, match=match):
+        load(agent)
+
+
+def test_a_symlink_within_the_agent_folder_is_followed(tmp_path: Path) -> None:
+    agent = copy_agent(tmp_path)
+    (agent / "weights.npz").rename(agent / "weights-v1.npz")
+    (agent / "weights.npz").symlink_to(agent / "weights-v1.npz")
+    load(agent)
