@@ -14,7 +14,12 @@ from armbench._names import unknown_name
 from armbench.envs import rendering
 from armbench.envs.core import ArmSimulator
 from armbench.envs.kernels import STATUS_NONFINITE, STATUS_OK
-from armbench.envs.tasks import DEFAULT_TASK_OF_PLANT, TaskConfig, get_task
+from armbench.envs.tasks import (
+    DEFAULT_TASK_OF_PLANT,
+    TaskConfig,
+    check_normalize_actions,
+    get_task,
+)
 
 ObsType = npt.NDArray[np.float32]
 _ROW0 = np.zeros(1, dtype=np.intp)
@@ -75,6 +80,7 @@ class ArmEnv(gym.Env[ObsType, ActType]):
         normalize_actions: bool = False,
         **overrides: Any,
     ) -> None:
+        check_normalize_actions(normalize_actions)
         cfg = resolve_task(arm, task, self.family, **overrides)
         self.sim = ArmSimulator(cfg, 1)
         self.task = cfg

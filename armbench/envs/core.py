@@ -378,6 +378,11 @@ class ArmSimulator:
     def _initial_state(self, key: int, given: Any) -> FloatArray:
         n = self.n
         if given is not None:
+            if np.ndim(given) != 1:
+                raise ValueError(
+                    f"reset option 'initial_state' must be a flat sequence of {n} (q) or "
+                    f"{2 * n} (q, qd) numbers, got shape {np.shape(given)}"
+                )
             x0 = np.asarray(given, dtype=np.float64).reshape(-1)
             if x0.shape == (n,):
                 x0 = np.concatenate([x0, np.zeros(n)])

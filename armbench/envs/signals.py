@@ -78,12 +78,30 @@ class Reference:
         return self.encode(n, np.random.default_rng(0), np.zeros(n))
 
 
+#: Largest magnitude of any finite reference parameter (setpoints, amplitudes, times; an
+#: infinite time means never): a float32 observation of a larger one (a
+#: ``Quintic(end=1e300)``) would be inf.
+MAX_REFERENCE_VALUE = 1e6
+#: Largest measurement noise a ``SensorNoise`` may add: position std [rad, V or m], velocity
+#: std [per s] and the position quantum (a quantum of 1e300 read every position as 0).
+MAX_POSITION_STD = 10.0
+MAX_VELOCITY_STD = 1000.0
+MAX_QUANTUM = 1.0
+
+
 def _rows(
     kind: int, n: int, *cols: npt.NDArray[np.float64]
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
     par = np.zeros((n, K.N_REF_PAR))
     for c, col in enumerate(cols):
         par[:, c] = col
+    big = np.isfinite(par) & (np.abs(par) > MAX_REFERENCE_VALUE)  # inf: a time never reached
+    if np.any(big):
+        raise ValueError(
+            f"a reference parameter is {par[big].flat[0]:g}, beyond +-{MAX_REFERENCE_VALUE:g} "
+            "(output units or s): the observation could not represent it; give setpoints, "
+            "amplitudes and times within that range"
+        )
     return np.full(n, kind, dtype=np.int64), par
 
 
@@ -390,6 +408,16 @@ class SensorNoise:
         quantum = _not_nan(self.quantum, "SensorNoise.quantum", "a step >= 0 (0: none)")
         if np.any(pos < 0) or np.any(vel < 0) or not (0.0 <= quantum < math.inf):
             raise ValueError("SensorNoise standard deviations and quantum must be finite and >= 0")
+        for what, value, high in (
+            ("position_std", float(np.max(pos)), MAX_POSITION_STD),
+            ("velocity_std", float(np.max(vel)), MAX_VELOCITY_STD),
+            ("quantum", quantum, MAX_QUANTUM),
+        ):
+            if value > high:
+                raise ValueError(
+                    f"SensorNoise.{what} must be within [0, {high:g}] (output units), got "
+                    f"{value:g}: a larger one leaves nothing of the measurement"
+                )
         return pos, vel
 
 

@@ -29,6 +29,22 @@ def check_actions(u_cmd):
     return -1
 
 
+#: The largest float32, which an overflowing observation entry is clamped to.
+FLOAT32_MAX = 3.4028234663852886e38
+
+
+@jit_inline
+def clamp_row(obs, i):
+    """Replace the non-finite entries of row ``i`` of ``obs``: +-inf by +-:data:`FLOAT32_MAX`,
+    NaN by 0 (the step is flagged ``STATUS_NONFINITE``; its observation stays finite)."""
+    for k in range(obs.shape[1]):
+        v = obs[i, k]
+        if math.isnan(v):
+            obs[i, k] = 0.0
+        elif math.isinf(v):
+            obs[i, k] = FLOAT32_MAX if v > 0 else -FLOAT32_MAX
+
+
 @jit_inline
 def row_finite(obs, i):
     """True if every entry of row ``i`` of ``obs`` is finite (after its float32 cast)."""
@@ -261,6 +277,7 @@ def step_batch(  # noqa: C901 (one compiled kernel: splitting it costs speed)
         if st != K.STATUS_NONFINITE and not row_finite(obs, i):
             st = K.STATUS_NONFINITE  # a finite state whose observation overflows float32
             status[i] = st
+            clamp_row(obs, i)  # flagged, and no inf/NaN leaves the step
         if score:  # the benchmark score's step c_k (armbench.envs.tasks)
             cost = effort + rate + (e0 / cfg_f[K.CF_SCORE_BAND]) ** 2
             if n == 2:

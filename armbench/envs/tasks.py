@@ -265,7 +265,12 @@ class TaskConfig:
     def __post_init__(self) -> None:
         self._check_types()
         _positive_number("dt", self.dt, "control period in s")
-        _integer("substeps", self.substeps, 1)
+        if float(self.dt) > MAX_DT:
+            raise ValueError(
+                f"TaskConfig.dt must be a control period in (0, {MAX_DT:g}] s, got {self.dt!r} "
+                "(a control period that long is no control loop)"
+            )
+        _integer("substeps", self.substeps, 1, MAX_SUBSTEPS)
         _integer("max_episode_steps", self.max_episode_steps, 1)
         if self.angle_encoding not in ("raw", "wrapped", "sincos"):
             raise ValueError(
@@ -398,6 +403,21 @@ def _number(name: str, value: object, allowed: str, low: float | None = None) ->
         raise ValueError(f"TaskConfig.{name} must be {allowed}, got {value!r}")
 
 
+def check_normalize_actions(value: Any) -> None:
+    """``normalize_actions`` is True or False (not ``'yes'``, not 2)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(
+            f"normalize_actions must be True or False, got {value!r} ({type(value).__name__})"
+        )
+
+
+#: Longest control period a task may have [s] (the tasks' own are 1-10 ms; up to this one a
+#: numerical blow-up is flagged as a diverged, non-finite step).
+MAX_DT = 1000.0
+#: Most RK4 substeps per control period (the tasks use 1-10; one step of 10**9 ran minutes).
+MAX_SUBSTEPS = 1000
+
+
 def _positive_number(name: str, value: object, what: str) -> None:
     """Check a finite real scalar field > 0."""
     allowed = f"a positive {what} (finite, > 0)"
@@ -406,14 +426,16 @@ def _positive_number(name: str, value: object, what: str) -> None:
         raise ValueError(f"TaskConfig.{name} must be {allowed}, got {value!r}")
 
 
-def _integer(name: str, value: object, low: int) -> None:
-    """Check an integer field ``>= low`` (bools are not integers here)."""
+def _integer(name: str, value: object, low: int, high: int | None = None) -> None:
+    """Check an integer field ``>= low`` (and ``<= high``; bools are not integers here)."""
+    allowed = f">= {low}" if high is None else f"in [{low}, {high}]"
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise TypeError(
-            f"TaskConfig.{name} must be an integer >= {low}, got {value!r} ({type(value).__name__})"
+            f"TaskConfig.{name} must be an integer {allowed}, got {value!r} "
+            f"({type(value).__name__})"
         )
-    if value < low:
-        raise ValueError(f"TaskConfig.{name} must be an integer >= {low}, got {value!r}")
+    if value < low or (high is not None and value > high):
+        raise ValueError(f"TaskConfig.{name} must be an integer {allowed}, got {value!r}")
 
 
 def _per_joint_values(name: str, value: object, allowed: str, positive: bool = False) -> None:

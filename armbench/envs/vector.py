@@ -21,7 +21,7 @@ from gymnasium.vector.utils import batch_space
 from armbench.envs.arm_env import resolve_task
 from armbench.envs.core import ArmSimulator
 from armbench.envs.kernels import STATUS_NONFINITE, STATUS_OK
-from armbench.envs.tasks import TaskConfig
+from armbench.envs.tasks import TaskConfig, check_normalize_actions
 
 
 class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], Any]):
@@ -60,6 +60,7 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         normalize_actions: bool = False,
         **overrides: Any,
     ) -> None:
+        check_normalize_actions(normalize_actions)
         cfg = resolve_task(arm, task, self.family, **overrides)
         if render_mode is not None:
             raise ValueError(

@@ -215,7 +215,7 @@ def test_bad_reset_options(options: dict, err: type[Exception], match: str) -> N
         ({"arm": "kahn"}, ValueError, r"unknown arm 'kahn' \(did you mean 'khan'\?\)"),
         ({"arm": "marques"}, ValueError, "use armbench/OneLinkArm-v0"),
         ({"dt": -0.01}, ValueError, "dt must be a positive control period"),
-        ({"substeps": 0}, ValueError, "substeps must be an integer >= 1"),
+        ({"substeps": 0}, ValueError, r"substeps must be an integer in \[1, 1000\]"),
         ({"angle_encoding": "deg"}, ValueError, "angle_encoding must be"),
         ({"action_limit": (10.0, 0.0)}, ValueError, "action_limit must be finite and > 0"),
         ({"noise": SensorNoise(position_std=-1.0)}, ValueError, "SensorNoise"),

@@ -43,8 +43,8 @@ INF = math.inf
         ({"precision_bonus": True}, TypeError, r"precision_bonus must be >= 0.*True"),
         ({"dt": True}, TypeError, r"dt must be a positive control period.*True \(bool\)"),
         ({"dt": INF}, ValueError, r"dt must be a positive control period"),
-        ({"substeps": True}, TypeError, r"substeps must be an integer >= 1, got True"),
-        ({"substeps": 2.0}, TypeError, r"substeps must be an integer >= 1, got 2.0"),
+        ({"substeps": True}, TypeError, r"substeps must be an integer in \[1, 1000\], got True"),
+        ({"substeps": 2.0}, TypeError, r"substeps must be an integer in \[1, 1000\], got 2.0"),
         ({"max_episode_steps": 0}, ValueError, r"max_episode_steps must be an integer >= 1"),
         ({"reference_derivatives": True}, ValueError, r"reference_derivatives must be 0, 1 or 2"),
         ({"noise": "loud"}, TypeError, r"TaskConfig.noise must be a SensorNoise.*'loud'"),
@@ -128,9 +128,9 @@ def test_sensor_noise_nan_quantum_is_rejected() -> None:
         gym.make("armbench/KhanTracking-v0", noise=SensorNoise(quantum=NAN))
 
 
-def test_initial_observation_overflowing_float32_is_rejected() -> None:
+def test_a_reference_overflowing_float32_is_rejected() -> None:
     env = gym.make("armbench/KhanTracking-v0")
-    with pytest.raises(ValueError, match=r"initial observation of environment 0 is not finite"):
+    with pytest.raises(ValueError, match=r"a reference parameter is 1e\+39, beyond \+-1e\+06"):
         env.reset(seed=0, options={"reference": Hold((1e39, 0.0))})
 
 
@@ -148,10 +148,11 @@ def _diverge_single(steps: int) -> list[tuple[Any, ...]]:
 
 
 def test_forced_divergence_is_flagged_when_the_float32_observation_overflows() -> None:
-    # the float64 state stays finite (1e29 rad, 1e58 rad/s) but the float32 observation is inf
+    # the float64 state stays finite (1e29 rad, 1e58 rad/s) but the float32 observation would
+    # be inf: flagged, and its entries clamped to the largest float32 (no inf leaves a step)
     out = _diverge_single(20)
     obs, _, terminated, nonfinite, diverged = out[-1]
-    assert not np.all(np.isfinite(obs))
+    assert np.all(np.isfinite(obs)) and np.max(np.abs(obs)) == np.finfo(np.float32).max
     assert terminated and nonfinite and diverged
     for obs, _, terminated, nonfinite, _ in out[:-1]:  # every earlier step was finite and alive
         assert np.all(np.isfinite(obs)) and not terminated and not nonfinite
