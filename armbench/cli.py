@@ -414,6 +414,7 @@ def _cmd_agents_import(args: argparse.Namespace) -> int:
         algo=args.algo,
         model=args.model,
         name=args.name,
+        force=args.force,
     )
     meta = json.loads((path / "agent.json").read_text())
     check = meta["import_check"]
@@ -476,6 +477,9 @@ def _add_agents_parser(sub: Any) -> None:
         "--model", choices=("best", "last"), default="best", help="which model of an rl_zoo3 run"
     )
     p_imp.add_argument("--name", help="agent name (default: the --out directory's name)")
+    p_imp.add_argument(
+        "--force", action="store_true", help="replace an agent already in --out (else refused)"
+    )
     p_imp.set_defaults(func=_cmd_agents_import)
     p_hp = agents.add_parser(
         "hyperparams",

@@ -273,6 +273,14 @@ def export_sb3(
         "obs_normalization": obs_normalization(vecnormalize),
         **(meta or {}),
     }
+    norm = doc["obs_normalization"]
+    obs_dim = len(base.obs_names)
+    if norm is not None and (len(norm["mean"]) != obs_dim or len(norm["var"]) != obs_dim):
+        raise ImportRefusedError(
+            f"the VecNormalize statistics are of {len(norm['mean'])} observations, the env "
+            f"{task!r} gives {obs_dim}: they come from another env; pass the vecnormalize.pkl "
+            "saved with this model"
+        )
     agent = LearnedPolicy(doc, layers)
     diff = verify_import(model, vecnormalize, agent, env)
     if not diff <= IMPORT_TOLERANCE:
@@ -305,10 +313,35 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def write_imported(directory: Path, doc: dict[str, Any], layers: list[Layer]) -> Path:
-    """Write an exported agent (refusing to overwrite a directory that is not an agent)."""
-    if directory.exists() and any(directory.iterdir()) and not (directory / "agent.json").exists():
+def check_import_target(directory: Path, force: bool = False) -> None:
+    """Refuse an output directory that is not an agent, and one that is unless ``force``.
+
+    Raises
+    ------
+    AgentFileError
+        ``directory`` holds other files.
+    FileExistsError
+        ``directory`` holds an agent and ``force`` is False.
+    """
+    if not directory.exists():
+        return
+    if not directory.is_dir():
+        raise AgentFileError(f"{directory} is a file, not an agent directory; choose another --out")
+    if (directory / "agent.json").exists():
+        if not force:
+            raise FileExistsError(
+                f"{directory} already holds an agent; pass --force (force=True) to replace it, "
+                "or choose another --out"
+            )
+    elif any(directory.iterdir()):
         raise AgentFileError(
             f"{directory} exists and is not an agent directory; choose another --out"
         )
+
+
+def write_imported(
+    directory: Path, doc: dict[str, Any], layers: list[Layer], force: bool = False
+) -> Path:
+    """Write an exported agent (see :func:`check_import_target`)."""
+    check_import_target(directory, force)
     return write_agent(directory, dict(doc), layers)

@@ -25,6 +25,7 @@ import yaml
 from armbench.agents.importing import (
     SUPPORTED_ALGOS,
     ImportRefusedError,
+    check_import_target,
     export_sb3,
     file_sha256,
     write_imported,
@@ -161,9 +162,30 @@ def load_sb3_zip(path: Path, algo: str) -> Any:
 
 
 def load_vecnormalize(path: Path) -> Any:
-    """Load a ``vecnormalize.pkl`` (this unpickles: call only on trusted files)."""
-    with path.open("rb") as handle:
-        return pickle.load(handle)
+    """Load a ``vecnormalize.pkl`` (this unpickles: call only on trusted files).
+
+    Raises
+    ------
+    ImportRefusedError
+        The file is not a pickle, or holds something other than SB3's ``VecNormalize`` (the
+        message names the file and what to pass instead).
+    """
+    fix = "pass the vecnormalize.pkl saved with the model (VecNormalize.save), or none"
+    try:
+        with path.open("rb") as handle:
+            obj = pickle.load(handle)
+    except OSError:
+        raise
+    except Exception as exc:  # a garbage file fails inside pickle in any of many ways
+        raise ImportRefusedError(
+            f"--vecnormalize {path} is not a readable VecNormalize pickle "
+            f"({type(exc).__name__}: {exc}); {fix}"
+        ) from exc
+    if not (hasattr(obj, "obs_rms") and callable(getattr(obj, "normalize_obs", None))):
+        raise ImportRefusedError(
+            f"--vecnormalize {path} holds a {type(obj).__name__}, not SB3's VecNormalize; {fix}"
+        )
+    return obj
 
 
 _TRUST_HINT = (
@@ -185,6 +207,7 @@ def import_agent(
     algo: str | None = None,
     model: str = "best",
     name: str | None = None,
+    force: bool = False,
 ) -> Path:
     """Import an SB3 ``model.zip`` or an rl_zoo3 experiment folder into the safe format.
 
@@ -210,6 +233,8 @@ def import_agent(
         Which model of an rl_zoo3 folder.
     name : str, optional
         Agent name (default: the output directory's name).
+    force : bool
+        Replace an agent already in ``out`` (refused otherwise: ``FileExistsError``).
 
     Returns
     -------
@@ -253,6 +278,7 @@ def import_agent(
         )
     if not trust:
         raise UntrustedFileError(f"refusing to load {model_path} without trust: {_TRUST_HINT}")
+    check_import_target(Path(out), force)  # before any work
     algo = algo or zip_algo(model_path)
     sb3_model = load_sb3_zip(model_path, algo)
     vn = load_vecnormalize(vn_path) if vn_path is not None else None
@@ -271,4 +297,4 @@ def import_agent(
     )
     doc["env_id"] = env_id
     doc["train_env_kwargs"] = dict(env_kwargs or {})
-    return write_imported(target, doc, layers)
+    return write_imported(target, doc, layers, force=force)

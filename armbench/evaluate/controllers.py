@@ -445,7 +445,8 @@ def _sb3_spec(model: SB3Model, display: str | None, imported_dir: Path | None) -
     for layer in layers:
         digest.update(layer.w.tobytes() + layer.b.tobytes())
     root = imported_dir or Path(tempfile.mkdtemp(prefix="armbench-imported-"))
-    directory = write_imported(root / f"{name}-{digest.hexdigest()[:12]}", doc, layers)
+    # named by its content: writing it again writes the same agent
+    directory = write_imported(root / f"{name}-{digest.hexdigest()[:12]}", doc, layers, force=True)
     return replace(_agent_spec(str(directory), name), source=f"SB3 {algo.upper()} model object")
 
 

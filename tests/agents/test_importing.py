@@ -224,3 +224,42 @@ def test_rl_zoo3_enjoy_runs_on_the_zoo_extra(zoo_run: Path) -> None:
     ]  # fmt: skip
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
+
+
+# ------------------------------------------------ issue 3/6, finding 12: bring your own, clearly
+def test_a_garbage_or_foreign_vecnormalize_is_named(saved_ppo: Path, tmp_path: Path) -> None:
+    import pickle
+
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from armbench.agents import ImportRefusedError
+
+    garbage = tmp_path / "garbage.pkl"
+    garbage.write_text("garbage\n")  # before: invalid literal for int() with base 10
+    a_dict = tmp_path / "dict.pkl"
+    a_dict.write_bytes(pickle.dumps({"obs_rms": None}))  # before: AttributeError traceback
+    other = tmp_path / "other.pkl"  # before: operands could not be broadcast together
+    venv = VecNormalize(make_vec_env("armbench/MarquesStable-v0", n_envs=1, seed=0))
+    venv.save(str(other))
+    cases = [
+        (garbage, r"garbage\.pkl is not a readable VecNormalize pickle .*VecNormalize\.save"),
+        (a_dict, r"dict\.pkl holds a dict, not SB3's VecNormalize"),
+        (other, r"statistics are of \d+ observations, the env 'khan-tracking' gives 14"),
+    ]
+    for k, (path, match) in enumerate(cases):
+        with pytest.raises(ImportRefusedError, match=match):
+            import_agent(
+                saved_ppo / "model.zip", tmp_path / f"out{k}", trust=True,
+                task="khan-tracking", vecnormalize=path,
+            )  # fmt: skip
+
+
+def test_an_import_over_an_agent_needs_force(saved_ppo: Path, tmp_path: Path) -> None:
+    # before: the second import replaced the first silently
+    kw = {"trust": True, "task": "khan-tracking", "vecnormalize": saved_ppo / "vecnormalize.pkl"}
+    out = import_agent(saved_ppo / "model.zip", tmp_path / "agent", **kw)  # type: ignore[arg-type]
+    with pytest.raises(FileExistsError, match=r"already holds an agent; pass --force"):
+        import_agent(saved_ppo / "model.zip", out, **kw)  # type: ignore[arg-type]
+    import_agent(saved_ppo / "model.zip", out, force=True, **kw)  # type: ignore[arg-type]
+    load(out)
