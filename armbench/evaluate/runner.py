@@ -26,7 +26,7 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from dataclasses import dataclass, fields, replace
 from multiprocessing import get_context
 from pathlib import Path
@@ -459,6 +459,10 @@ def make_executor(
     )
 
 
+#: How often a run on a cluster checks that the cluster still has workers [s].
+WATCH_PERIOD_S = 2.0
+
+
 def _run_remote(
     units: Sequence[Unit],
     executor: Executor | None,
@@ -474,13 +478,22 @@ def _run_remote(
             pool.submit(run_unit, replace(u, controller=u.controller.for_worker())): u
             for u in units
         }
-        for fut in as_completed(futures):
-            try:
-                result = fut.result()
-            except Exception as exc:  # a worker crash is this unit's failure, not the run's
-                crashed.append((futures[fut], exc))
-                continue
-            finish(result)
+        pending: set[Any] = set(futures)
+        check = getattr(pool, "check_progress", None)  # a cluster's watch (distributed.py)
+        while pending:
+            done, pending = wait(
+                pending, timeout=None if check is None else WATCH_PERIOD_S,
+                return_when=FIRST_COMPLETED,
+            )  # fmt: skip
+            for fut in done:
+                try:
+                    result = fut.result()
+                except Exception as exc:  # a worker crash is this unit's failure, not the run's
+                    crashed.append((futures[fut], exc))
+                    continue
+                finish(result)
+            if not done and check is not None:
+                check(len(pending))
     finally:
         if executor is None:
             pool.shutdown(cancel_futures=True)

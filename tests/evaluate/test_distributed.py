@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import signal
 from pathlib import Path
 
 import pytest
@@ -60,3 +61,31 @@ def test_user_code_runs_on_dask_workers_by_import_path(
         tmp_path / "local" / "results.csv"
     ).read_bytes()
     assert len(local.units) == 1
+
+
+def test_a_cluster_whose_last_worker_died_times_out_naming_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # before: evaluate --scheduler waited silently forever once no worker was left
+    import armbench.evaluate.distributed as dist
+    import armbench.evaluate.runner as runner
+
+    monkeypatch.setattr(dist, "NO_WORKER_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(runner, "WATCH_PERIOD_S", 0.2)
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        for worker in list(cluster.workers.values()):  # the last worker dies
+            cluster.sync(worker.close)
+        signal.signal(signal.SIGALRM, _hung)  # a regression must fail, not hang the suite
+        signal.alarm(120)
+        try:
+            with pytest.raises(TimeoutError, match=r"at \S+ has had no worker for 1 s with 4 unit"):
+                evaluate(out_dir=tmp_path, scheduler=cluster.scheduler_address, **KW)  # type: ignore[arg-type]
+        finally:
+            signal.alarm(0)
+            signal.signal(signal.SIGALRM, signal.SIG_DFL)
+
+
+def _hung(signum: int, frame: object) -> None:
+    raise AssertionError("evaluate --scheduler still waited after 120 s without workers")
