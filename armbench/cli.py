@@ -149,7 +149,7 @@ def _split(text: str | None) -> list[str] | None:
 def _cmd_report(args: argparse.Namespace) -> int:
     from armbench.evaluate.api import report
 
-    text = report(args.dir)
+    text = report(args.dir, command="armbench " + " ".join(sys.argv[1:]))
     print(text if args.full else text.split("## All tasks pooled")[0].rstrip())
     return 0
 
@@ -421,6 +421,7 @@ def _cmd_agents_import(args: argparse.Namespace) -> int:
         algo=args.algo,
         model=args.model,
         name=args.name,
+        force=args.force,
     )
     meta = json.loads((path / "agent.json").read_text())
     check = meta["import_check"]
@@ -483,6 +484,9 @@ def _add_agents_parser(sub: Any) -> None:
         "--model", choices=("best", "last"), default="best", help="which model of an rl_zoo3 run"
     )
     p_imp.add_argument("--name", help="agent name (default: the --out directory's name)")
+    p_imp.add_argument(
+        "--force", action="store_true", help="replace an agent already in --out (else refused)"
+    )
     p_imp.set_defaults(func=_cmd_agents_import)
     p_hp = agents.add_parser(
         "hyperparams",

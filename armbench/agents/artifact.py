@@ -15,8 +15,11 @@ resuming training with SB3, but :func:`armbench.agents.load` never opens them.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import math
+import os
+import stat
 import tokenize
 import zipfile
 import zlib
@@ -44,6 +47,19 @@ MAX_ARCHIVE_MEMBERS = 256
 MAX_ABS_WEIGHT = 1e6
 #: Limit of a ``.npy`` header [bytes].
 NPY_HEADER_MAX = 10_000
+#: An agent's ``u_max`` (the scale of its actions) lies within this factor, either way, of its
+#: task's actuator limit (``TaskConfig.action_limit``); an agent of a task armbench does not
+#: know has ``0 < u_max <= MAX_ABS_SCALE``.
+U_MAX_RATIO = 100.0
+#: Limit of any scale of an agent file (``u_max`` of an unknown task, normalisation ``mean``
+#: and ``var``, ``hardtanh`` bounds).
+MAX_ABS_SCALE = 1e6
+#: Limit of ``rate_step`` (a normalised input lies in [-1, 1]: a larger step is meaningless).
+MAX_RATE_STEP = 2.0
+#: Limit of ``obs_normalization.clip`` (SB3's default is 10).
+MAX_OBS_CLIP = 1e4
+#: Range of ``obs_normalization.epsilon`` (SB3's default is 1e-8).
+OBS_EPSILON_RANGE = (1e-12, 1.0)
 
 
 class AgentFileError(ValueError):
@@ -118,41 +134,104 @@ def write_agent(directory: Path, meta: dict[str, Any], layers: list[Layer]) -> P
 
 
 def read_agent(directory: Path) -> tuple[dict[str, Any], list[Layer]]:
-    """Read and verify an agent directory: sizes, hashes, format, layers and their chaining.
+    """Read and verify an agent directory: file kinds, sizes, hashes, format, layers and their
+    chaining.
 
     Raises
     ------
     AgentFileError
-        For every malformed directory: a missing file, a file above its size limit
-        (:data:`MAX_JSON_BYTES`, :data:`MAX_WEIGHTS_BYTES`), JSON nested deeper than
+        For every malformed directory: a missing file, a file that is not a regular file inside
+        the directory (a FIFO, a device, a symlink leading out of it), a file above its size
+        limit (:data:`MAX_JSON_BYTES`, :data:`MAX_WEIGHTS_BYTES`), JSON nested deeper than
         :data:`MAX_JSON_DEPTH` or not of the documented schema, a hash that differs from
         ``manifest.json``, an unreadable archive, an array above :data:`MAX_ARRAY_ELEMENTS` or
         of another shape or dtype than its layer states, layers that do not chain, an
-        observation normalisation or ``u_max`` of the wrong length, non-finite numbers or
-        negative variances. Nothing is read before its size is checked.
+        observation normalisation or ``u_max`` of the wrong length or out of its range,
+        non-finite numbers or negative variances. Every file is read once, with its size
+        limit, and parsed from what was hashed.
     """
     if not directory.is_dir():
         raise AgentFileError(f"agent directory {directory} does not exist")
-    manifest = read_json(directory / "manifest.json")
+    manifest = parse_json(directory / "manifest.json", read_bounded(directory, "manifest.json"))
     if not isinstance(manifest, dict):
         raise AgentFileError(f"{directory}/manifest.json must be a JSON object of file -> hash")
+    data = {}
     for name in FILES:
-        path = directory / name
-        if not path.is_file():
-            raise AgentFileError(f"{directory}: {name} is missing")
-        limit = MAX_WEIGHTS_BYTES if name == "weights.npz" else MAX_JSON_BYTES
-        _check_size(path, limit)
-        if manifest.get(name) != sha256(path):
+        data[name] = read_bounded(directory, name)
+        if manifest.get(name) != hashlib.sha256(data[name]).hexdigest():
             raise AgentFileError(
-                f"{path}: SHA-256 does not match manifest.json (corrupt, truncated or modified "
-                "file); re-export the agent or restore the file"
+                f"{directory / name}: SHA-256 does not match manifest.json (corrupt, truncated "
+                "or modified file); re-export the agent or restore the file"
             )
-    return read_verified(directory)
+    return _parse_agent(directory, data["agent.json"], data["weights.npz"])
 
 
 def read_verified(directory: Path) -> tuple[dict[str, Any], list[Layer]]:
-    """Read an agent directory whose hashes were checked (see :func:`read_agent`)."""
-    meta = read_json(directory / "agent.json")
+    """Read an agent directory without its manifest check (see :func:`read_agent`)."""
+    return _parse_agent(
+        directory, read_bounded(directory, "agent.json"), read_bounded(directory, "weights.npz")
+    )
+
+
+def _limit(name: str) -> int:
+    return MAX_WEIGHTS_BYTES if name == "weights.npz" else MAX_JSON_BYTES
+
+
+def read_bounded(directory: Path, name: str) -> bytes:
+    """The bytes of ``directory/name``, which must be a regular file inside ``directory`` (a
+    symlink may point within it), read with its size limit; never blocks on a FIFO.
+
+    Raises
+    ------
+    AgentFileError
+        Missing, not a regular file, outside the directory, above the limit, or unreadable.
+    """
+    path = directory / name
+    limit = _limit(name)
+    try:
+        real = path.resolve(strict=True)
+    except (OSError, RuntimeError):  # missing, a dangling or looping symlink
+        raise AgentFileError(f"{directory}: {name} is missing") from None
+    if not real.is_relative_to(directory.resolve()):
+        raise AgentFileError(
+            f"{path} is a symlink to {real}, outside the agent directory; an agent's files "
+            "are regular files inside it: copy the file in"
+        )
+    try:
+        fd = os.open(real, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as e:
+        raise AgentFileError(f"{path}: missing or unreadable ({e.strerror})") from e
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise AgentFileError(
+                f"{path} is not a regular file (a FIFO, device or directory); an agent's files "
+                "are regular files: re-export the agent"
+            )
+        if info.st_size > limit:
+            _too_big(path, info.st_size, limit)
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            data = f.read(info.st_size + 1)  # read(n) allocates n bytes: the size, not the limit
+    except OSError as e:
+        raise AgentFileError(f"{path}: unreadable ({e.strerror})") from e
+    finally:
+        os.close(fd)
+    if len(data) != info.st_size:
+        raise AgentFileError(f"{path} changed while it was read; load the agent again")
+    return data
+
+
+def _too_big(path: Path, size: int, limit: int) -> None:
+    raise AgentFileError(
+        f"{path} is {size} bytes, above the limit of {limit} bytes for this file; it is "
+        "not an armbench agent (or a corrupt one): re-export the agent"
+    )
+
+
+def _parse_agent(
+    directory: Path, meta_bytes: bytes, weights: bytes
+) -> tuple[dict[str, Any], list[Layer]]:
+    meta = parse_json(directory / "agent.json", meta_bytes)
     if not isinstance(meta, dict):
         raise AgentFileError(f"{directory}/agent.json must be a JSON object")
     version = meta.get("format_version")
@@ -164,7 +243,7 @@ def read_verified(directory: Path) -> tuple[dict[str, Any], list[Layer]]:
     try:
         specs = layer_specs(meta)
         check_metadata(meta, specs)
-        arrays = read_weights(directory / "weights.npz", specs)
+        arrays = read_weights(io.BytesIO(weights), specs)
     except AgentFileError as e:
         raise AgentFileError(f"{directory}: {e}") from e
     layers = []
@@ -177,15 +256,6 @@ def read_verified(directory: Path) -> tuple[dict[str, Any], list[Layer]]:
         else:
             layers.append(Layer(kind))
     return meta, layers
-
-
-def _check_size(path: Path, limit: int) -> None:
-    size = path.stat().st_size
-    if size > limit:
-        raise AgentFileError(
-            f"{path} is {size} bytes, above the limit of {limit} bytes for this file; it is "
-            "not an armbench agent (or a corrupt one): re-export the agent"
-        )
 
 
 def json_depth_exceeds(text: str, limit: int) -> bool:
@@ -212,11 +282,16 @@ def json_depth_exceeds(text: str, limit: int) -> bool:
 
 
 def read_json(path: Path) -> Any:
-    """Parse a JSON file after checking its size and nesting depth (``AgentFileError``)."""
+    """Parse a JSON file of an agent directory (:func:`read_bounded`, :func:`parse_json`)."""
+    return parse_json(path, read_bounded(path.parent, path.name))
+
+
+def parse_json(path: Path, data: bytes) -> Any:
+    """Parse JSON bytes read from ``path`` after checking their nesting depth
+    (``AgentFileError``)."""
     try:
-        _check_size(path, MAX_JSON_BYTES)
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
         raise AgentFileError(f"{path}: missing or unreadable ({e})") from e
     if json_depth_exceeds(text, MAX_JSON_DEPTH):
         raise AgentFileError(
@@ -266,12 +341,11 @@ def layer_specs(meta: dict[str, Any]) -> list[dict[str, Any]]:
             if not (
                 _is_number(low)
                 and _is_number(high)
-                and math.isfinite(low)
-                and math.isfinite(high)
-                and low < high
+                and -MAX_ABS_SCALE <= low < high <= MAX_ABS_SCALE
             ):
                 raise AgentFileError(
-                    f"layer {i}: hardtanh needs finite numbers low < high, got {low!r}, {high!r}"
+                    f"layer {i}: hardtanh needs numbers -{MAX_ABS_SCALE:g} <= low < high <= "
+                    f"{MAX_ABS_SCALE:g}, got {low!r}, {high!r}"
                 )
         elif kind not in ("tanh", "relu"):
             raise AgentFileError(
@@ -297,7 +371,14 @@ def check_metadata(meta: dict[str, Any], specs: list[dict[str, Any]]) -> None:
         raise AgentFileError(
             f"'obs_names' has {len(names)} entries but the first layer takes {n_in} inputs"
         )
-    _number_list(meta.get("u_max"), "u_max", n_out, "> 0", lambda a: bool(np.all(a > 0)))
+    low, high = u_max_range(meta.get("task"), n_out)
+    _number_list(
+        meta.get("u_max"),
+        "u_max",
+        n_out,
+        f"between {_fmt(low)} and {_fmt(high)} per entry ({_u_max_basis(meta.get('task'), n_out)})",
+        lambda a: bool(np.all((a >= low) & (a <= high))),
+    )
     if meta.get("squash") not in ("tanh", "clip"):
         raise AgentFileError(f"'squash' must be 'tanh' or 'clip', got {meta.get('squash')!r}")
     repeat = meta.get("action_repeat", 1)
@@ -311,16 +392,61 @@ def check_metadata(meta: dict[str, Any], specs: list[dict[str, Any]]) -> None:
         return
     if not isinstance(norm, dict):
         raise AgentFileError(f"'obs_normalization' must be an object or null, got {norm!r}")
-    _number_list(norm.get("mean"), "obs_normalization.mean", n_in, "finite", lambda a: True)
+    big = MAX_ABS_SCALE
     _number_list(
-        norm.get("var"), "obs_normalization.var", n_in, ">= 0", lambda a: bool(np.all(a >= 0))
+        norm.get("mean"),
+        "obs_normalization.mean",
+        n_in,
+        f"within [-{big:g}, {big:g}]",
+        lambda a: bool(np.all(np.abs(a) <= big)),
     )
-    for key in ("epsilon", "clip"):
+    _number_list(
+        norm.get("var"),
+        "obs_normalization.var",
+        n_in,
+        f"within [0, {big * big:g}]",
+        lambda a: bool(np.all((a >= 0) & (a <= big * big))),
+    )
+    bounds = {"epsilon": OBS_EPSILON_RANGE, "clip": (1e-6, MAX_OBS_CLIP)}
+    for key, (lo, hi) in bounds.items():
         value: Any = norm.get(key)
-        if not (_is_number(value) and math.isfinite(value) and value > 0):
+        if not (_is_number(value) and math.isfinite(value) and lo <= value <= hi):
             raise AgentFileError(
-                f"'obs_normalization.{key}' must be a finite number > 0, got {value!r}"
+                f"'obs_normalization.{key}' must be a number within [{lo:g}, {hi:g}], got {value!r}"
             )
+
+
+def _fmt(values: npt.NDArray[np.float64]) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in values) + "]"
+
+
+def _task_limits(task: Any, n: int) -> npt.NDArray[np.float64] | None:
+    """The actuator limits of a task armbench knows, when it has ``n`` inputs."""
+    from armbench.envs.tasks import TASKS
+
+    if not isinstance(task, str) or task not in TASKS:
+        return None
+    limits = np.atleast_1d(np.asarray(TASKS[task].action_limit, dtype=np.float64))
+    if limits.size == 1:
+        limits = np.repeat(limits, n)
+    return limits if limits.shape == (n,) else None
+
+
+def _u_max_basis(task: Any, n: int) -> str:
+    if _task_limits(task, n) is not None:
+        return f"{U_MAX_RATIO:g} times either side of task {task!r}'s actuator limits"
+    return f"task {task!r} is not an armbench task with {n} inputs: at most {MAX_ABS_SCALE:g}"
+
+
+def u_max_range(task: Any, n: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """The accepted ``u_max`` of an agent of ``task`` with ``n`` inputs: within
+    :data:`U_MAX_RATIO` either way of the task's actuator limits (an agent's action scale is
+    the limit it was trained with), or ``(0, MAX_ABS_SCALE]`` for a task armbench does not
+    know. A scale of 1e300 would turn every action into ``inf`` in float32."""
+    limits = _task_limits(task, n)
+    if limits is None:
+        return np.full(n, np.nextafter(0.0, 1.0)), np.full(n, MAX_ABS_SCALE)
+    return limits / U_MAX_RATIO, limits * U_MAX_RATIO
 
 
 #: the observation entries a rate agent adds, per joint: its previous input / u_max
@@ -334,7 +460,13 @@ def _check_action_mode(meta: dict[str, Any], names: list[str], n_out: int, repea
         raise AgentFileError(f"'action_mode' must be 'input' or 'rate', got {mode!r}")
     if mode == "input":
         return
-    _number_list(meta.get("rate_step"), "rate_step", n_out, "> 0", lambda a: bool(np.all(a > 0)))
+    _number_list(
+        meta.get("rate_step"),
+        "rate_step",
+        n_out,
+        f"within (0, {MAX_RATE_STEP:g}]",
+        lambda a: bool(np.all((a > 0) & (a <= MAX_RATE_STEP))),
+    )
     tail = [f"{RATE_INPUT_PREFIX}{j + 1}" for j in range(n_out)]
     if names[-n_out:] != tail:
         raise AgentFileError(
@@ -360,7 +492,9 @@ def _number_list(
         raise AgentFileError(f"'{what}' entries must be finite and {allowed}, got {value!r}")
 
 
-def read_weights(path: Path, specs: list[dict[str, Any]]) -> dict[str, npt.NDArray[np.float64]]:
+def read_weights(
+    path: Path | io.BytesIO, specs: list[dict[str, Any]]
+) -> dict[str, npt.NDArray[np.float64]]:
     """Read only the arrays the layers name, each checked (size, header, shape) before reading."""
     wanted: dict[str, tuple[int, ...]] = {}
     for i, entry in enumerate(specs):

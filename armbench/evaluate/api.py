@@ -23,7 +23,7 @@ from armbench.evaluate.controllers import (
     resolve,
 )
 from armbench.evaluate.episodes import design_env
-from armbench.evaluate.figures import start_figures, write_figures
+from armbench.evaluate.figures import prune_stale_figures, start_figures, write_figures
 from armbench.evaluate.notices import notify
 from armbench.evaluate.report import TaskTables, build_report, leaderboard_markdown, unit_files
 from armbench.evaluate.results import cell_table, sort_rows, write_tables
@@ -346,6 +346,8 @@ def _write_outputs(
         if figure_jobs
         else None
     )
+    if drawing is None and (out / "figures").is_dir():
+        prune_stale_figures(out / "figures", [])  # the report links none: none of ours stay
     with drawing if drawing is not None else contextlib.nullcontext():
         tables = TaskTables.build(rows, cells=cells)
         write_tables(rows, out)
@@ -383,20 +385,30 @@ def _planned_specs(specs: Sequence[ControllerSpec], units: Sequence[Unit]) -> li
     return [planned.get(s.name, s) for s in specs]
 
 
-def report(out_dir: str | Path) -> str:
-    """Rebuild ``report.md`` and the figures of a finished run from its stored results."""
+def report(out_dir: str | Path, command: str = "") -> str:
+    """Rebuild ``report.md`` and the figures of a finished run from its stored results,
+    holding the folder's lock (:class:`~armbench.evaluate.storage.ResultsLock`) throughout.
+
+    Raises
+    ------
+    ResultsBusyError
+        Another armbench command (an ``evaluate`` or ``report``) writes into the folder.
+    """
     from armbench.evaluate.results import read_tables
 
     out = Path(out_dir)
-    rows = read_tables(out)
-    meta_path = out / "run.json"
-    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
-    units = unit_files(out, meta.get("unit_keys"))
-    tables = TaskTables.build(rows)
-    drawn = write_figures(out, rows, units=units, cells=tables.cells)
-    text = build_report(out, rows, meta, drawn, units, tables)
-    write_summary_tables(out, tables, units)
-    return text
+    if not out.is_dir():
+        read_tables(out)  # its error names what is missing; the lock would create the folder
+    with ResultsLock(out, command or "armbench report"):  # as evaluate: one writer per folder
+        rows = read_tables(out)
+        meta_path = out / "run.json"
+        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        units = unit_files(out, meta.get("unit_keys"))
+        tables = TaskTables.build(rows)
+        drawn = write_figures(out, rows, units=units, cells=tables.cells)
+        text = build_report(out, rows, meta, drawn, units, tables)
+        write_summary_tables(out, tables, units)
+        return text
 
 
 __all__ = ["Evaluation", "evaluate", "leaderboard_markdown", "plan", "report"]

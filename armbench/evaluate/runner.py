@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import hmac
 import json
 import math
 import os
@@ -25,7 +26,7 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from dataclasses import dataclass, fields, replace
 from multiprocessing import get_context
 from pathlib import Path
@@ -54,6 +55,7 @@ from armbench.evaluate.storage import (
     encode_trace,
     encode_value,
     rows_digest,
+    rows_mac,
     validate_rows,
 )
 from armbench.files import write_atomic
@@ -148,6 +150,7 @@ class UnitResult:
             "controller_steps": self.controller_steps,
             "rows": [{**r, "value": encode_value(r["value"])} for r in self.rows],
             "rows_sha256": rows_digest(self.rows),
+            "rows_hmac": rows_mac(self.rows),
             "trace": None if self.trace is None else encode_trace(self.trace),
             "timing": self.timing,
         }
@@ -301,9 +304,15 @@ def error_result(unit: Unit, message: str, wall_time_s: float = 0.0) -> UnitResu
 
 
 def validate_unit(unit: Unit, data: dict[str, Any], result: UnitResult) -> str | None:
-    """Why a stored unit cannot be reused (None: it can): checksum, then schema."""
+    """Why a stored unit cannot be reused (None: it can): checksum, this user's HMAC
+    (:func:`~armbench.evaluate.storage.rows_mac`), then schema."""
     if data.get("rows_sha256") != rows_digest(result.rows):
         return "its rows do not match their checksum"
+    if not hmac.compare_digest(str(data.get("rows_hmac")), rows_mac(result.rows)):
+        return (
+            "its rows are not signed with this user's results key (edited, or written by "
+            "another user)"
+        )
     expected = None if unit.scenario.kind == "linear" else set(row_keys(unit))
     return validate_rows(result.rows, unit.controller.name, unit.label, expected)
 
@@ -328,12 +337,21 @@ def stored_results(
             continue
         fingerprint = unit.fingerprint()  # outside the try: its errors are not the file's
         try:
-            data = json.loads(path.read_text())
+            with open(path, "rb") as f:  # bounded: a unit file is far below the limit
+                raw = f.read(MAX_UNIT_BYTES + 1)
+            if len(raw) > MAX_UNIT_BYTES:
+                raise ValueError(f"above {MAX_UNIT_BYTES} bytes")
+            data = json.loads(raw)
             if data["fingerprint"] != fingerprint or data["status"] != "ok":
                 continue  # stale (another definition or armbench) or an error to retry
             result = UnitResult.from_json(data)
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError):
-            rejected[unit.key] = "the file is damaged"
+        except (KeyError, TypeError, ValueError, AttributeError, RecursionError) as exc:
+            # ValueError: JSONDecodeError, UnicodeDecodeError; RecursionError: JSON nested
+            # deeper than Python's recursion limit
+            rejected[unit.key] = f"the file is damaged ({type(exc).__name__})"
+            continue
+        except OSError as exc:  # unreadable (mode 000): recomputed and replaced by rename
+            rejected[unit.key] = f"the file cannot be read ({exc.strerror})"
             continue
         reason = validate_unit(unit, data, result)
         if reason is None:
@@ -341,6 +359,32 @@ def stored_results(
         else:
             rejected[unit.key] = reason
     return done, rejected
+
+
+#: Size limit of a unit file read back [bytes] (a unit of 10,000 seeds is a few MB).
+MAX_UNIT_BYTES = 256 << 20
+
+
+def check_unit_paths(units_dir: Path, units: Sequence[Unit]) -> None:
+    """Before any work: ``units_dir`` is writable and every unit to compute can be written
+    (its path is free or a regular file, which the atomic rename replaces whatever its mode).
+
+    Raises
+    ------
+    ValueError
+        The folder is not writable, or a unit's path is a directory or another non-file.
+    """
+    from armbench.evaluate.storage import check_writable
+
+    check_writable(units_dir)
+    for unit in units:
+        path = units_dir / f"{unit.key}.json"
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            kind = "a symlink" if path.is_symlink() else "a directory or special file"
+            raise ValueError(
+                f"{path} is {kind}, not a unit file, so its result could not be stored; "
+                "remove it and run the command again"
+            )
 
 
 def load_finished(units_dir: Path, units: Sequence[Unit]) -> dict[str, UnitResult]:
@@ -418,6 +462,10 @@ def make_executor(
     )
 
 
+#: How often a run on a cluster checks that the cluster still has workers [s].
+WATCH_PERIOD_S = 2.0
+
+
 def _run_remote(
     units: Sequence[Unit],
     executor: Executor | None,
@@ -433,13 +481,22 @@ def _run_remote(
             pool.submit(run_unit, replace(u, controller=u.controller.for_worker())): u
             for u in units
         }
-        for fut in as_completed(futures):
-            try:
-                result = fut.result()
-            except Exception as exc:  # a worker crash is this unit's failure, not the run's
-                crashed.append((futures[fut], exc))
-                continue
-            finish(result)
+        pending: set[Any] = set(futures)
+        check = getattr(pool, "check_progress", None)  # a cluster's watch (distributed.py)
+        while pending:
+            done, pending = wait(
+                pending, timeout=None if check is None else WATCH_PERIOD_S,
+                return_when=FIRST_COMPLETED,
+            )  # fmt: skip
+            for fut in done:
+                try:
+                    result = fut.result()
+                except Exception as exc:  # a worker crash is this unit's failure, not the run's
+                    crashed.append((futures[fut], exc))
+                    continue
+                finish(result)
+            if not done and check is not None:
+                check(len(pending))
     finally:
         if executor is None:
             pool.shutdown(cancel_futures=True)
@@ -461,6 +518,7 @@ def run_units(
     units_dir.mkdir(parents=True, exist_ok=True)
     done = load_finished(units_dir, units) if stored is None else dict(stored)
     todo = [u for u in units if u.key not in done]
+    check_unit_paths(units_dir, todo)
     total, count = len(units), len(done)
 
     expected = {u.key: u.fingerprint() for u in todo}
