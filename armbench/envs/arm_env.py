@@ -100,7 +100,7 @@ class ArmEnv(gym.Env[ObsType, ActType]):
         #: frames per simulated second); in "rgb_array" the caller takes the frames (1 per step)
         self.render_every = 1 if render_mode == "rgb_array" else rendering.render_every(cfg.dt)
         self.metadata = {**self.metadata, "render_fps": _frame_rate(self.render_every * cfg.dt)}
-        self._scale = self.sim.umax if self.normalize_actions else np.ones(n)
+        self._scale = self.sim.umax if self.normalize_actions else None
         self._renderer: Any = None
         self._frames: list[RenderFrame] = []  # "rgb_array_list" frames since render()
 
@@ -122,20 +122,28 @@ class ArmEnv(gym.Env[ObsType, ActType]):
         sim = self.sim
         sim.set_actions(action, self._scale, batched=False)
         sim.step()
-        status = int(sim.status[0])
+        status = sim.status.item()
         drawing = self.render_mode in ("human", "rgb_array_list")
-        if drawing and sim.steps[0] % self.render_every == 0:
+        if drawing and sim.steps.item() % self.render_every == 0:
             self._draw_frame()
-        return sim.obs[0].copy(), float(sim.reward[0]), status != STATUS_OK, False, self._info()
+        obs = sim.obs[0].copy()
+        return obs, sim.reward.item(), status != STATUS_OK, False, self._info(status)
 
-    def _info(self) -> dict[str, Any]:
+    def _info(self, status: int | None = None) -> dict[str, Any]:
+        """The step's ``info``: fresh arrays (copies of the simulator's row, which the next
+        step overwrites, or computed now), so a caller may keep or modify them.
+
+        ``status``: the row's status when the caller has it already.
+        """
         sim = self.sim
-        status = int(sim.status[0])
+        if status is None:
+            status = sim.status.item()
+        u_applied = sim.u_applied[0]
         return {
             "state": sim.x[0].copy(),
-            "time": float(sim.steps[0] * self.dt),
-            "u_applied": sim.u_applied[0].copy(),
-            "saturation": sim.u_cmd[0] - sim.u_applied[0],
+            "time": sim.steps.item() * self.dt,
+            "u_applied": u_applied.copy(),
+            "saturation": sim.u_cmd[0] - u_applied,
             "disturbance": sim.d_applied[0].copy(),
             "diverged": status != STATUS_OK,
             "nonfinite": status == STATUS_NONFINITE,

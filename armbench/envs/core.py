@@ -7,9 +7,11 @@ vector env uses the same object with N sub-environments, so both run the same co
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -23,6 +25,7 @@ from armbench.envs.stepper import (
     initial_state_from_key,
     observe_rows,
     step_batch,
+    step_batch_threaded,
     true_tracking,
 )
 from armbench.envs.tasks import TaskConfig
@@ -37,6 +40,26 @@ _ANGLE_MODES = {"raw": 0, "wrapped": 1, "sincos": 2}
 _ACTION_KINDS = "iuf"
 
 
+#: Rows from which :meth:`ArmSimulator.step` shares the rows among threads by default; below,
+#: the serial kernel (a threaded call's scheduling costs more than it saves on few rows: see the
+#: scaling curve of ``benchmarks/env_throughput.py``).
+THREADED_MIN_ROWS = 512
+
+
+def usable_threads() -> int:
+    """Threads a threaded step may use: the CPUs of this process's affinity mask
+    (``os.sched_getaffinity``), at most numba's ``NUMBA_NUM_THREADS`` [1]."""
+    affinity = getattr(os, "sched_getaffinity", None)  # None on macOS and Windows
+    cpus = len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
+    return max(1, min(cpus, thread_limit()))
+
+
+def thread_limit() -> int:
+    """numba's ``NUMBA_NUM_THREADS`` (its environment variable, else the CPU count): the most
+    threads numba can run in this process [1]."""
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+
+
 def _numeric_elements(action: Any) -> bool:
     """True if ``action`` (a number or nested lists/tuples of numbers) holds only real numbers."""
     if isinstance(action, (list, tuple)):
@@ -48,12 +71,33 @@ def _numeric_elements(action: Any) -> bool:
     )
 
 
+def _has_masked_entries(action: Any) -> bool:
+    """True if ``action`` is a :class:`numpy.ma.MaskedArray` with at least one masked entry."""
+    return isinstance(action, np.ma.MaskedArray) and bool(np.ma.is_masked(action))
+
+
+def is_fast_action(actions: Any, shape: tuple[int, ...]) -> bool:
+    """True if ``actions`` may skip :func:`checked_actions`: exactly an ``ndarray`` (not a
+    subclass such as a masked array) of ``shape`` with an int or float dtype.
+
+    Such an action still has its finiteness checked: by the step kernel, which rejects a NaN or
+    inf input before it changes anything (:meth:`ArmSimulator.step` raises ``ValueError``).
+    """
+    return (
+        type(actions) is np.ndarray
+        and actions.shape == shape
+        and actions.dtype.kind in _ACTION_KINDS
+    )
+
+
 def checked_actions(
     actions: Any, shape: tuple[int, ...], what: str = "action"
 ) -> npt.NDArray[np.float64]:
     """Validate actions and return them as a float64 array of exactly ``shape``.
 
-    The one check of every action that enters a simulator (single and vector env).
+    The one check of every action that enters a simulator (single and vector env) but the
+    fast path's (:func:`is_fast_action`: a plain ``ndarray`` of the right shape and a real
+    dtype, whose finiteness the step kernel checks).
 
     Parameters
     ----------
@@ -75,11 +119,20 @@ def checked_actions(
     TypeError
         None, strings, bools, complex numbers, objects or ragged lists.
     ValueError
-        Another shape (no silent reshaping of extra or missing axes) or NaN/inf entries.
+        Another shape (no silent reshaping of extra or missing axes), NaN/inf entries, or a
+        :class:`numpy.ma.MaskedArray` with masked entries (the mask is not dropped silently).
     """
     expected = f"a real (int or float) array of shape {shape}"
     if actions is None or isinstance(actions, (str, bytes)):
         raise TypeError(f"{what} must be {expected}, got {actions!r}")
+    if _has_masked_entries(actions) or (
+        isinstance(actions, (list, tuple)) and _holds_masked(actions)
+    ):
+        raise ValueError(
+            f"{what} is (or holds) a masked array with masked entries; a masked entry is not an "
+            "actuator input, and its hidden value would be applied: fill it "
+            "(e.g. actions.filled(0.0)) or pass a plain ndarray"
+        )
     if isinstance(actions, (list, tuple)) and not _numeric_elements(actions):
         raise TypeError(f"{what} must be {expected} (numbers only), got {actions!r}")
     try:
@@ -107,6 +160,13 @@ def checked_actions(
     return out
 
 
+def _holds_masked(action: Any) -> bool:
+    """True if nested lists/tuples ``action`` hold a masked array with masked entries."""
+    if isinstance(action, (list, tuple)):
+        return any(_holds_masked(a) for a in action)
+    return _has_masked_entries(action)
+
+
 def observation_names(task: TaskConfig, n: int) -> tuple[str, ...]:
     """Names of the observation entries, in order (see
     :class:`~armbench.envs.layout.ObservationLayout`)."""
@@ -122,11 +182,36 @@ class ArmSimulator:
         The task configuration.
     num_envs : int
         Batch size N.
+    num_threads : int, optional
+        Threads a step shares the rows among (numba's threading layer, ``prange`` over rows;
+        1: the serial kernel). Default: :func:`usable_threads` from :data:`THREADED_MIN_ROWS`
+        rows on, else 1. At most ``NUMBA_NUM_THREADS``; a step never uses more threads than
+        ``numba.get_num_threads()`` of the calling thread. Results do not depend on it (each
+        row is computed by the same scalar code, bit for bit).
+
+    Notes
+    -----
+    The state arrays (``x``, ``u_cmd``, ``obs``, ...) are updated in place, never rebound: the
+    kernel's arguments are bound once.
     """
 
-    def __init__(self, task: TaskConfig, num_envs: int) -> None:
-        if not isinstance(num_envs, int) or num_envs < 1:
+    def __init__(self, task: TaskConfig, num_envs: int, num_threads: int | None = None) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        limit = thread_limit()
+        if num_threads is None:
+            num_threads = usable_threads() if num_envs >= THREADED_MIN_ROWS else 1
+        elif (
+            isinstance(num_threads, bool)
+            or not isinstance(num_threads, int)
+            or not 1 <= num_threads <= limit
+        ):
+            raise ValueError(
+                f"num_threads must be an integer in [1, NUMBA_NUM_THREADS = {limit}], got "
+                f"{num_threads!r}; pass None for the default, or raise NUMBA_NUM_THREADS in the "
+                "environment before numba is imported"
+            )
+        self.num_threads: int = num_threads
         self.task = task
         self.model: ArmModel = make_model(task.plant, **task.params)
         n = self.n = self.model.n_joints
@@ -151,6 +236,8 @@ class ArmSimulator:
         shape = (num_envs, n)
         self.x = np.zeros((num_envs, 2 * n))
         self.u_cmd = np.zeros(shape)
+        self._u_kept = np.zeros(shape)  # the inputs before set_actions, until step accepts
+        self._staged: Any = None  # the actions of set_actions, until step
         self.u_applied = np.zeros(shape)
         self.d_applied = np.zeros(shape)
         self.params = np.tile(self.nominal_lumped, (num_envs, 1))
@@ -165,6 +252,29 @@ class ArmSimulator:
         self.reward = np.zeros(num_envs)
         self.status = np.zeros(num_envs, dtype=np.int8)
         self.cfg_f, self.cfg_i = self._configuration()
+        self._kernel_args = (  # in step_batch's order (the arrays are never rebound)
+            self.kind,
+            self.x,
+            self.u_cmd,
+            self.u_applied,
+            self.d_applied,
+            self.params,
+            self.umax,
+            self.task.dt,
+            self.task.substeps,
+            self.steps,
+            self.keys,
+            self.ref_kind,
+            self.ref_par,
+            self.dist_par,
+            self.dist_state,
+            self.integ,
+            self.cfg_f,
+            self.cfg_i,
+            self.obs,
+            self.reward,
+            self.status,
+        )
 
     # ------------------------------------------------------------------ configuration
     def _configuration(self) -> tuple[FloatArray, npt.NDArray[np.int64]]:
@@ -402,47 +512,64 @@ class ArmSimulator:
         return x0
 
     # ------------------------------------------------------------------ stepping
-    def set_actions(self, actions: Any, scale: FloatArray, batched: bool) -> None:
-        """Validate ``actions`` (:func:`checked_actions`) and store ``actions * scale``.
+    def set_actions(self, actions: Any, scale: FloatArray | None, batched: bool) -> None:
+        """Store ``actions * scale`` as the inputs of the next :meth:`step`.
 
         ``batched``: shape ``(num_envs, n)`` (the vector env), else ``(n,)`` for row 0.
+        ``scale``: what an action is multiplied by (``u_max`` with normalised actions), None
+        for none. A plain ``ndarray`` of the right shape and a real dtype takes the fast path
+        (:func:`is_fast_action`: :meth:`step` rejects a NaN or inf entry, restoring the inputs
+        it had); anything else is validated and converted by :func:`checked_actions`.
         """
-        if batched:
-            a = checked_actions(actions, self.u_cmd.shape, "actions")
-            np.multiply(a, scale, out=self.u_cmd)
+        shape = self.u_cmd.shape if batched else self.u_cmd.shape[1:]
+        if not is_fast_action(actions, shape):
+            actions = checked_actions(actions, shape, "actions" if batched else "action")
+        np.copyto(self._u_kept, self.u_cmd)  # put back by step() if it rejects these actions
+        self._staged = actions
+        target = self.u_cmd if batched else self.u_cmd[0]
+        if scale is None:
+            target[...] = actions
         else:
-            self.u_cmd[0] = checked_actions(actions, (self.n,), "action") * scale
+            np.multiply(actions, scale, out=target)
 
     def step(self) -> None:
-        """Advance all rows by one control period with the inputs in :attr:`u_cmd`."""
-        bad = step_batch(
-            self.kind,
-            self.x,
-            self.u_cmd,
-            self.u_applied,
-            self.d_applied,
-            self.params,
-            self.umax,
-            self.task.dt,
-            self.task.substeps,
-            self.steps,
-            self.keys,
-            self.ref_kind,
-            self.ref_par,
-            self.dist_par,
-            self.dist_state,
-            self.integ,
-            self.cfg_f,
-            self.cfg_i,
-            self.obs,
-            self.reward,
-            self.status,
-        )
+        """Advance all rows by one control period with the inputs in :attr:`u_cmd`.
+
+        Raises
+        ------
+        ValueError
+            An input is NaN or inf. Nothing changes: the inputs of :meth:`set_actions` are
+            replaced by those held before it.
+        """
+        bad = self._step_threaded() if self.num_threads > 1 else step_batch(*self._kernel_args)
+        staged, self._staged = self._staged, None
         if bad >= 0:
+            shown = self.u_cmd[bad].tolist()
+            if staged is not None:  # the caller's action, and the inputs held before it
+                shown = np.asarray(staged, dtype=np.float64).reshape(self.u_cmd.shape)[bad].tolist()
+                np.copyto(self.u_cmd, self._u_kept)
             raise ValueError(
-                f"action of environment {bad} is not finite: {self.u_cmd[bad].tolist()}; actions "
-                "must be finite actuator inputs (NaN/inf are rejected, large values are saturated)"
+                f"action of environment {bad} is not finite: {shown}; actions must be finite "
+                "actuator inputs (NaN/inf are rejected, large values are saturated)"
             )
+
+    def kernel_arguments(self) -> tuple[Any, ...]:
+        """The arguments of :func:`~armbench.envs.stepper.step_batch` (and of its threaded
+        twin) for this simulator's arrays, in order (the arrays themselves, not copies)."""
+        return self._kernel_args
+
+    def _step_threaded(self) -> int:
+        """The threaded kernel on ``min(num_threads, numba.get_num_threads())`` threads, the
+        calling thread's numba thread count restored afterwards."""
+        caller = numba.get_num_threads()
+        threads = min(self.num_threads, caller)
+        if threads == 1:
+            return int(step_batch(*self._kernel_args))
+        numba.set_num_threads(threads)
+        try:
+            return int(step_batch_threaded(*self._kernel_args))
+        finally:
+            numba.set_num_threads(caller)
 
     @property
     def time(self) -> npt.NDArray[np.float64]:

@@ -48,6 +48,9 @@ from armbench.envs.params import (
 purge_stale(Path(__file__).resolve().parent)
 jit_kernel = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 jit_inline = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
+#: the threaded kernels: rows shared among numba's threads by ``prange`` (thread count set by the
+#: caller around each call); everything else is serial
+jit_parallel = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", parallel=True)
 
 TWO_PI = 2.0 * math.pi
 

@@ -13,10 +13,11 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
 from armbench.envs import kernels as K
-from armbench.envs.kernels import jit_inline, jit_kernel
+from armbench.envs.kernels import jit_inline, jit_kernel, jit_parallel
 
 
 @jit_kernel
@@ -138,8 +139,9 @@ def observe(
     return e0, e1
 
 
-@jit_kernel
-def step_batch(  # noqa: C901 (one compiled kernel: splitting it costs speed)
+@jit_inline
+def step_row(  # noqa: C901 (one compiled step: splitting it costs speed)
+    i,
     kind,
     x,
     u_cmd,
@@ -162,7 +164,145 @@ def step_batch(  # noqa: C901 (one compiled kernel: splitting it costs speed)
     reward,
     status,
 ):
-    """Advance every environment by one control period ``dt`` [s].
+    """Advance environment ``i`` by one control period ``dt`` [s] (arguments as
+    :func:`step_batch`'s): the one place of a row's step, so that the serial and the threaded
+    kernel compute every row with the same scalar code (bit-identical results by construction:
+    a row reads and writes only its own entries, nothing is reduced across rows)."""
+    n = x.shape[1] // 2
+    h = dt / substeps
+    score = cfg_i[K.CI_REWARD] == 1
+    t = steps[i] * dt
+    key = keys[i]
+    # band-limited noise: exact discretisation of a first-order (Ornstein-Uhlenbeck) filter
+    for j in range(n):
+        std = dist_par[i, j, K.D_NOISE_STD]
+        if std > 0.0:
+            a = math.exp(-dist_par[i, j, K.D_NOISE_BANDWIDTH] * dt)
+            stream = steps[i] * K.STREAMS_PER_STEP + K.STREAM_DISTURBANCE + j
+            w = K.normal(key, stream)
+            dist_state[i, j] = a * dist_state[i, j] + std * math.sqrt(1.0 - a * a) * w
+    # inputs and disturbances stay in scalars until the end (arrays may alias)
+    u1 = min(umax[0], max(-umax[0], u_cmd[i, 0]))
+    effort = (u1 / umax[0]) ** 2
+    u2 = 0.0
+    if n == 2:
+        u2 = min(umax[1], max(-umax[1], u_cmd[i, 1]))
+        effort += (u2 / umax[1]) ** 2
+    # the score's rate term: u_applied still holds the previous step's input (none at k = 0)
+    rate = 0.0
+    if score and steps[i] > 0:
+        rate = abs(u1 - u_applied[i, 0]) / cfg_f[K.CF_RATE_SCALE]
+        if n == 2:
+            rate += abs(u2 - u_applied[i, 1]) / cfg_f[K.CF_RATE_SCALE + 1]
+        rate /= dt
+    w1 = dist_state[i, 0]
+    w2 = dist_state[i, 1] if n == 2 else 0.0
+    q1 = x[i, 0]
+    qd1 = x[i, n]
+    q2 = x[i, 1] if n == 2 else 0.0
+    qd2 = x[i, 3] if n == 2 else 0.0
+    p = params[i]
+    d1 = K.disturbance(dist_par, i, 0, t, w1)
+    d2 = K.disturbance(dist_par, i, 1, t, w2) if n == 2 else 0.0
+    d1_start = d1
+    d2_start = d2
+    for s in range(substeps):
+        if s > 0:
+            ts = t + s * h
+            d1 = K.disturbance(dist_par, i, 0, ts, w1)
+            d2 = K.disturbance(dist_par, i, 1, ts, w2) if n == 2 else 0.0
+        q1, q2, qd1, qd2 = K.rk4(kind, q1, q2, qd1, qd2, u1 + d1, u2 + d2, p, h)
+    u_applied[i, 0] = u1
+    d_applied[i, 0] = d1_start
+    if n == 2:
+        u_applied[i, 1] = u2
+        d_applied[i, 1] = d2_start
+    st = K.STATUS_OK
+    if not (math.isfinite(q1) and math.isfinite(q2) and math.isfinite(qd1) and math.isfinite(qd2)):
+        st = K.STATUS_NONFINITE  # keep the last finite state
+    else:
+        x[i, 0] = q1
+        x[i, n] = qd1
+        if n == 2:
+            x[i, 1] = q2
+            x[i, 3] = qd2
+        for j in range(n):
+            if (
+                x[i, j] < cfg_f[K.CF_Q_LO + j]
+                or x[i, j] > cfg_f[K.CF_Q_HI + j]
+                or abs(x[i, n + j]) > cfg_f[K.CF_QD_MAX + j]
+            ):
+                st = K.STATUS_UNSAFE
+    status[i] = st
+    steps[i] += 1
+    e0, e1 = observe(
+        i,
+        kind,
+        x,
+        params,
+        steps[i] * dt,
+        steps[i],
+        keys,
+        ref_kind,
+        ref_par,
+        integ,
+        dt,
+        True,
+        cfg_f,
+        cfg_i,
+        obs,
+    )
+    if st != K.STATUS_NONFINITE and not row_finite(obs, i):
+        st = K.STATUS_NONFINITE  # a finite state whose observation overflows float32
+        status[i] = st
+    if score:  # the benchmark score's step c_k (armbench.envs.tasks)
+        cost = effort + rate + (e0 / cfg_f[K.CF_SCORE_BAND]) ** 2
+        if n == 2:
+            cost += (e1 / cfg_f[K.CF_SCORE_BAND + 1]) ** 2
+        if st != K.STATUS_OK:  # charged as if it stayed there for the remaining steps
+            cost += cost * max(0, cfg_i[K.CI_HORIZON] - steps[i])
+    else:  # the task cost
+        cost = cfg_f[K.CF_EFFORT_W] * effort + (e0 / cfg_f[K.CF_ERR_SCALE]) ** 2
+        if n == 2:
+            cost += (e1 / cfg_f[K.CF_ERR_SCALE + 1]) ** 2
+    if st != K.STATUS_OK:
+        cost += cfg_f[K.CF_TERM_COST]
+    bonus = cfg_f[K.CF_BONUS]
+    if bonus > 0.0:  # optional shaping: a bonus inside a tolerance band around zero error
+        g = math.exp(-((e0 / cfg_f[K.CF_BONUS_BAND]) ** 2))
+        if n == 2:
+            g = 0.5 * (g + math.exp(-((e1 / cfg_f[K.CF_BONUS_BAND + 1]) ** 2)))
+        cost -= bonus * g
+    if not math.isfinite(cost):
+        status[i] = K.STATUS_NONFINITE  # flagged, never silent
+    reward[i] = -cost
+
+
+@jit_kernel
+def step_batch(
+    kind,
+    x,
+    u_cmd,
+    u_applied,
+    d_applied,
+    params,
+    umax,
+    dt,
+    substeps,
+    steps,
+    keys,
+    ref_kind,
+    ref_par,
+    dist_par,
+    dist_state,
+    integ,
+    cfg_f,
+    cfg_i,
+    obs,
+    reward,
+    status,
+):
+    """Advance every environment by one control period ``dt`` [s], one row after another.
 
     Writes ``x``, ``u_applied`` (saturated input), ``d_applied`` (disturbance at the start of
     the period), ``steps``, ``integ``, ``obs``, ``reward`` and ``status`` in place. Returns -1,
@@ -171,117 +311,52 @@ def step_batch(  # noqa: C901 (one compiled kernel: splitting it costs speed)
     bad = check_actions(u_cmd)
     if bad >= 0:
         return bad
-    n = x.shape[1] // 2
-    h = dt / substeps
-    score = cfg_i[K.CI_REWARD] == 1
     for i in range(x.shape[0]):
-        t = steps[i] * dt
-        key = keys[i]
-        # band-limited noise: exact discretisation of a first-order (Ornstein-Uhlenbeck) filter
-        for j in range(n):
-            std = dist_par[i, j, K.D_NOISE_STD]
-            if std > 0.0:
-                a = math.exp(-dist_par[i, j, K.D_NOISE_BANDWIDTH] * dt)
-                stream = steps[i] * K.STREAMS_PER_STEP + K.STREAM_DISTURBANCE + j
-                w = K.normal(key, stream)
-                dist_state[i, j] = a * dist_state[i, j] + std * math.sqrt(1.0 - a * a) * w
-        # inputs and disturbances stay in scalars until the end (arrays may alias)
-        u1 = min(umax[0], max(-umax[0], u_cmd[i, 0]))
-        effort = (u1 / umax[0]) ** 2
-        u2 = 0.0
-        if n == 2:
-            u2 = min(umax[1], max(-umax[1], u_cmd[i, 1]))
-            effort += (u2 / umax[1]) ** 2
-        # the score's rate term: u_applied still holds the previous step's input (none at k = 0)
-        rate = 0.0
-        if score and steps[i] > 0:
-            rate = abs(u1 - u_applied[i, 0]) / cfg_f[K.CF_RATE_SCALE]
-            if n == 2:
-                rate += abs(u2 - u_applied[i, 1]) / cfg_f[K.CF_RATE_SCALE + 1]
-            rate /= dt
-        w1 = dist_state[i, 0]
-        w2 = dist_state[i, 1] if n == 2 else 0.0
-        q1 = x[i, 0]
-        qd1 = x[i, n]
-        q2 = x[i, 1] if n == 2 else 0.0
-        qd2 = x[i, 3] if n == 2 else 0.0
-        p = params[i]
-        d1 = K.disturbance(dist_par, i, 0, t, w1)
-        d2 = K.disturbance(dist_par, i, 1, t, w2) if n == 2 else 0.0
-        d1_start = d1
-        d2_start = d2
-        for s in range(substeps):
-            if s > 0:
-                ts = t + s * h
-                d1 = K.disturbance(dist_par, i, 0, ts, w1)
-                d2 = K.disturbance(dist_par, i, 1, ts, w2) if n == 2 else 0.0
-            q1, q2, qd1, qd2 = K.rk4(kind, q1, q2, qd1, qd2, u1 + d1, u2 + d2, p, h)
-        u_applied[i, 0] = u1
-        d_applied[i, 0] = d1_start
-        if n == 2:
-            u_applied[i, 1] = u2
-            d_applied[i, 1] = d2_start
-        st = K.STATUS_OK
-        if not (
-            math.isfinite(q1) and math.isfinite(q2) and math.isfinite(qd1) and math.isfinite(qd2)
-        ):
-            st = K.STATUS_NONFINITE  # keep the last finite state
-        else:
-            x[i, 0] = q1
-            x[i, n] = qd1
-            if n == 2:
-                x[i, 1] = q2
-                x[i, 3] = qd2
-            for j in range(n):
-                if (
-                    x[i, j] < cfg_f[K.CF_Q_LO + j]
-                    or x[i, j] > cfg_f[K.CF_Q_HI + j]
-                    or abs(x[i, n + j]) > cfg_f[K.CF_QD_MAX + j]
-                ):
-                    st = K.STATUS_UNSAFE
-        status[i] = st
-        steps[i] += 1
-        e0, e1 = observe(
-            i,
-            kind,
-            x,
-            params,
-            steps[i] * dt,
-            steps[i],
-            keys,
-            ref_kind,
-            ref_par,
-            integ,
-            dt,
-            True,
-            cfg_f,
-            cfg_i,
-            obs,
-        )
-        if st != K.STATUS_NONFINITE and not row_finite(obs, i):
-            st = K.STATUS_NONFINITE  # a finite state whose observation overflows float32
-            status[i] = st
-        if score:  # the benchmark score's step c_k (armbench.envs.tasks)
-            cost = effort + rate + (e0 / cfg_f[K.CF_SCORE_BAND]) ** 2
-            if n == 2:
-                cost += (e1 / cfg_f[K.CF_SCORE_BAND + 1]) ** 2
-            if st != K.STATUS_OK:  # charged as if it stayed there for the remaining steps
-                cost += cost * max(0, cfg_i[K.CI_HORIZON] - steps[i])
-        else:  # the task cost
-            cost = cfg_f[K.CF_EFFORT_W] * effort + (e0 / cfg_f[K.CF_ERR_SCALE]) ** 2
-            if n == 2:
-                cost += (e1 / cfg_f[K.CF_ERR_SCALE + 1]) ** 2
-        if st != K.STATUS_OK:
-            cost += cfg_f[K.CF_TERM_COST]
-        bonus = cfg_f[K.CF_BONUS]
-        if bonus > 0.0:  # optional shaping: a bonus inside a tolerance band around zero error
-            g = math.exp(-((e0 / cfg_f[K.CF_BONUS_BAND]) ** 2))
-            if n == 2:
-                g = 0.5 * (g + math.exp(-((e1 / cfg_f[K.CF_BONUS_BAND + 1]) ** 2)))
-            cost -= bonus * g
-        if not math.isfinite(cost):
-            status[i] = K.STATUS_NONFINITE  # flagged, never silent
-        reward[i] = -cost
+        step_row(
+            i, kind, x, u_cmd, u_applied, d_applied, params, umax, dt, substeps, steps, keys,
+            ref_kind, ref_par, dist_par, dist_state, integ, cfg_f, cfg_i, obs, reward, status,
+        )  # fmt: skip
+    return -1
+
+
+@jit_parallel
+def step_batch_threaded(
+    kind,
+    x,
+    u_cmd,
+    u_applied,
+    d_applied,
+    params,
+    umax,
+    dt,
+    substeps,
+    steps,
+    keys,
+    ref_kind,
+    ref_par,
+    dist_par,
+    dist_state,
+    integ,
+    cfg_f,
+    cfg_i,
+    obs,
+    reward,
+    status,
+):
+    """:func:`step_batch` with the rows shared among numba's threads (``prange``).
+
+    Each row runs :func:`step_row`, as in :func:`step_batch`, so the results are the serial
+    kernel's bit for bit, whatever the thread count. The caller sets the thread count
+    (``numba.set_num_threads`` around the call: :meth:`armbench.envs.core.ArmSimulator.step`).
+    """
+    bad = check_actions(u_cmd)
+    if bad >= 0:
+        return bad
+    for i in nb.prange(x.shape[0]):
+        step_row(
+            i, kind, x, u_cmd, u_applied, d_applied, params, umax, dt, substeps, steps, keys,
+            ref_kind, ref_par, dist_par, dist_state, integ, cfg_f, cfg_i, obs, reward, status,
+        )  # fmt: skip
     return -1
 
 

@@ -41,6 +41,12 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         observation in ``info["final_obs"]``) or ``DISABLED`` (reset with ``options={"reset_mask":
         ...}``).
 
+    num_threads : int, optional
+        Threads a step shares the sub-environments among (numba's threading layer; the
+        results are the same bit for bit for any count). Default: the CPUs of this process's
+        affinity mask (at most ``NUMBA_NUM_THREADS``) from
+        :data:`~armbench.envs.core.THREADED_MIN_ROWS` sub-environments on, else 1 (serial).
+
     Notes
     -----
     ``info`` holds arrays with a leading ``num_envs`` axis: ``state`` (true state), ``time``,
@@ -58,6 +64,7 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
         normalize_actions: bool = False,
+        num_threads: int | None = None,
         **overrides: Any,
     ) -> None:
         cfg = resolve_task(arm, task, self.family, **overrides)
@@ -66,7 +73,7 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
                 "ArmVectorEnv does not render; use a single env "
                 "(gym.make(..., render_mode='rgb_array')) to watch an episode"
             )
-        self.sim = ArmSimulator(cfg, num_envs)
+        self.sim = ArmSimulator(cfg, num_envs, num_threads)
         self.task = cfg
         self.num_envs = num_envs
         self.render_mode = None
@@ -87,7 +94,7 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.obs_names = self.sim.obs_names
-        self._scale = self.sim.umax if normalize_actions else np.ones(n)
+        self._scale = self.sim.umax if normalize_actions else None
         self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
         self._autoreset = np.zeros(num_envs, dtype=bool)
 
@@ -129,7 +136,7 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
     def action_scale(self) -> npt.NDArray[np.float64]:
         """What an action is multiplied by to give the input: ``u_max`` with normalised
         actions, else ones, shape ``(n,)`` (a copy)."""
-        return np.array(self._scale, dtype=np.float64)
+        return np.array(self.sim.umax if self._scale is not None else np.ones(self.sim.n))
 
     # ------------------------------------------------------------------ step
     def step(

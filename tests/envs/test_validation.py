@@ -269,3 +269,77 @@ def test_bad_vector_actions(actions: Any, err: type[Exception], match: str) -> N
     with pytest.raises(err, match=match):
         venv.step(actions)
     np.testing.assert_array_equal(venv.sim.u_cmd, before)
+
+
+# --------------------------------------------------------------------------- the action fast path
+@pytest.mark.parametrize(
+    "action",
+    [
+        np.ma.masked_array([1.0, 2.0], mask=[False, True]),
+        [np.ma.masked_array(1.0, mask=True), 2.0],
+        [np.ma.masked, 2.0],
+    ],
+)
+def test_masked_actions_are_refused_not_unmasked(action: Any) -> None:
+    """A masked array is an ndarray subclass: it takes the checked path, which refuses masked
+    entries (np.asarray would drop the mask and apply the hidden value)."""
+    env = gym.make("armbench/KhanTracking-v0").unwrapped
+    env.reset(seed=0)
+    before = env.sim.u_cmd.copy()
+    with pytest.raises(ValueError, match=r"masked array with masked entries.*\.filled\(0\.0\)"):
+        env.step(action)
+    np.testing.assert_array_equal(env.sim.u_cmd, before)
+
+
+def test_masked_vector_actions_are_refused() -> None:
+    venv = ArmVectorEnv(3, task="khan-tracking")
+    venv.reset(seed=0)
+    actions = np.ma.masked_array(np.zeros((3, 2)), mask=[[0, 0], [0, 1], [0, 0]])
+    with pytest.raises(ValueError, match="masked array with masked entries"):
+        venv.step(actions)
+
+
+def test_a_masked_array_without_masked_entries_is_its_data() -> None:
+    env = gym.make("armbench/KhanTracking-v0").unwrapped
+    env.reset(seed=0)
+    env.step(np.ma.masked_array([3.0, -4.0], mask=[False, False]))
+    assert env.sim.u_applied[0].tolist() == [3.0, -4.0]
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32, np.float16])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_fast_path_non_finite_action_is_rejected_and_changes_nothing(
+    dtype: type, bad: float
+) -> None:
+    """A plain ndarray skips checked_actions; the kernel's check rejects it before any state
+    changes, and the inputs held before are put back."""
+    env = gym.make("armbench/KhanTracking-v0", normalize_actions=True).unwrapped
+    env.reset(seed=0)
+    env.step(np.array([0.25, -0.5], dtype=dtype))
+    before = {k: getattr(env.sim, k).copy() for k in ("x", "u_cmd", "u_applied", "obs", "steps")}
+    with pytest.raises(ValueError, match=r"action of environment 0 is not finite: \[0\.5, "):
+        env.step(np.array([0.5, bad], dtype=dtype))
+    for k, v in before.items():
+        np.testing.assert_array_equal(getattr(env.sim, k), v, err_msg=k)
+    env.step(np.array([0.25, -0.5], dtype=dtype))  # and stepping goes on
+
+
+def test_info_arrays_are_fresh_not_views_of_the_simulator() -> None:
+    """info values of one step stay as they were after later steps, and writing into them
+    changes neither the simulator nor the next info."""
+    env = gym.make("armbench/KhanTracking-v0").unwrapped
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([300.0, -50.0]))
+    kept = {k: np.array(v, copy=True) for k, v in info.items()}
+    sim_arrays = [v for v in vars(env.sim).values() if isinstance(v, np.ndarray)]
+    for k in ("state", "u_applied", "saturation", "disturbance"):
+        assert not any(np.shares_memory(info[k], a) for a in sim_arrays), k
+    x = env.sim.x.copy()
+    for k in ("state", "u_applied", "saturation", "disturbance"):
+        info[k][...] = 123.0
+    np.testing.assert_array_equal(env.sim.x, x)
+    _, _, _, _, info2 = env.step(np.array([10.0, 10.0]))
+    assert info2["saturation"].tolist() == [0.0, 0.0]
+    assert info2["state"].tolist() != [123.0] * 4
+    assert kept["saturation"].tolist() == [100.0, 0.0]  # khan: tau_max 200 N m
+    assert kept["time"] == pytest.approx(env.dt) and info2["time"] == pytest.approx(2 * env.dt)
