@@ -26,6 +26,7 @@ from armbench.evaluate.runner import (
     Unit,
     UnitResult,
     available_cpus,
+    notify_jobs_cap,
     run_units,
     stored_results,
     write_atomic,
@@ -206,9 +207,7 @@ def evaluate(
             f"seeds={n_seeds} is above the limit of {MAX_SEEDS} per case (each seed is an episode "
             "of every case and controller); run several --out directories for more"
         )
-    n_jobs = available_cpus() if jobs is None else jobs
-    if not isinstance(n_jobs, int) or n_jobs < 1:
-        raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
+    n_jobs = _job_count(jobs, local=executor is None and scheduler is None)
     texts = [c for c in controllers or () if isinstance(c, str)]
     if len(set(texts)) != len(texts):
         twice = sorted({c for c in texts if texts.count(c) > 1})
@@ -273,6 +272,18 @@ def evaluate(
         finished = [r.as_dict() for r in results]
         text, tables = _write_outputs(out, rows, meta, finished, n_jobs if figures else 0)
     return Evaluation(out, rows, results, text, time.perf_counter() - start, reused, tables)
+
+
+def _job_count(jobs: int | None, local: bool) -> int:
+    """``jobs`` validated (None: the CPUs this process may use); ``local``: the units run in
+    this machine's pools, whose cap (:func:`~armbench.evaluate.runner.make_executor`) is
+    announced once here."""
+    n_jobs = available_cpus() if jobs is None else jobs
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
+        raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
+    if local:
+        notify_jobs_cap(n_jobs)
+    return n_jobs
 
 
 def _write_outputs(

@@ -563,7 +563,7 @@ class FigureDrawing:
         self._parallel = jobs > 1 and len(self._todo) >= 2
         self._closed = False
         if self._parallel:
-            self._pool = make_executor(jobs, _figure_worker, (inputs,))
+            self._pool = make_executor(jobs, len(self._todo), _figure_worker, (inputs,))
             try:
                 self._futures = [
                     self._pool.submit(_draw_in_worker, k, key) for k, key in self._todo

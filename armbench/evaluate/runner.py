@@ -352,13 +352,19 @@ def available_cpus() -> int:
     return os.cpu_count() or 1
 
 
-def worker_count(jobs: int, units: int) -> int:
-    """Worker processes for ``units`` units: ``min(jobs, units, CPUs)`` (a notice when
-    ``jobs`` asks for more processes than there are CPUs)."""
+def worker_count(jobs: int, tasks: int) -> int:
+    """Worker processes of a pool for ``tasks`` tasks: ``min(jobs, tasks, CPUs)``, at least 1
+    (CPUs: :func:`available_cpus`). The one cap of every pool the evaluator starts
+    (:func:`make_executor` applies it)."""
+    return max(1, min(jobs, tasks, available_cpus()))
+
+
+def notify_jobs_cap(jobs: int) -> None:
+    """The notice, once per command, that ``jobs`` asks for more processes than this process
+    may run on CPUs (every pool is capped by :func:`worker_count`)."""
     cpus = available_cpus()
     if jobs > cpus:
         notify(f"--jobs {jobs} is capped at the {cpus} CPUs this process may use")
-    return max(1, min(jobs, units, cpus))
 
 
 #: Environment variables that set the thread count of BLAS/OpenMP libraries loaded later.
@@ -367,18 +373,21 @@ _BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS
 
 def single_threaded_blas() -> None:
     """Make this (worker) process's BLAS single-threaded: the libraries already loaded
-    (``threadpoolctl``) and those loaded later (their environment variables).
+    (``threadpoolctl``) and those loaded later (their environment variables); and numba's
+    threaded kernels (a vector env of many seeds) run on one thread in this worker.
 
     The evaluator runs one worker per CPU; with each worker's OpenBLAS also using every CPU,
     the small dense solves of the designs (slycot's H-infinity synthesis, Riccati equations)
     spin on each other's cores: measured 116 s against 13.5 s for ``hinf-mixsyn`` on the
     standard suite with 2 workers on 2 cores.
     """
+    import numba
     from threadpoolctl import threadpool_limits
 
     for var in _BLAS_THREAD_VARS:
         os.environ[var] = "1"
     threadpool_limits(limits=1)
+    numba.set_num_threads(1)  # a worker runs beside one worker per CPU: no threads of its own
 
 
 def die_with_parent(parent_pid: int) -> None:
@@ -398,17 +407,20 @@ def die_with_parent(parent_pid: int) -> None:
 
 def make_executor(
     jobs: int,
+    tasks: int,
     initializer: Callable[..., None] = die_with_parent,
     initargs: tuple[Any, ...] = (),
 ) -> Executor:
-    """A process pool of ``jobs`` workers (fork where available: workers share the import,
-    and inherit ``initargs`` without pickling); the workers die with this process.
+    """A process pool of :func:`worker_count` ``(jobs, tasks)`` workers: at most ``jobs``,
+    the CPUs this process may use and the ``tasks`` to do (fork where available: workers share
+    the import, and inherit ``initargs`` without pickling); the workers die with this process.
 
-    ``initializer(parent_pid, *initargs)`` runs in each worker; a custom one must call
-    :func:`die_with_parent` with ``parent_pid``."""
+    Every pool of the evaluator (units, figures, videos) is made here, so ``--jobs`` is capped
+    in one place. ``initializer(parent_pid, *initargs)`` runs in each worker; a custom one must
+    call :func:`die_with_parent` with ``parent_pid``."""
     methods = ("fork", "spawn") if os.name == "posix" else ("spawn",)
     return ProcessPoolExecutor(
-        max_workers=jobs,
+        max_workers=worker_count(jobs, tasks),
         mp_context=get_context(methods[0]),
         initializer=initializer,
         initargs=(os.getpid(), *initargs),
@@ -418,12 +430,12 @@ def make_executor(
 def _run_remote(
     units: Sequence[Unit],
     executor: Executor | None,
-    workers: int,
+    jobs: int,
     finish: Callable[[UnitResult], None],
 ) -> list[tuple[Unit, BaseException]]:
-    """Run ``units`` on ``executor`` (or a fresh local pool of ``workers``); the units whose
-    worker failed, with the failure."""
-    pool = executor if executor is not None else make_executor(workers)
+    """Run ``units`` on ``executor`` (or a fresh local pool of at most ``jobs`` workers); the
+    units whose worker failed, with the failure."""
+    pool = executor if executor is not None else make_executor(jobs, len(units))
     crashed: list[tuple[Unit, BaseException]] = []
     try:
         futures = {
@@ -487,15 +499,14 @@ def run_units(
                 f"controller {name!r} cannot be sent to a worker process (it is neither "
                 "importable as module:attr nor picklable): its units run in the main process"
             )
-        workers = 0 if executor is not None else worker_count(jobs, len(remote))
-        crashed = _run_remote(remote, executor, workers, finish)
+        crashed = _run_remote(remote, executor, jobs, finish)
         if crashed and executor is None:  # once more, on a fresh pool
             notify(
                 f"{len(crashed)} unit(s) lost their worker process; retrying them once on "
                 "fresh workers"
             )
             again = [u for u, _ in crashed]
-            crashed = _run_remote(again, None, worker_count(jobs, len(again)), finish)
+            crashed = _run_remote(again, None, jobs, finish)
         for unit, exc in crashed:
             finish(error_result(unit, f"the worker running it failed: {exc!r}"))
     for unit in local:

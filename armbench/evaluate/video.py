@@ -259,7 +259,7 @@ def write_videos(
     folder.mkdir(parents=True, exist_ok=True)
     args = [(path, ok[0][0], entries, options) for _, _, ok, path, entries in todo]
     if jobs > 1 and len(todo) > 1:
-        pool = make_executor(min(jobs, len(todo)))
+        pool = make_executor(jobs, len(todo))
         try:
             written = list(pool.map(write_case_video, *zip(*args, strict=True)))
         finally:

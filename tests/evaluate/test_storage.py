@@ -214,8 +214,7 @@ def test_seeds_and_jobs_are_bounded(tmp_path: Path) -> None:
         evaluate(out_dir=tmp_path / "a", scenarios=["khan-quintic"], seeds=True)  # type: ignore[arg-type]
     from armbench.evaluate.runner import available_cpus, worker_count
 
-    with pytest.warns(EvaluationNotice, match="capped"):
-        assert worker_count(10_000, 3) == min(3, available_cpus())
+    assert worker_count(10_000, 3) == min(3, available_cpus())  # the notice: test_jobs_cap.py
     assert worker_count(2, 1) == 1  # never more workers than units
 
 
