@@ -2,7 +2,8 @@
 
 Run from anywhere with the package importable::
 
-    python benchmarks/env_throughput.py [--seconds 1.5] [--sizes 1024,4096] [--check] [--json P]
+    python benchmarks/env_throughput.py [--seconds 1.5] [--sizes 1024,4096] [--curve 1,...,65536]
+                                        [--check] [--json P]
 
 What is measured (all in one process, repeats interleaved round-robin by ``harness.measure`` so
 that clock drift and background load hit every entry of a comparison alike):
@@ -12,16 +13,27 @@ that clock drift and background load hit every entry of a comparison alike):
    limits, against Gymnasium's ``Pendulum-v1`` and ``Acrobot-v1``. Random actions are sampled
    before timing; an episode end (terminated or truncated) resets the env inside the timed loop
    and those steps count.
-2. Native vector env (``vectorization_mode="vector_entry_point"``) env-steps/s (``N`` x steps/s)
-   for each ``--sizes`` entry against ``SyncVectorEnv`` of 16 single envs
-   (``vectorization_mode="sync"``), plus the kernel alone (``venv.unwrapped.sim.step()``) at the
-   largest size, which shows the cost of the Gymnasium-facing work around the compiled kernel.
-3. Targets, printed as PASS/MISS: single env >= ``Pendulum-v1``; vector env at N = 4096 >= 40x
-   ``SyncVectorEnv(16)``; stretch goal 5e6 env-steps/s at N = 4096 on one core (informational).
-   The exit status is 0 unless ``--check`` is given and a (non-stretch) target is missed.
+2. Native vector env (``vectorization_mode="vector_entry_point"``, default thread count)
+   env-steps/s (``N`` x steps/s) for each ``--sizes`` entry against ``SyncVectorEnv`` of 16
+   single envs (``vectorization_mode="sync"``), plus the kernel alone (``venv.unwrapped.sim
+   .step()``) at the largest size, which shows the cost of the Gymnasium-facing work around the
+   compiled kernel; and a check that the threaded step is bit-identical with the serial kernel.
+3. The scaling curve: for every ``--curve`` size, the vector env on the serial kernel
+   (``num_threads=1``) against the threaded kernel (``num_threads`` = the usable CPUs), in the
+   same round; the default picks the threaded one from ``THREADED_MIN_ROWS`` rows on. N = 1 on
+   the default path against the serial kernel is the small-N overhead.
+4. The cost of a row's step against its arithmetic: floating-point operations of one step of
+   the default ``bhadra`` task counted by hand from the kernel's source (:data:`FLOPS`; every
+   ``+ - * /`` of ``kernels.accel`` and ``kernels.rk4``, the sensor noise, reference,
+   observation and cost), against the machine's double-precision peak (cores x clock x 16
+   flop/cycle: two 4-wide FMA units of AVX2).
+5. Targets, printed as PASS/MISS: single env >= 1.2x ``Pendulum-v1``; vector env at N = 4096
+   >= 40x ``SyncVectorEnv(16)`` and >= 5e6 env-steps/s. The exit status is 0 unless
+   ``--check`` is given and a (non-stretch) target is missed.
 
 Every rate is the best of ``--repeats`` timed repeats, which split the ``--seconds`` budget of the
-measurement between them. Performance claims are the printed ratios, never the absolute numbers.
+measurement between them. Performance claims are the printed ratios, never the absolute numbers;
+the 5e6 env-steps/s goal is stated for this 2-core machine, with the load average beside it.
 """
 
 from __future__ import annotations
@@ -41,6 +53,8 @@ import numpy as np
 import numpy.typing as npt
 from harness import Measurement, Run, Target, fmt_rate
 
+from armbench.envs.core import THREADED_MIN_ROWS, usable_threads
+
 ARM_ID = "armbench/TwoLinkArm-v0"
 PENDULUM_ID = "Pendulum-v1"
 ACROBOT_ID = "Acrobot-v1"
@@ -48,7 +62,34 @@ SYNC_NUM_ENVS = 16
 SYNC_NAME = f"SyncVectorEnv({SYNC_NUM_ENVS})"
 TARGET_SIZE = 4096
 VECTOR_SPEEDUP_TARGET = 40.0
-STRETCH_RATE = 5e6
+#: the vector env's goal at N = TARGET_SIZE on this machine [env-steps/s]
+VECTOR_RATE_TARGET = 5e6
+#: the single env's goal: this multiple of Pendulum-v1's steps/s
+SINGLE_TARGET = 1.2
+#: default sizes of the scaling curve
+CURVE_SIZES = (1, 4, 16, 64, 256, 1024, 4096, 16384, 65536)
+#: the curve's warm-up is one episode, but at most this many env-steps (large N)
+CURVE_WARMUP_WORK = 2_000_000
+
+#: Floating-point operations of one env-step of the default bhadra task (TwoLinkArm-v0), counted
+#: by hand from the kernel source: every + - * / and the calls of libm functions (which cost
+#: tens of flops each; counted apart). ``accel``: c12 (3), M(q) (4), Coriolis (12), gravity
+#: (4), viscous friction (2), right-hand sides (8), det (3), the two solutions (6 + 2 div).
+#: ``rk4`` (substeps = 1): three stage states (24; the stage velocities are the same
+#: expressions, computed once), h/2 and h/6 (2), the weighted sums (28), 4 accel. The rest of
+#: the step: saturation and effort (8), sensor noise (2 joints: Box-Muller 6, scaling 4), the
+#: multistep reference (2 x 3), observation with wrapping (2 x 10), integral (2 x 4), cost (8),
+#: status checks (8 compares, not counted).
+FLOPS = {
+    "accel": 42,
+    "rk4 (4 accel + 54)": 4 * 42 + 54,
+    "rest of the step": 8 + 2 * 10 + 2 * 3 + 2 * 10 + 2 * 4 + 8,
+}
+#: libm calls of one env-step: 4 sin/cos per accel (16), Box-Muller log, sqrt, cos, sin per
+#: joint (8), wrap's floor (4)
+LIBM_CALLS = 16 + 8 + 4
+#: double-precision flop per cycle and core: AVX2, two 4-wide FMA units
+PEAK_FLOP_PER_CYCLE = 16
 
 #: Distinct pre-sampled actions per single env (cycled) and action batches per vector env.
 SINGLE_ACTIONS = 2048
@@ -63,6 +104,8 @@ WARMUP_STEPS = 300
 MIN_WARMUP_VECTOR_STEPS = 5
 #: A measurement whose process CPU time / wall time is below this did not get a full core.
 BUSY_CPU = 0.9
+#: Steps of the serial-against-threaded bit-identity check.
+BIT_IDENTITY_STEPS = 100
 
 
 class Workload:
@@ -169,11 +212,21 @@ class VectorEnvWorkload(Workload):
         Seed of the reset and of the action sampling.
     """
 
-    def __init__(self, name: str, num_envs: int, mode: str, seed: int) -> None:
+    def __init__(
+        self,
+        name: str,
+        num_envs: int,
+        mode: str,
+        seed: int,
+        num_threads: int | None = None,
+        warmup_work: int | None = None,
+    ) -> None:
         super().__init__(name, num_envs)
         self.seed = seed
+        self.warmup_work = warmup_work
+        kw = {} if num_threads is None else {"num_threads": num_threads}
         self.venv: gym.vector.VectorEnv[Any, Any, Any] = gym.make_vec(
-            ARM_ID, num_envs=num_envs, vectorization_mode=mode
+            ARM_ID, num_envs=num_envs, vectorization_mode=mode, **kw
         )
         self.venv.action_space.seed(seed)
         self.actions: list[npt.NDArray[Any]] = [
@@ -182,9 +235,13 @@ class VectorEnvWorkload(Workload):
         self._next = 0
 
     def warmup(self) -> None:
-        """Reset with the seed and step one episode length (reach the steady state)."""
+        """Reset with the seed and step one episode length (reach the steady state), at most
+        ``warmup_work`` env-steps when given."""
         self.venv.reset(seed=self.seed)
-        for _ in range(max(MIN_WARMUP_VECTOR_STEPS, episode_length(ARM_ID))):
+        steps = episode_length(ARM_ID)
+        if self.warmup_work is not None:
+            steps = min(steps, self.warmup_work // self.num_envs)
+        for _ in range(max(MIN_WARMUP_VECTOR_STEPS, steps)):
             self.chunk()
 
     def chunk(self) -> tuple[int, int]:
@@ -316,7 +373,8 @@ def single_env(run: Run, seconds: float, repeats: int, seed: int) -> None:
     print(f"  ratio {ARM_ID} / {ACROBOT_ID} = {r_acro:.2f}")
     print("  (the ratio column of an anchor row is armbench / that anchor)")
     detail = f"{fmt_rate(arm.best)} vs {fmt_rate(pend.best)} steps/s ({r_pend:.2f}x)"
-    run.targets.append(Target(f"single env {ARM_ID} >= {PENDULUM_ID} steps/s", r_pend, 1.0, detail))
+    desc = f"single env {ARM_ID} >= {SINGLE_TARGET:g}x {PENDULUM_ID} steps/s"
+    run.targets.append(Target(desc, r_pend, SINGLE_TARGET, detail))
 
 
 def vector_env(run: Run, sizes: Sequence[int], seconds: float, repeats: int, seed: int) -> None:
@@ -349,37 +407,177 @@ def vector_env(run: Run, sizes: Sequence[int], seconds: float, repeats: int, see
         f"({kernel.final_status.get('steps', 0):.0f} steps from a snapshot of the running "
         "vector env); rows outside it are integrated all the same"
     )
+    same, threads = bit_identity(min(TARGET_SIZE, max(sizes)), BIT_IDENTITY_STEPS, seed)
+    run.environment["bit_identical"] = same
+    print(
+        f"  threads: ArmVectorEnv N={native[-1].num_envs} steps on "
+        f"{default_threads(native[-1].num_envs)} thread(s) by default "
+        f"(threaded from {THREADED_MIN_ROWS} rows on); {threads}-thread step bit-identical with "
+        f"the serial kernel over {BIT_IDENTITY_STEPS} steps at N={min(TARGET_SIZE, max(sizes))} "
+        f"(obs, reward, terminated, truncated, state): {'yes' if same else 'NO'}"
+    )
     vector_targets(run, sizes, kernel.name)
 
 
 def vector_targets(run: Run, sizes: Sequence[int], kernel_name: str) -> None:
-    """The N = 4096 speed-up target and the stretch goal (SKIP without N = 4096)."""
+    """The N = 4096 speed-up target and the 5e6 env-steps/s target (SKIP without N = 4096)."""
     desc_vec = f"vector env N={TARGET_SIZE} >= {VECTOR_SPEEDUP_TARGET:.0f}x {SYNC_NAME}"
-    desc_stretch = f"{STRETCH_RATE:.0e} env-steps/s at N={TARGET_SIZE} on one core"
+    threads = default_threads(TARGET_SIZE)
+    desc_rate = (
+        f"vector env N={TARGET_SIZE} >= {VECTOR_RATE_TARGET:.0e} env-steps/s "
+        f"({threads} thread{'s' if threads > 1 else ''})"
+    )
     name = f"ArmVectorEnv N={TARGET_SIZE}"
     if name not in run.measurements:
         skipped = f"N={TARGET_SIZE} not in --sizes {','.join(map(str, sizes))}"
         run.targets.append(Target(desc_vec, None, VECTOR_SPEEDUP_TARGET, skipped))
-        run.targets.append(Target(desc_stretch, None, 1.0, skipped, stretch=True))
+        run.targets.append(Target(desc_rate, None, 1.0, skipped))
         return
     vec, kernel = run.measurements[name].best, run.measurements[kernel_name].best
     speedup = run.ratio(name, SYNC_NAME)
     detail = f"{speedup:.1f}x ({fmt_rate(vec)} env-steps/s)"
     run.targets.append(Target(desc_vec, speedup, VECTOR_SPEEDUP_TARGET, detail))
-    share = f"{fmt_rate(vec)} env-steps/s ({vec / STRETCH_RATE:.0%} of goal)"
-    detail = f"{share}; kernel alone {fmt_rate(kernel)} ({kernel / STRETCH_RATE:.0%})"
-    run.targets.append(Target(desc_stretch, vec / STRETCH_RATE, 1.0, detail, stretch=True))
+    share = f"{fmt_rate(vec)} env-steps/s ({vec / VECTOR_RATE_TARGET:.0%} of goal)"
+    detail = f"{share}; kernel alone {fmt_rate(kernel)} ({kernel / VECTOR_RATE_TARGET:.0%})"
+    run.targets.append(Target(desc_rate, vec / VECTOR_RATE_TARGET, 1.0, detail))
+
+
+def default_threads(num_envs: int) -> int:
+    """Threads of a default native vector env of ``num_envs`` rows (armbench's rule)."""
+    return usable_threads() if num_envs >= THREADED_MIN_ROWS else 1
+
+
+def bit_identity(num_envs: int, steps: int, seed: int) -> tuple[bool, int]:
+    """Step a serial (``num_threads=1``) and a threaded vector env of ``num_envs`` rows with the
+    same random actions for ``steps`` steps; True if every observation, reward, termination and
+    true state is the same bytes. Returns it with the threaded env's thread count."""
+    threads = usable_threads()
+    envs = [
+        gym.make_vec(ARM_ID, num_envs=n, vectorization_mode="vector_entry_point", num_threads=t)
+        for n, t in ((num_envs, 1), (num_envs, threads))
+    ]
+    rng = np.random.default_rng(seed)
+    same = True
+    try:
+        for venv in envs:
+            venv.reset(seed=seed)
+        for _ in range(steps):
+            a = np.asarray(envs[0].action_space.sample(), dtype=np.float32)
+            a = a * rng.uniform(0.5, 1.5, size=a.shape).astype(np.float32)  # some saturate
+            out = [venv.step(a) for venv in envs]
+            (o1, r1, t1, u1, i1), (o2, r2, t2, u2, i2) = out
+            pairs = [(o1, o2), (r1, r2), (t1, t2), (u1, u2), (i1["state"], i2["state"])]
+            same &= all(x.tobytes() == y.tobytes() for x, y in pairs)
+    finally:
+        for venv in envs:
+            venv.close()
+    return same, threads
+
+
+def scaling_curve(run: Run, sizes: Sequence[int], seconds: float, repeats: int, seed: int) -> None:
+    """The vector env at every size on the serial and the threaded kernel (one comparison per
+    size, interleaved), with the default's choice and the N = 1 overhead."""
+    threads = usable_threads()
+    rows = []
+    for n in sizes:
+        pair = [
+            VectorEnvWorkload(
+                f"curve N={n} {label}", n, "vector_entry_point", seed, t, CURVE_WARMUP_WORK
+            )
+            for label, t in (("serial", 1), (f"{threads} threads", threads))
+        ]
+        workloads: list[Workload] = list(pair)
+        if n == 1:  # the default path at N = 1 (serial by the threshold), against the serial
+            workloads.append(
+                VectorEnvWorkload("curve N=1 default", 1, "vector_entry_point", seed, None)
+            )
+        try:
+            measured = run.add(measure(workloads, "env-steps/s", seconds, repeats))
+        finally:
+            for w in workloads:
+                w.close()
+        serial, threaded = (measured[w.name] for w in pair)
+        pick = default_threads(n)
+        best = threaded if pick > 1 else serial
+        rows.append(
+            [
+                f"{n:,}",
+                fmt_rate(serial.best),
+                fmt_rate(threaded.best),
+                f"{run.ratio(threaded.name, serial.name):.2f}x",
+                f"{pick}",
+                f"{1e9 / best.best:,.0f}",
+                f"{serial.cpu_per_wall:.2f} / {threaded.cpu_per_wall:.2f}",
+            ]
+        )
+    header = ["N", "serial", f"{threads} threads", "threads / serial", "default", "ns/env-step"]
+    header.append("cpu/wall s / t")
+    title = (
+        "3. scaling curve: vector env env-steps/s, serial kernel (num_threads=1) against the "
+        f"threaded kernel ({threads} threads), same round; 'default': the threads a default "
+        "env of that size uses"
+    )
+    print(f"\n{title}\n{harness.format_table(header, rows)}")
+    if "curve N=1 default" in run.measurements:
+        r = run.ratio("curve N=1 default", "curve N=1 serial")
+        print(f"  N=1: the default path is {r:.2f}x the serial kernel (goal: within 10 %)")
+
+
+def flop_account(run: Run, kernel_name: str) -> None:
+    """The kernel's cost per env-step against the hand-counted flops and the machine's peak."""
+    if kernel_name not in run.measurements:
+        return
+    m = run.measurements[kernel_name]
+    threads = default_threads(TARGET_SIZE)
+    ns = 1e9 / m.best  # wall ns per env-step, all threads
+    flops = sum(FLOPS.values())
+    mhz = cpu_mhz()
+    print(f"\n4. cost of one env-step against its arithmetic ({kernel_name}, {threads} threads)")
+    for k, v in FLOPS.items():
+        print(f"  {k}: {v} flop")
+    print(
+        f"  total {flops} flop + {LIBM_CALLS} libm calls (sin, cos, log, sqrt, floor) per "
+        f"env-step; measured {ns:.0f} ns per env-step ({ns * threads:.0f} ns per thread)"
+    )
+    if mhz:
+        peak = threads * mhz * 1e6 * PEAK_FLOP_PER_CYCLE
+        achieved = flops * m.best
+        cycles = ns * threads * mhz * 1e-3
+        print(
+            f"  {achieved / 1e9:.2f} GFLOP/s achieved against a {peak / 1e9:.0f} GFLOP/s peak "
+            f"({threads} cores x {mhz:.0f} MHz x {PEAK_FLOP_PER_CYCLE} flop/cycle): "
+            f"{peak / achieved:.0f}x below peak; {cycles:.0f} cycles per env-step per thread "
+            f"for {flops} flop ({cycles / LIBM_CALLS:.0f} cycles per libm call if they took all)"
+        )
+    run.environment["flops_per_env_step"] = flops
+
+
+def cpu_mhz() -> float | None:
+    """The first ``cpu MHz`` of ``/proc/cpuinfo`` (None where there is none)."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("cpu MHz"):
+                    return float(line.split(":", 1)[1])
+    except (OSError, ValueError):
+        return None
+    return None
 
 
 def numba_info() -> dict[str, Any]:
-    """Whether the kernel is single-threaded, numba's thread count and OPENBLAS_CORETYPE."""
+    """The threaded kernel's options, numba's thread limit and layer, the usable CPUs, the
+    threshold of the threaded path and OPENBLAS_CORETYPE."""
     from armbench.envs import stepper
 
-    options = getattr(stepper.step_batch, "targetoptions", {})
+    options = getattr(stepper.step_batch_threaded, "targetoptions", {})
     return {
         "kernel_parallel": bool(options.get("parallel", False)),
         "numba_num_threads": getattr(numba.config, "NUMBA_NUM_THREADS", None),
+        "usable_threads": usable_threads(),
+        "threaded_min_rows": THREADED_MIN_ROWS,
+        "threads_at_target_size": default_threads(TARGET_SIZE),
         "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"),
+        "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
     }
 
 
@@ -392,6 +590,11 @@ def parse_sizes(text: str) -> list[int]:
     if not sizes or any(n < 1 for n in sizes):
         raise argparse.ArgumentTypeError(f"sizes must be positive ints, got {text!r}")
     return sorted(set(sizes))
+
+
+def parse_curve(text: str) -> list[int]:
+    """:func:`parse_sizes`, or no sizes for ``""`` (an ``argparse`` type)."""
+    return parse_sizes(text) if text.strip() else []
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -415,18 +618,29 @@ def main(argv: list[str] | None = None) -> int:
         default=[1024, 4096],
         help="comma-separated native vector env sizes (default 1024,4096)",
     )
+    p.add_argument(
+        "--curve",
+        type=parse_curve,
+        default=list(CURVE_SIZES),
+        help="comma-separated sizes of the scaling curve, '' for none (default "
+        f"{','.join(map(str, CURVE_SIZES))})",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of resets and actions (default 0)")
     args = p.parse_args(argv)
-    settings = {k: getattr(args, k) for k in ("seconds", "repeats", "sizes", "seed")}
+    settings = {k: getattr(args, k) for k in ("seconds", "repeats", "sizes", "curve", "seed")}
     run = Run("armbench environment throughput", settings)
     run.environment.update(numba_info())
     run.print_header()
     e = run.environment
-    serial = "no: parallel=True" if e["kernel_parallel"] else "yes (njit without parallel=True)"
     blas = e["openblas_coretype"] or "(unset)"
+    load = e["load_average"]
+    load_text = "n/a" if load is None else " ".join(f"{x:.2f}" for x in load)
     print(
-        f"  numba: kernel single-threaded: {serial}; NUMBA_NUM_THREADS = "
-        f"{e['numba_num_threads']} (no thread pool used by the kernel)\n"
+        f"  numba: threaded kernel (parallel=True): {e['kernel_parallel']}; NUMBA_NUM_THREADS "
+        f"= {e['numba_num_threads']}; usable threads (affinity) {e['usable_threads']}; "
+        f"threaded from N = {e['threaded_min_rows']}; N={TARGET_SIZE} runs on "
+        f"{e['threads_at_target_size']} thread(s)\n"
+        f"  host load average (1, 5, 15 min) at start: {load_text} on {e['usable']} CPUs\n"
         f"  OPENBLAS_CORETYPE = {blas} (no BLAS in the hot path; left as is)\n"
         f"  {args.seconds:g} s per measurement split over {args.repeats} interleaved repeats, "
         "best repeat reported",
@@ -434,12 +648,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     single_env(run, args.seconds, args.repeats, args.seed)
     vector_env(run, args.sizes, args.seconds, args.repeats, args.seed)
+    if args.curve:
+        scaling_curve(run, args.curve, args.seconds, args.repeats, args.seed)
+    flop_account(run, f"kernel only: sim.step(), N={max(args.sizes)}")
+    if hasattr(os, "getloadavg"):
+        end_load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+        run.environment["load_average_end"] = end_load
+        print(f"\nhost load average (1, 5, 15 min) at the end: {end_load}")
     busy = [m.name for m in run.measurements.values() if m.cpu_per_wall < BUSY_CPU]
     if busy:
         print(
             f"\nnote: cpu/wall < {BUSY_CPU} for {len(busy)} of {len(run.measurements)} "
             "measurements: the process did not get a full core (other load on the machine), "
-            "so absolute rates are low and ratios noisier; rerun on an idle machine"
+            "so absolute rates are low and ratios noisier; rerun on an idle machine (a threaded "
+            "entry's full value is its thread count)"
         )
     return run.finish(args.json, args.check)
 

@@ -191,7 +191,8 @@ def test_main_runs_and_names_the_anchors(
     bench: ModuleType, capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     out_json = tmp_path / "bench.json"
-    rc = bench.main(["--seconds", "0.05", "--sizes", "64", "--json", str(out_json)])
+    argv = ["--seconds", "0.05", "--sizes", "64", "--curve", "1,4", "--json", str(out_json)]
+    rc = bench.main(argv)
     out = capsys.readouterr().out
     assert rc == 0
     for name in ("armbench/TwoLinkArm-v0", "Pendulum-v1", "Acrobot-v1", "SyncVectorEnv(16)"):
@@ -202,7 +203,17 @@ def test_main_runs_and_names_the_anchors(
     data = json.loads(out_json.read_text())
     ms = data["measurements"]
     vector = {"SyncVectorEnv(16)", "ArmVectorEnv N=64", "kernel only: sim.step(), N=64"}
-    assert set(ms) == {"armbench/TwoLinkArm-v0", "Pendulum-v1", "Acrobot-v1", *vector}
+    threads = bench.usable_threads()
+    curve = {f"curve N={n} {k}" for n in (1, 4) for k in ("serial", f"{threads} threads")}
+    assert set(ms) == {
+        *("armbench/TwoLinkArm-v0", "Pendulum-v1", "Acrobot-v1", "curve N=1 default"),
+        *vector,
+        *curve,
+    }
+    assert "3. scaling curve" in out and "N=1: the default path is" in out
+    assert "bit-identical with the serial kernel" in out and ": yes" in out
+    assert "4. cost of one env-step" in out and "host load average" in out
+    assert data["environment"]["bit_identical"] is True
     assert all(ms[n]["best"] > 0 and ms[n]["unit"] == "env-steps/s" for n in vector)
     assert "ArmVectorEnv N=64 / SyncVectorEnv(16)" in data["ratios"]
     assert [t["status"] for t in data["targets"]][1:] == ["SKIP", "SKIP"]
