@@ -409,6 +409,10 @@ def vector_env(run: Run, sizes: Sequence[int], seconds: float, repeats: int, see
     )
     same, threads = bit_identity(min(TARGET_SIZE, max(sizes)), BIT_IDENTITY_STEPS, seed)
     run.environment["bit_identical"] = same
+    layer = threading_layer()
+    run.environment["threading_layer"] = layer
+    wait = os.environ.get("OMP_WAIT_POLICY", "(unset: active spinning)")
+    print(f"  numba threading layer: {layer}; OMP_WAIT_POLICY = {wait}")
     print(
         f"  threads: ArmVectorEnv N={native[-1].num_envs} steps on "
         f"{default_threads(native[-1].num_envs)} thread(s) by default "
@@ -440,6 +444,14 @@ def vector_targets(run: Run, sizes: Sequence[int], kernel_name: str) -> None:
     share = f"{fmt_rate(vec)} env-steps/s ({vec / VECTOR_RATE_TARGET:.0%} of goal)"
     detail = f"{share}; kernel alone {fmt_rate(kernel)} ({kernel / VECTOR_RATE_TARGET:.0%})"
     run.targets.append(Target(desc_rate, vec / VECTOR_RATE_TARGET, 1.0, detail))
+
+
+def threading_layer() -> str:
+    """The threading layer numba loaded (``"not loaded"`` before a threaded call)."""
+    try:
+        return str(numba.threading_layer())
+    except ValueError:
+        return "not loaded"
 
 
 def default_threads(num_envs: int) -> int:

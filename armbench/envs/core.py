@@ -41,8 +41,9 @@ _ACTION_KINDS = "iuf"
 
 
 #: Rows from which :meth:`ArmSimulator.step` shares the rows among threads by default; below,
-#: the serial kernel (a threaded call's scheduling costs more than it saves on few rows: see the
-#: scaling curve of ``benchmarks/env_throughput.py``).
+#: the serial kernel. Measured on the 2-core machine (``benchmarks/env_throughput.py``'s
+#: scaling curve; a row's step costs about 0.4 us): below 512 rows the threaded step never won,
+#: at 512 it broke even with the machine's cores shared with other work.
 THREADED_MIN_ROWS = 512
 
 
@@ -418,9 +419,9 @@ class ArmSimulator:
             self.cfg_i,
             self.obs,
         )
-        bad = ~np.all(np.isfinite(self.obs[rows]), axis=1)
-        if np.any(bad):
-            i = int(rows[np.flatnonzero(bad)[0]])
+        fresh = self.obs[rows]
+        if not np.isfinite(fresh).all():  # the details only when it fails
+            i = int(rows[np.flatnonzero(~np.all(np.isfinite(fresh), axis=1))[0]])
             raise ValueError(
                 f"the initial observation of environment {i} is not finite in float32: "
                 f"{dict(zip(self.obs_names, self.obs[i].tolist(), strict=True))}; the reference, "
