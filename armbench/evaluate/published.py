@@ -30,7 +30,7 @@ printed in, not the page; ``source`` says as much as they do.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 from armbench._names import unknown_name
@@ -268,6 +268,77 @@ _add(
            "horizontal (N m)", "[Bhadra] parameter table (m2 lc2 g)"),
 )  # fmt: skip
 
+# [Bhadra]'s LQR design itself (eq. 20, 21, Table 3): state (z1, z2, theta1, theta2, theta1dot,
+# theta2dot) in deg s, deg, deg/s; input in N m
+_B_G = "[Bhadra] eq. 20: LQR gain G = R^-1 B^T K, u = -G x, degree units"
+_B_K = "[Bhadra] eq. 21: CARE solution K (symmetric), degree units"
+_B_POLES = "[Bhadra] Table 3: closed-loop poles of the LQR design"
+_B_G_UNITS = ("N m/(deg s)", "N m/(deg s)", "N m/deg", "N m/deg", "N m s/deg", "N m s/deg")
+BHADRA_LQR_GAIN = (
+    (99.9999, 0.1717, 150.4323, 8.7327, 36.1025, 4.9309),
+    (-0.1717, 99.9999, 8.2977, 125.1246, 4.8458, 22.9240),
+)
+BHADRA_LQR_CARE = (
+    (1.3245, 0.0424, 0.3609, 0.0489, 0.0436, 0.0084),
+    (0.0424, 1.2085, 0.0491, 0.2293, 0.0085, 0.0214),
+    (0.3609, 0.0491, 0.4365, 0.0661, 0.0663, 0.0145),
+    (0.0489, 0.2293, 0.0661, 0.2578, 0.0144, 0.0275),
+    (0.0436, 0.0085, 0.0663, 0.0144, 0.0162, 0.0041),
+    (0.0084, 0.0214, 0.0145, 0.0275, 0.0041, 0.0053),
+)
+for i, gains in enumerate(BHADRA_LQR_GAIN):
+    for j, v in enumerate(gains):
+        _add(_dec(v, 4, f"bhadra/lqr_G[{i},{j}]", f"LQR gain G[{i},{j}] ({_B_G_UNITS[j]})", _B_G))
+for i, care_row in enumerate(BHADRA_LQR_CARE):
+    for j in range(i, 6):  # the upper triangle (K is symmetric; the printout is too)
+        _add(_dec(care_row[j], 4, f"bhadra/lqr_K[{i},{j}]", f"CARE solution K[{i},{j}]", _B_K))
+#: Table 3, one row per pole (pair): name -> (Re, Im or None, zeta, omega_n, tau) as printed
+_B_TABLE3 = {
+    "fast_pair": ("-5.25", "5.14", "0.715", "7.35", "0.190"),
+    "slow_pair": ("-3.56", "3.01", "0.764", "4.66", "0.281"),
+    "real_slow": ("-0.989", None, "1.00", "0.989", "1.01"),
+    "real_fast": ("-1.00", None, "1.00", "1.00", "1.00"),
+}
+_B_POLE_WHAT = {
+    "fast_pair": "complex pair of larger omega_n",
+    "slow_pair": "complex pair of smaller omega_n",
+    "real_slow": "slower real pole",
+    "real_fast": "faster real pole",
+}
+for name, printed in _B_TABLE3.items():
+    for field, text, unit in zip(
+        ("re", "im", "zeta", "wn", "tau"), printed, ("1/s", "rad/s", "-", "rad/s", "s"), strict=True
+    ):
+        if text is not None:
+            _add(
+                _sig(float(text), f"bhadra/lqr_pole_{name}.{field}",
+                     f"LQR closed-loop {_B_POLE_WHAT[name]}: {field} ({unit})", _B_POLES, text)
+            )  # fmt: skip
+
+# [Bhadra]'s LQG/LTR target loop, mu = 0.1 (eq. 24, 25), degree units
+_B_LTR_T = "[Bhadra] LQG/LTR, mu = 0.1: target-loop design"
+for k, text in enumerate(("-3.1623", "-3.1623", "-2.0370", "-2.0370", "-1.2808", "-1.2808")):
+    _add(
+        _sig(float(text), f"bhadra/ltr_target_pole_{k + 1}", f"LQG/LTR target closed-loop pole "
+             f"lambda(A - H_f C) no. {k + 1}, ascending (1/s)", f"{_B_LTR_T}, eq. 24", text)
+    )  # fmt: skip
+for k, text in enumerate(("-2.0370", "-1.2808", "-0.888", "-0.7088")):
+    reason = None
+    if text == "-0.888":
+        reason = (
+            "armbench's target loop has this zero at -0.8888 (its other three zeros agree to "
+            "the 4 printed decimals), which rounds to -0.889: the document's -0.888 is it "
+            "truncated, one unit in the last printed digit"
+        )
+    entry = _sig(
+        float(text),
+        f"bhadra/ltr_target_zero_{k + 1}",
+        f"LQG/LTR target-loop transmission zero no. {k + 1}, ascending (1/s)",
+        f"{_B_LTR_T}, eq. 25",
+        text,
+    )
+    _add(replace(entry, reason=reason))
+
 # ------------------------------------------------------------------------------ [Khan]
 _KHAN_A = {(2, 2): -19.73, (2, 3): 36.18, (3, 2): 24.12, (3, 3): -99.78}
 _KHAN_B = {(2, 0): 0.98, (2, 1): -1.20, (3, 0): -1.20, (3, 1): 3.32}
@@ -324,6 +395,21 @@ _add(
            "+-25 %, as for [Bhadra]'s overshoots"),
 )  # fmt: skip
 
+_K_GAMMA = "[Khan] McFarlane-Glover design with its weights: the performance index achieved"
+_K_GAMMA_REASON = (
+    "armbench designs with [Khan]'s weights on the plant itself, leaving the decoupling "
+    "compensators U, V out (the paper does not say where they are applied), and gets the "
+    "larger gamma_min = 1/eps_max that the transcription expects of such a design; the one- and "
+    "two-sided placements of U, V tried (U G V, V G U, G U, G V, U G, V G) give larger values "
+    "still (2.8 to 3.6), none the printed one"
+)
+_add(
+    Published("khan/gamma_min", "optimal McFarlane-Glover index gamma_min = 1/eps_max", 2.565,
+              5e-4, "3 decimals", _K_GAMMA, reason=_K_GAMMA_REASON),
+    Published("khan/epsilon_max", "optimal stability margin eps_max = 1/gamma", 0.390, 5e-4,
+              "3 decimals ('about')", _K_GAMMA, reason=_K_GAMMA_REASON),
+)  # fmt: skip
+
 # ------------------------------------------------------------------------------ [Marques]
 _add(
     _dec(0.4127, 4, "marques/plant_gain", "plant numerator (V/V), hanging", _M_PLANT),
@@ -378,6 +464,108 @@ _add(
              "[Marques] fragility chapter"),
 )  # fmt: skip
 
+# [Marques]' parametric stability margin of the design-2 controller (continuous time). The
+# document sweeps omega on a uniform grid and prints the grid point of least norm; its printed
+# frequencies (14.21, 173.85 rad/s) give the grid step, 0.01 rad/s.
+_M_PSM = "[Marques] fragility chapter: l2 parametric stability margin of the design-2 controller"
+_M_PSM_FLOAT = 1e-14  # relative: float64 evaluations of one formula agree to a few tens of ulps
+_M_HANGING_REASON = (
+    "the printed margins are those of the inverted model 0.4127/(0.0138 s^2 + 0.0402 s - 1) "
+    "(the rows above, which match to every printed digit); on the hanging model "
+    "(+1) the same sweep gives about 1.006e4 at 18.21 rad/s to 20 rad/s and 18.7336 at "
+    "173.85 rad/s to 500 rad/s"
+)
+
+
+def _ratio_entry(key: str, quantity: str, value: float, parts: list[tuple[float, float]],
+                 source: str) -> Published:  # fmt: skip
+    """A printed ratio of printed numbers: its tolerance propagated from theirs (relative sum)."""
+    rel = sum(tol / abs(v) for v, tol in parts)
+    return Published(key, quantity, value, rel * abs(value),
+                     f"ratio of printed numbers (+-{rel:.2g} relative)", source)  # fmt: skip
+
+
+_add(
+    Published("marques/psm_rho_20", "rho, jw-axis sweep to 20 rad/s (0.01 rad/s grid), inverted "
+              "model", 1.549768958908020e4, _M_PSM_FLOAT * 1.549768958908020e4,
+              "printed 1.549768958908020e4, 16 digits (compared to 1e-14 relative, float64)",
+              _M_PSM),
+    _dec(14.21, 2, "marques/psm_omega_20", "frequency of the 20 rad/s sweep's minimum (rad/s)",
+         _M_PSM),
+    _dec(18.73769664, 8, "marques/psm_rho", "rho, jw-axis sweep to 500 rad/s (0.01 rad/s grid), "
+         "inverted model", _M_PSM),
+    _dec(173.85, 2, "marques/psm_omega", "frequency of the 500 rad/s sweep's minimum (rad/s)",
+         _M_PSM),
+    _sig(24832734896.0, "marques/psm_c0_norm", "||p0||_2 of the controller's 14 coefficients",
+         _M_PSM, "24832734896"),
+    _ratio_entry("marques/psm_rho_relative", "rho / ||p0||_2, inverted", 7.54556303055615e-10,
+                 [(18.73769664, 5e-9), (24832734896.0, 0.5)], _M_PSM),
+    Published("marques/psm_rho_20_hanging", "rho, sweep to 20 rad/s as above, hanging model",
+              1.549768958908020e4, _M_PSM_FLOAT * 1.549768958908020e4,
+              "printed 1.549768958908020e4 (compared to 1e-14 relative)", _M_PSM,
+              reason=_M_HANGING_REASON),
+    replace(_dec(18.73769664, 8, "marques/psm_rho_hanging", "rho, sweep to 500 rad/s as "
+                 "above, hanging model", _M_PSM), reason=_M_HANGING_REASON),
+    replace(_dec(907.53448, 5, "marques/psm_perturbed_norm", "norm of the perturbation "
+                 "q6, q5 +200 %, p6 +300 % that leaves the loop stable", _M_PSM),
+            reason="the stated perturbation (Delta q6 = 2 q6, Delta q5 = 2 q5, Delta p6 = 3 p6) "
+            "has norm 907.53722; +200 % on p6 would give 907.53447, nearer the printed "
+            "907.53448 but not it either (the document's perturbation is not fully stated)"),
+)  # fmt: skip
+
+#: [Marques]' second printing of the second test loop's controller (q2, q1, p3 differ)
+MARQUES_PSM_LOOP_SECOND_PRINTING = PublishedLoop(
+    MARQUES_PSM_LOOP.plant_num,
+    MARQUES_PSM_LOOP.plant_den,
+    (
+        *MARQUES_PSM_LOOP.controller_num[:3],
+        2177265316.24752,
+        15397169521.0792,
+        MARQUES_PSM_LOOP.controller_num[5],
+    ),
+    (
+        *MARQUES_PSM_LOOP.controller_den[:2],
+        2221036.53931794,
+        *MARQUES_PSM_LOOP.controller_den[3:],
+    ),
+    "[Marques], fragility chapter: the same controller printed a second time, other digits",
+)
+_M_PSM2 = "[Marques] second margin test loop, plant 1/(s - 1), 5th-order H-infinity controller"
+_M_PSM2_STEP = f"{_M_PSM2}: unit step response"
+_L2 = "second test loop: "
+_add(
+    _about(20.0, 0.25, "marques/psm2_overshoot", f"{_L2}unit step: overshoot (%)", _M_PSM2_STEP),
+    _about(0.7, 0.30, "marques/psm2_settling", f"{_L2}unit step: 2 % settling (s)", _M_PSM2_STEP,
+           reason="the loop of the printed controller settles into the 2 % band in 0.43 s "
+           "(0.38 s into 5 %): faster than 'about 0.7 s', which the document reads off its "
+           "step plot"),
+    _dec(147.2265312, 7, "marques/psm2_rho", f"{_L2}rho, jw-axis sweep (0.1 rad/s grid)",
+         _M_PSM2),
+    _dec(117.7, 1, "marques/psm2_omega", f"{_L2}frequency of rho's minimum (rad/s)", _M_PSM2),
+    _sig(20522829808.0, "marques/psm2_c0_norm", f"{_L2}||p0||_2 of the 12 coefficients",
+         _M_PSM2, "20522829808"),
+    _ratio_entry("marques/psm2_rho_relative", f"{_L2}rho / ||p0||_2", 7.173792921218382e-9,
+                 [(147.2265312, 5e-8), (20522829808.0, 0.5)], _M_PSM2),
+    _dec(-3.0582, 4, "marques/psm2_dq5", f"{_L2}destabilising perturbation Delta q5", _M_PSM2),
+    _dec(147.1632, 4, "marques/psm2_dp5", f"{_L2}destabilising perturbation Delta p5", _M_PSM2),
+    _sig(1911404003.0, "marques/psm2_dq5_pct", f"{_L2}|Delta q5 / q5| (%)", _M_PSM2,
+         "1911404003"),
+    _sig(14716.0, "marques/psm2_dp5_pct", f"{_L2}|Delta p5 / p5| (%)", _M_PSM2, "14716"),
+    _outcome("marques/psm2_below_100pct_stable", f"{_L2}no perturbation below 100 % of each "
+             "coefficient destabilises (armbench: the 4096 vertices of the +-99 % box and 2000 "
+             "random points in it, all stable?)", _M_PSM2,
+             reason="not so with the printed controller: q2 alone lowered by 86 % destabilises "
+             "the loop (q1 by 95 %, p2 by 92 %, p1 by 89 %), and so do 64 of the 4096 vertices "
+             "of the +-50 % box (every vertex of the +-45 % box is stable); what holds is that "
+             "the minimum-norm perturbation rho is thousands of percent of q5 and p5"),
+    replace(_dec(147.2265312, 7, "marques/psm2_rho_second_printing", f"{_L2}rho with the "
+                 "controller's second printing (q2, q1, p3 other digits)", _M_PSM2),
+            reason="the document's second printing of the controller (q2 2177265316.24752, q1 "
+            "15397169521.0792, p3 2221036.53931794) gives rho = 147.0822; the first printing "
+            "(the table armbench uses, MARQUES_PSM_LOOP) reproduces rho, its frequency and "
+            "||p0||_2 to every printed digit"),
+)  # fmt: skip
+
 # ------------------------------------------------------------------------------ [CS223A]
 _C_BLOCK = "[CS223A] 1-DOF block 4 xdd + 20 xd + 25 x = f, PD for stiffness 36, critical damping"
 _C_PART = "[CS223A] block with Coulomb friction, partitioned control, stiffness 36"
@@ -420,6 +608,10 @@ PUBLISHED: dict[str, Published] = {}
 for _entry in _ENTRIES:
     if _entry.key in PUBLISHED:
         raise RuntimeError(f"duplicate published key {_entry.key!r}")
+    if any(
+        p.document == _entry.document and p.quantity == _entry.quantity for p in PUBLISHED.values()
+    ):
+        raise RuntimeError(f"{_entry.key!r}: another entry of its document has its quantity")
     if _entry.document not in DOCUMENTS:
         raise RuntimeError(f"published key {_entry.key!r} names no known document")
     PUBLISHED[_entry.key] = _entry

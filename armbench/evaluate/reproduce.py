@@ -11,6 +11,7 @@ originals.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import warnings
@@ -32,12 +33,14 @@ from armbench.analysis.loops import (
     step_metrics,
 )
 from armbench.analysis.psm import (
+    PSMResult,
     characteristic_basis,
     fragility_check,
     parametric_stability_margin,
     psm_sweep,
 )
 from armbench.baselines import make
+from armbench.baselines.design import ServoLQR
 from armbench.baselines.loopshaping import khan_weights, loop_shaping_synthesis
 from armbench.baselines.lqg import design_lqg_ltr
 from armbench.baselines.marques import (
@@ -51,8 +54,11 @@ from armbench.envs.tasks import TASKS
 from armbench.evaluate.published import (
     DOCUMENTS,
     KEEL_EXAMPLE_1,
+    MARQUES_PSM_LOOP,
+    MARQUES_PSM_LOOP_SECOND_PRINTING,
     PUBLISHED,
     Published,
+    PublishedLoop,
     of_document,
 )
 from armbench.evaluate.scenarios import get_scenario
@@ -194,6 +200,56 @@ def _rollout(
 
 
 # ------------------------------------------------------------------------------ [Bhadra]
+def _bhadra_lqr_design(design: ServoLQR) -> dict[str, float]:
+    """[Bhadra]'s LQR design (eq. 20, 21, Table 3) recomputed with python-control.
+
+    ``design`` is the ``lqr`` baseline's design for ``bhadra``: armbench's linearisation,
+    augmented with the output integrals, state ``(z1, z2, theta1, theta2, theta1dot,
+    theta2dot)`` in deg s, deg and deg/s, input in N m, ``Q = diag(1, 1, 1, 1, 0, 0)``,
+    ``R = 1e-4 I``. ``control.lqr`` gives ``G`` (N m per state unit), ``control.care`` the
+    stabilising CARE solution ``K`` (``G = R^-1 B^T K``); the closed-loop poles ``eig(A - B G)``
+    (1/s) with ``control.damp``'s damping ratio and natural frequency (rad/s), and the time
+    constant ``tau = 1/(zeta omega_n)`` (s).
+    """
+    m: dict[str, float] = {}
+    a, b, q, r = design.a_aug, design.b_aug, design.q, design.r
+    gain, _, _ = control.lqr(a, b, q, r)
+    care, _, care_gain = control.care(a, b, q, r)
+    gain, care = np.asarray(gain), np.asarray(care)
+    for other in (np.asarray(care_gain), design.gain):  # the baseline simulates this design
+        if not np.allclose(other, gain, rtol=1e-8, atol=1e-8):
+            raise RuntimeError("control.lqr, control.care and the lqr baseline disagree on G")
+    for (i, j), v in np.ndenumerate(gain):
+        m[f"bhadra/lqr_G[{i},{j}]"] = v
+    for i, j in zip(*np.triu_indices(care.shape[0]), strict=True):
+        m[f"bhadra/lqr_K[{i},{j}]"] = care[i, j]
+    closed = control.ss(a - b @ gain, b, np.eye(a.shape[0]), 0)
+    wn, zeta, poles = control.damp(closed, doprint=False)
+    pairs = sorted((k for k, p in enumerate(poles) if p.imag > 0), key=lambda k: -wn[k])
+    reals = sorted((k for k, p in enumerate(poles) if p.imag == 0), key=lambda k: wn[k])
+    for name, k in zip(("fast_pair", "slow_pair", "real_slow", "real_fast"), pairs + reals,
+                       strict=True):  # fmt: skip
+        m[f"bhadra/lqr_pole_{name}.re"] = poles[k].real
+        if poles[k].imag > 0:
+            m[f"bhadra/lqr_pole_{name}.im"] = poles[k].imag
+        m[f"bhadra/lqr_pole_{name}.zeta"] = zeta[k]
+        m[f"bhadra/lqr_pole_{name}.wn"] = wn[k]
+        m[f"bhadra/lqr_pole_{name}.tau"] = 1.0 / (zeta[k] * wn[k])
+    return m
+
+
+def _bhadra_ltr_target(target_poles: npt.ArrayLike, target_loop: control.StateSpace
+                       ) -> dict[str, float]:  # fmt: skip
+    """The LQG/LTR target loop's closed-loop poles ``eig(A - H_f C)`` (eq. 24) and its
+    transmission zeros (eq. 25), each real (1/s) and in ascending order."""
+    m: dict[str, float] = {}
+    for k, p in enumerate(np.sort(np.real(np.asarray(target_poles)))):
+        m[f"bhadra/ltr_target_pole_{k + 1}"] = p
+    for k, z in enumerate(np.sort(np.real(control.zeros(target_loop)))):
+        m[f"bhadra/ltr_target_zero_{k + 1}"] = z
+    return m
+
+
 def _bhadra(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
     m: dict[str, float] = {}
     lin = make_model("bhadra").linearize([90 * DEG, 0.0])
@@ -218,6 +274,7 @@ def _bhadra(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
     # LQR with integral action on the nonlinear arm, no noise, 1 deg steps
     env = gym.make(_id("bhadra-upright"), noise=SensorNoise(), max_episode_steps=1000)
     pol = make("lqr", env)
+    m |= _bhadra_lqr_design(pol.design)
     op = np.array([90 * DEG, 0.0])
     dt = float(env.unwrapped.dt)  # type: ignore[attr-defined]
     responses = []
@@ -239,6 +296,7 @@ def _bhadra(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
     plant_deg = control.ss(lin.A, b_deg, lin.C, lin.D)
     design = design_lqg_ltr(plant_deg, mu=0.1)
     tl = design.target_loop
+    m |= _bhadra_ltr_target(design.target_poles, tl)
     target = make_loop(control.ss(tl.A, tl.B, tl.C, 0), np.eye(2))
     s1, s2 = step_metrics(target, 0, 10.0), step_metrics(target, 1, 10.0)
     m["bhadra/ltr_overshoot_q1"] = s1.overshoot_pct
@@ -308,6 +366,9 @@ def _khan(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
     m["khan/W2"] = float(np.asarray(w2.D)[0, 0])
     design = loop_shaping_synthesis(lin, w1, w2)
     m["khan/epsilon_ok"] = design.epsilon_max
+    # without the decoupling compensators U, V (their placement is not stated): [Khan]'s weights
+    # on the plant itself
+    m["khan/gamma_min"], m["khan/epsilon_max"] = design.gamma_min, design.epsilon_max
     m["khan/gravity_q1"], m["khan/gravity_q2"] = model.equilibrium_input([0.0, 0.0])
     (b1, b0), (_, a0) = get_scenario("khan-tracking-linear").input_uncertainty  # type: ignore[misc]
     m["khan/w_delta_b1"], m["khan/w_delta_b0"], m["khan/w_delta_a0"] = b1, b0, a0
@@ -401,8 +462,89 @@ def _marques_coefficients() -> dict[str, float]:
     return m
 
 
+#: [Marques]' sweep grids (rad/s): uniform, the step is its printed frequencies' last digit
+#: (14.21 and 173.85 rad/s for the arm, 117.7 rad/s for the second test loop)
+PSM_GRID_STEP = {"arm": 0.01, "second-loop": 0.1}
+#: the sweeps' upper ends (rad/s): the document's two sweeps of the arm's loop
+PSM_SWEEP_TO = {"first": 20.0, "full": 500.0}
+
+
+def _document_sweep(
+    plant: control.TransferFunction, controller: control.TransferFunction, step: float,
+    omega_max: float,
+) -> PSMResult:  # fmt: skip
+    """[Marques]' margin: the jw-axis sweep on ``step, 2 step, ..., omega_max`` rad/s and its
+    grid point of least norm, not refined (the document's procedure; the degree-drop boundary,
+    which it does not examine, is nearer for both loops: ``p_n -> 0``, a norm of ``|p_n|``)."""
+    w = step * np.arange(1, round(omega_max / step) + 1)
+    return parametric_stability_margin(
+        plant, controller, omega=w, refine=False, boundaries=("j-omega",)
+    )
+
+
+def _loop(loop: PublishedLoop) -> tuple[control.TransferFunction, control.TransferFunction]:
+    return control.tf(loop.plant_num, loop.plant_den), control.tf(
+        loop.controller_num, loop.controller_den
+    )
+
+
+def _stable_below(
+    plant: control.TransferFunction, controller: control.TransferFunction, fraction: float,
+    n_random: int = 2000,
+) -> bool:  # fmt: skip
+    """Whether the loop stays stable with every coefficient perturbed by less than
+    ``fraction`` of itself: every vertex of the box and ``n_random`` uniform points inside."""
+    gn, gd = (np.ravel(x).astype(float) for x in (plant.num[0][0], plant.den[0][0]))
+    kn, kd = (np.ravel(x).astype(float) for x in (controller.num[0][0], controller.den[0][0]))
+    basis, c0 = characteristic_basis(gn, gd, kn.size, kd.size), np.concatenate([kn, kd])
+    vertices = np.array(list(itertools.product((-fraction, fraction), repeat=c0.size)))
+    inside = np.random.default_rng(0).uniform(-fraction, fraction, (n_random, c0.size))
+    for f in np.vstack([vertices, inside]):
+        if np.max(np.roots(basis.T @ (c0 * (1.0 + f))).real) >= 0.0:
+            return False
+    return True
+
+
+def _marques_psm() -> dict[str, float]:
+    """[Marques]' parametric stability margins: the design-2 controller on the inverted and
+    the hanging models, and the second test loop (both of its printed controller tables)."""
+    m: dict[str, float] = {}
+    ctrl = continuous_controller()
+    for sign, suffix in ((-1.0, ""), (1.0, "_hanging")):
+        plant = control.tf([0.4127], [0.0138, 0.0402, sign])
+        first = _document_sweep(plant, ctrl, PSM_GRID_STEP["arm"], PSM_SWEEP_TO["first"])
+        full = _document_sweep(plant, ctrl, PSM_GRID_STEP["arm"], PSM_SWEEP_TO["full"])
+        m[f"marques/psm_rho_20{suffix}"], m[f"marques/psm_rho{suffix}"] = first.rho, full.rho
+        if not suffix:
+            m["marques/psm_omega_20"], m["marques/psm_omega"] = first.omega, full.omega
+            m["marques/psm_c0_norm"] = float(np.linalg.norm(full.coefficients))
+            m["marques/psm_rho_relative"] = full.rho_relative
+            scales = [np.asarray(PERTURBED_SCALES[k]) - 1.0 for k in PERTURBED_SCALES]
+            m["marques/psm_perturbed_norm"] = fragility_check(
+                plant, ctrl, *scales, relative=True
+            ).perturbation_norm
+    plant, ctrl = _loop(MARQUES_PSM_LOOP)
+    step = control.step_info(control.feedback(ctrl * plant, 1), SettlingTimeThreshold=0.02)
+    m["marques/psm2_overshoot"] = step["Overshoot"]
+    m["marques/psm2_settling"] = step["SettlingTime"]
+    res = _document_sweep(plant, ctrl, PSM_GRID_STEP["second-loop"], PSM_SWEEP_TO["full"])
+    q5, p5 = 0, res.numerator_size  # the leading coefficients' indices
+    m["marques/psm2_rho"], m["marques/psm2_omega"] = res.rho, res.omega
+    m["marques/psm2_c0_norm"] = float(np.linalg.norm(res.coefficients))
+    m["marques/psm2_rho_relative"] = res.rho_relative
+    m["marques/psm2_dq5"], m["marques/psm2_dp5"] = res.perturbation[q5], res.perturbation[p5]
+    m["marques/psm2_dq5_pct"] = 100.0 * abs(res.relative_perturbation[q5])
+    m["marques/psm2_dp5_pct"] = 100.0 * abs(res.relative_perturbation[p5])
+    m["marques/psm2_below_100pct_stable"] = float(_stable_below(plant, ctrl, 0.99))
+    m["marques/psm2_rho_second_printing"] = _document_sweep(
+        *_loop(MARQUES_PSM_LOOP_SECOND_PRINTING), PSM_GRID_STEP["second-loop"],
+        PSM_SWEEP_TO["full"],
+    ).rho  # fmt: skip
+    return m
+
+
 def _marques(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
-    m = _marques_plant() | _marques_coefficients()
+    m = _marques_plant() | _marques_coefficients() | _marques_psm()
     curves: dict[str, list[tuple[float, npt.NDArray[np.float64]]]] = {}
     for region, task, steps in (
         ("stable", _id("marques-stable"), (1.0, 2.0, 3.0, 4.0)),
