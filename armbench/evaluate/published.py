@@ -496,9 +496,9 @@ _add(
          "inverted model", _M_PSM),
     _dec(173.85, 2, "marques/psm_omega", "frequency of the 500 rad/s sweep's minimum (rad/s)",
          _M_PSM),
-    _sig(24832734896.0, "marques/psm_c0_norm", "||p0||_2 of the controller's 14 coefficients",
+    _sig(24832734896.0, "marques/psm_c0_norm", "l2 norm of p0, the controller's 14 coefficients",
          _M_PSM, "24832734896"),
-    _ratio_entry("marques/psm_rho_relative", "rho / ||p0||_2, inverted", 7.54556303055615e-10,
+    _ratio_entry("marques/psm_rho_relative", "rho / l2 norm of p0, inverted", 7.54556303055615e-10,
                  [(18.73769664, 5e-9), (24832734896.0, 0.5)], _M_PSM),
     Published("marques/psm_rho_20_hanging", "rho, sweep to 20 rad/s as above, hanging model",
               1.549768958908020e4, _M_PSM_FLOAT * 1.549768958908020e4,
@@ -542,15 +542,15 @@ _add(
     _dec(147.2265312, 7, "marques/psm2_rho", f"{_L2}rho, jw-axis sweep (0.1 rad/s grid)",
          _M_PSM2),
     _dec(117.7, 1, "marques/psm2_omega", f"{_L2}frequency of rho's minimum (rad/s)", _M_PSM2),
-    _sig(20522829808.0, "marques/psm2_c0_norm", f"{_L2}||p0||_2 of the 12 coefficients",
+    _sig(20522829808.0, "marques/psm2_c0_norm", f"{_L2}l2 norm of p0 (12 coefficients)",
          _M_PSM2, "20522829808"),
-    _ratio_entry("marques/psm2_rho_relative", f"{_L2}rho / ||p0||_2", 7.173792921218382e-9,
+    _ratio_entry("marques/psm2_rho_relative", f"{_L2}rho / l2 norm of p0", 7.173792921218382e-9,
                  [(147.2265312, 5e-8), (20522829808.0, 0.5)], _M_PSM2),
     _dec(-3.0582, 4, "marques/psm2_dq5", f"{_L2}destabilising perturbation Delta q5", _M_PSM2),
     _dec(147.1632, 4, "marques/psm2_dp5", f"{_L2}destabilising perturbation Delta p5", _M_PSM2),
-    _sig(1911404003.0, "marques/psm2_dq5_pct", f"{_L2}|Delta q5 / q5| (%)", _M_PSM2,
+    _sig(1911404003.0, "marques/psm2_dq5_pct", f"{_L2}abs(Delta q5 / q5) (%)", _M_PSM2,
          "1911404003"),
-    _sig(14716.0, "marques/psm2_dp5_pct", f"{_L2}|Delta p5 / p5| (%)", _M_PSM2, "14716"),
+    _sig(14716.0, "marques/psm2_dp5_pct", f"{_L2}abs(Delta p5 / p5) (%)", _M_PSM2, "14716"),
     _outcome("marques/psm2_below_100pct_stable", f"{_L2}no perturbation below 100 % of each "
              "coefficient destabilises (armbench: the 4096 vertices of the +-99 % box and 2000 "
              "random points in it, all stable?)", _M_PSM2,
@@ -563,7 +563,7 @@ _add(
             reason="the document's second printing of the controller (q2 2177265316.24752, q1 "
             "15397169521.0792, p3 2221036.53931794) gives rho = 147.0822; the first printing "
             "(the table armbench uses, MARQUES_PSM_LOOP) reproduces rho, its frequency and "
-            "||p0||_2 to every printed digit"),
+            "the l2 norm of p0 to every printed digit"),
 )  # fmt: skip
 
 # ------------------------------------------------------------------------------ [CS223A]
@@ -612,6 +612,8 @@ for _entry in _ENTRIES:
         p.document == _entry.document and p.quantity == _entry.quantity for p in PUBLISHED.values()
     ):
         raise RuntimeError(f"{_entry.key!r}: another entry of its document has its quantity")
+    if any("|" in text for text in (_entry.quantity, _entry.source, _entry.precision)):
+        raise RuntimeError(f"{_entry.key!r}: '|' would split its markdown table cell")
     if _entry.document not in DOCUMENTS:
         raise RuntimeError(f"published key {_entry.key!r} names no known document")
     PUBLISHED[_entry.key] = _entry

@@ -473,9 +473,23 @@ def _document_sweep(
     plant: control.TransferFunction, controller: control.TransferFunction, step: float,
     omega_max: float,
 ) -> PSMResult:  # fmt: skip
-    """[Marques]' margin: the jw-axis sweep on ``step, 2 step, ..., omega_max`` rad/s and its
-    grid point of least norm, not refined (the document's procedure; the degree-drop boundary,
-    which it does not examine, is nearer for both loops: ``p_n -> 0``, a norm of ``|p_n|``)."""
+    """[Marques]' margin: the jw-axis sweep on ``step, 2 step, ..., omega_max`` and its grid
+    point of least norm, not refined (the document's procedure).
+
+    Parameters
+    ----------
+    plant, controller : control.TransferFunction
+        The continuous-time SISO loop (unity negative feedback).
+    step, omega_max : float
+        Grid step and upper end (rad/s).
+
+    Returns
+    -------
+    PSMResult
+        ``rho`` in coefficient units at ``omega`` (rad/s), a grid point. The degree-drop
+        boundary, which the document does not examine, is nearer for both of its loops
+        (``p_n -> 0``, a norm of ``|p_n|``).
+    """
     w = step * np.arange(1, round(omega_max / step) + 1)
     return parametric_stability_margin(
         plant, controller, omega=w, refine=False, boundaries=("j-omega",)
@@ -483,6 +497,7 @@ def _document_sweep(
 
 
 def _loop(loop: PublishedLoop) -> tuple[control.TransferFunction, control.TransferFunction]:
+    """A published loop's plant and controller (continuous time, V/V for [Marques])."""
     return control.tf(loop.plant_num, loop.plant_den), control.tf(
         loop.controller_num, loop.controller_den
     )
@@ -492,8 +507,24 @@ def _stable_below(
     plant: control.TransferFunction, controller: control.TransferFunction, fraction: float,
     n_random: int = 2000,
 ) -> bool:  # fmt: skip
-    """Whether the loop stays stable with every coefficient perturbed by less than
-    ``fraction`` of itself: every vertex of the box and ``n_random`` uniform points inside."""
+    """Whether the loop stays stable with every controller coefficient perturbed by at most
+    ``fraction`` of itself, checked on samples (a necessary condition only).
+
+    Parameters
+    ----------
+    plant, controller : control.TransferFunction
+        The continuous-time SISO loop (unity negative feedback).
+    fraction : float
+        Largest relative change of each coefficient (0.99 = 99 %).
+    n_random : int
+        Uniform random points of the box (seed 0), besides its ``2^m`` vertices.
+
+    Returns
+    -------
+    bool
+        True if every sampled perturbed characteristic polynomial has all its roots in the
+        open left half plane.
+    """
     gn, gd = (np.ravel(x).astype(float) for x in (plant.num[0][0], plant.den[0][0]))
     kn, kd = (np.ravel(x).astype(float) for x in (controller.num[0][0], controller.den[0][0]))
     basis, c0 = characteristic_basis(gn, gd, kn.size, kd.size), np.concatenate([kn, kd])
