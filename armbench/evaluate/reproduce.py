@@ -752,6 +752,15 @@ def reproduce(documents: Sequence[str] | None = None) -> list[ReproRow]:
     return [r for d in document_names(documents) for r in _rows(d, None)[0]]
 
 
+def _digits(r: ReproRow) -> int:
+    """Significant digits that show a row's printed precision: 10, more for a finer one (a
+    16-digit printout compared to 1e-14 relative shows 16)."""
+    entry = PUBLISHED.get(r.key)
+    if entry is None or entry.tolerance <= 0 or r.published == 0:
+        return 10
+    return min(17, max(10, math.ceil(-math.log10(entry.tolerance / abs(r.published))) + 1))
+
+
 def to_markdown(rows: Sequence[ReproRow]) -> str:
     """One markdown table per document (in the rows' order), ``differs`` reasons below each."""
     parts: list[str] = []
@@ -764,12 +773,13 @@ def to_markdown(rows: Sequence[ReproRow]) -> str:
         notes: list[str] = []
         for r in mine:
             rel = "" if r.rel_error is None else f"{r.rel_error:.2g}"
+            n = _digits(r)
             verdict: str = r.status
             if r.status == "differs":
                 notes.append(f"{len(notes) + 1}. {r.quantity}: {r.reason}")
                 verdict = f"differs ({len(notes)})"
             parts.append(
-                f"| {r.quantity} | {r.published:.10g} ({r.precision}) | {r.measured:.10g} | "
+                f"| {r.quantity} | {r.published:.{n}g} ({r.precision}) | {r.measured:.{n}g} | "
                 f"{rel} | {verdict} | {r.source} |"
             )
         if notes:
