@@ -555,7 +555,7 @@ _add(
              "coefficient destabilises (armbench: the 4096 vertices of the +-99 % box and 2000 "
              "random points in it, all stable?)", _M_PSM2,
              reason="not so with the printed controller: q2 alone lowered by 86 % destabilises "
-             "the loop (q1 by 95 %, p2 by 92 %, p1 by 89 %), and so do 64 of the 4096 vertices "
+             "the loop (q1 by 95 %, p3 by 92 %, p2 by 89 %), and so do 64 of the 4096 vertices "
              "of the +-50 % box (every vertex of the +-45 % box is stable); what holds is that "
              "the minimum-norm perturbation rho is thousands of percent of q5 and p5"),
     replace(_dec(147.2265312, 7, "marques/psm2_rho_second_printing", f"{_L2}rho with the "

@@ -217,3 +217,63 @@ def test_an_oracle_can_fail() -> None:
         entry = PUBLISHED[key]
         assert row(entry, entry.value).status == "match"
         assert row(entry, entry.value + off).status == "differs"
+
+
+# --- the documented reasons' own claims, computed independently of armbench.evaluate --------
+def test_khan_reason_every_placement_of_the_decoupling_compensators_gives_a_larger_gamma(
+    rows: dict[str, ReproRow],
+) -> None:
+    import control
+
+    from armbench.baselines.loopshaping import (
+        khan_weights,
+        max_stability_margin,
+        ncf_riccati,
+        shape_plant,
+    )
+    from armbench.envs import make_model
+
+    lin = make_model("khan").linearize([0.0, 0.0])
+    g = control.ss(lin.A, lin.B, lin.C, lin.D)
+    w1, w2 = khan_weights()
+    # [Khan]: f(s) = 1.206e5 s / (s^3 + 119.5 s^2 + 9.978e4 s + 5.482e4), U = [[1, 0], [f, 1]],
+    # V = [[1, f], [0, 1]]
+    f = control.tf([1.206e5, 0.0], [1.0, 119.5, 9.978e4, 5.482e4])
+    u = control.ss(control.combine_tf([[1, 0], [f, 1]]))
+    v = control.ss(control.combine_tf([[1, f], [0, 1]]))
+    placements = [u * g * v, v * g * u, g * u, g * v, u * g, v * g]
+    without = rows["khan/gamma_min"].measured
+    for plant in placements:
+        x, z = ncf_riccati(shape_plant(control.minreal(plant, verbose=False), w1, w2))
+        gamma = 1.0 / max_stability_margin(x, z)
+        assert gamma > without > 2.565 + _half_unit(3)
+        assert 2.8 - 0.05 < gamma < 3.6 + 0.05  # "2.8 to 3.6" (the reason's 1 decimal)
+
+
+def _second_loop_poles(fractions: np.ndarray) -> np.ndarray:
+    """Largest real part of delta = Kn + (s - 1) Kd per row of relative perturbations."""
+    q = np.array([1.59999999997e-7, 425.139016798282, 12759360.3435794, 2177265816.24752,
+                  15397169621.0792, 13390582022.4634])  # fmt: skip
+    p = np.array([1.0, 10220.025650291, 2223036.53931794, 130015139.095807, 179886508.373335,
+                  126912699.221052])  # fmt: skip
+    out = []
+    for f in np.atleast_2d(fractions):
+        delta = np.polyadd(q * (1 + f[:6]), np.polymul([1.0, -1.0], p * (1 + f[6:])))
+        out.append(np.max(np.roots(delta).real))
+    return np.array(out)
+
+
+def test_marques_reason_perturbations_below_100_percent_can_destabilise() -> None:
+    import itertools
+
+    # one coefficient alone (q5 ... q0, p5 ... p0): q2 -86 %, q1 -95 %, p3 -92 %, p2 -89 %
+    # destabilise, one percent less does not
+    for index, fraction in ((3, 0.86), (4, 0.95), (8, 0.92), (9, 0.89)):
+        single = np.zeros((2, 12))
+        single[0, index], single[1, index] = -fraction, -(fraction - 0.01)
+        worst = _second_loop_poles(single)
+        assert worst[0] > 0.0 > worst[1], (index, fraction, worst)
+    assert _second_loop_poles(np.zeros(12))[0] < 0.0
+    for frac, n_unstable in ((0.45, 0), (0.5, 64)):
+        box = np.array(list(itertools.product((-frac, frac), repeat=12)))
+        assert np.sum(_second_loop_poles(box) >= 0.0) == n_unstable, frac
