@@ -64,7 +64,6 @@ def test_the_compiled_loop_matches_the_step_by_step_loop_bit_for_bit(
 ) -> None:
     step, fast = run_both(scenario, index, name, options)
     assert_same(step, fast)
-    assert fast.decision_time_s.size > 0 and np.all(fast.decision_time_s > 0)
 
 
 def test_a_saturating_case_exercises_the_integrator_freeze() -> None:
@@ -212,14 +211,18 @@ def test_a_law_replaced_on_the_instance_runs_step_by_step() -> None:
 
 
 def test_a_compiled_case_times_its_controllers_predict() -> None:
-    from armbench.evaluate.episodes import TIMED_DECISIONS, run_case
+    """Once per unit, after its episodes (two chunks and their twins here), on one observation
+    per call: up to TIMED_DECISIONS calls or the time budget, at least MIN_TIMED_DECISIONS."""
+    from armbench.evaluate.episodes import MIN_TIMED_DECISIONS, TIMED_DECISIONS, run_case
 
     sc = get_scenario("khan-sine-disturbance")  # has a disturbance-free twin
     case = sc.cases[0]
     policy = make("lqr", design_env(sc.design_config(case)))
     _, run = run_case(policy, sc, case, [1, 2, 3], chunk=2)
-    assert run.decision_time_s.shape == (2 * 2 * TIMED_DECISIONS,)  # 2 chunks, each + twin
-    assert np.all(run.decision_time_s > 0)
+    times = run.timing.times_s
+    assert MIN_TIMED_DECISIONS <= times.size <= TIMED_DECISIONS
+    assert np.all(times > 0)
+    assert run.timing.decision_period_s == sc.config(case).dt
 
 
 @pytest.mark.parametrize(
