@@ -85,9 +85,10 @@ FLOPS = {
     "rk4 (4 accel + 54)": 4 * 42 + 54,
     "rest of the step": 8 + 2 * 10 + 2 * 3 + 2 * 10 + 2 * 4 + 8,
 }
-#: libm calls of one env-step: 4 sin/cos per accel (16), Box-Muller log, sqrt, cos, sin per
-#: joint (8), wrap's floor (4)
-LIBM_CALLS = 16 + 8 + 4
+#: libm calls of one env-step: LLVM fuses the sin and cos of one argument into one ``sincos``
+#: (seen in the assembly of a numba loop with ``fastmath=False``), so: 2 sincos per accel (8),
+#: Box-Muller's sincos, log and sqrt per joint (6), wrap's floor (4)
+LIBM_CALLS = 8 + 6 + 4
 #: double-precision flop per cycle and core: AVX2, two 4-wide FMA units
 PEAK_FLOP_PER_CYCLE = 16
 
@@ -548,7 +549,7 @@ def flop_account(run: Run, kernel_name: str) -> None:
     for k, v in FLOPS.items():
         print(f"  {k}: {v} flop")
     print(
-        f"  total {flops} flop + {LIBM_CALLS} libm calls (sin, cos, log, sqrt, floor) per "
+        f"  total {flops} flop + {LIBM_CALLS} libm calls (sincos, log, sqrt, floor) per "
         f"env-step; measured {ns:.0f} ns per env-step ({ns * threads:.0f} ns per thread)"
     )
     if mhz:

@@ -42,8 +42,9 @@ _ACTION_KINDS = "iuf"
 
 #: Rows from which :meth:`ArmSimulator.step` shares the rows among threads by default; below,
 #: the serial kernel. Measured on the 2-core machine (``benchmarks/env_throughput.py``'s
-#: scaling curve; a row's step costs about 0.4 us): below 512 rows the threaded step never won,
-#: at 512 it broke even with the machine's cores shared with other work.
+#: scaling curve; a row's step costs about 0.4 us on an idle core): below 512 rows the threaded
+#: step never won; at 512 it broke even on the workqueue layer with the cores shared with other
+#: work (load average 8; numba's OpenMP layer, spinning, lost up to 16,384 rows at that load).
 THREADED_MIN_ROWS = 512
 
 
