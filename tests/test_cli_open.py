@@ -38,14 +38,14 @@ def test_version(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_output_into_a_closed_pipe_ends_quietly() -> None:
-    """``armbench controllers | head -1``: no BrokenPipe traceback, exit 0."""
+    """``armbench controllers | head -1``: no BrokenPipe traceback, exit 0 (its header line)."""
     cmd = " ".join(f"'{a}'" for a in ARMBENCH) + " controllers | head -n 1"
     out = subprocess.run(
         ["bash", "-o", "pipefail", "-c", cmd], cwd=ROOT, capture_output=True, text=True
     )
     assert out.returncode == 0, out.stderr
     assert "Traceback" not in out.stderr and "BrokenPipe" not in out.stderr
-    assert out.stdout.startswith("pd ")
+    assert out.stdout.startswith("name ")  # the header line
 
 
 def test_internal_errors_are_not_usage_errors(monkeypatch: pytest.MonkeyPatch) -> None:

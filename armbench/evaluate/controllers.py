@@ -589,12 +589,15 @@ def default_controllers() -> list[ControllerSpec]:
 
 def expand_groups(entries: Sequence[Any]) -> list[Any]:
     """``entries`` with every agent group name (``agents``, ``agents-v0``, ...; see
-    :func:`armbench.agents.agent_groups`) replaced by its agents, in order, each once."""
+    :func:`armbench.agents.agent_groups`) replaced by its agents, in order. A group's member
+    that is already listed is not added again; an entry named twice stays twice (the caller
+    refuses it)."""
     groups = agent_groups()
     out: list[Any] = []
     for entry in entries:
         members = groups.get(entry) if isinstance(entry, str) else None
-        for item in members if members is not None else [entry]:
-            if not (isinstance(item, str) and item in out):
-                out.append(item)
+        if members is None:
+            out.append(entry)
+            continue
+        out += [m for m in members if m not in out and m not in entries]
     return out

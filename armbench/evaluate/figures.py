@@ -439,8 +439,8 @@ def cost_heatmap(
     ax.set_yticks(range(len(labels)))
     ax.set_yticklabels(labels, fontsize="x-small")
     bar = fig.colorbar(im, cax=cax, extend="max")
-    bar.set_label("log10(mean cost / best on the case) [-]; black: lost episodes")
-    ax.set_title("Cost relative to the best controller per case; text: successes/episodes, ratio")
+    bar.set_label("log10(mean cost / best) [-]")
+    ax.set_title("Cost / best per case (black: lost); text: successes/episodes, cost / best")
     _save(fig, path, HEATMAP_DPI)
     return path
 

@@ -29,7 +29,9 @@ def test_agent_groups_expand_in_order_and_once() -> None:
     assert groups["agents"] == newest_agents()
     assert sorted(groups["agents-all"]) == shipped_agents()
     out = expand_groups(["lqr", "agents-v0", "ppo-khan-tracking"])
-    assert out[0] == "lqr" and out[1:] == groups["agents-v0"]  # the named one only once
+    v0 = [n for n in groups["agents-v0"] if n != "ppo-khan-tracking"]
+    assert out == ["lqr", *v0, "ppo-khan-tracking"]  # the named one once, where it is named
+    assert expand_groups(["pd", "pd"]) == ["pd", "pd"]  # evaluate refuses an entry named twice
 
 
 def test_the_quick_suite_has_seeds_enough_for_the_paired_tests() -> None:

@@ -139,9 +139,9 @@ def test_response_figures_on_kept_canvases_are_fresh_figures_byte_for_byte(
 def test_pareto_figure_keeps_every_label_inside_its_canvas(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Fixed margins (no layout engine): the axes' labels, the title, the colour bar's label
-    and long controller names at the far right and far left stay inside the figure, and no
-    name runs into the colour bar."""
+    """Fixed margins (no layout engine): the axes' labels, the title and long controller names
+    at the far right and far left stay inside the figure, and no two names overlap (adjustText
+    places them)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     from armbench.evaluate import figures
@@ -164,18 +164,15 @@ def test_pareto_figure_keeps_every_label_inside_its_canvas(
     canvas_agg = FigureCanvasAgg(fig)
     canvas_agg.draw()
     renderer = canvas_agg.get_renderer()
-    ax, cax = fig.axes
+    (ax,) = fig.axes  # no colour bar: each controller has its run-wide colour
     names = [t for t in ax.texts if t.get_text().startswith("a-controller")]
     assert len(names) == 6
-    for box in [
-        ax.get_tightbbox(renderer),
-        cax.get_tightbbox(renderer),
-        *(t.get_window_extent(renderer) for t in names),
-    ]:
+    boxes = [t.get_window_extent(renderer) for t in names]
+    for box in [ax.get_tightbbox(renderer), *boxes]:
         assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1, box
         assert fig.bbox.y0 <= box.y0 and box.y1 <= fig.bbox.y1, box
-    for t in names:
-        assert not t.get_window_extent(renderer).overlaps(cax.get_window_extent(renderer))
+    for i, a in enumerate(boxes):
+        assert not any(a.overlaps(b) for b in boxes[i + 1 :]), names[i].get_text()
 
 
 def test_cost_heatmap_keeps_every_name_inside_its_canvas(

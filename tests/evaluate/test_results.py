@@ -97,9 +97,9 @@ def test_cell_stats_worst_joint_and_diverged_seeds() -> None:
     assert st.metrics["overshoot_pct"] == pytest.approx((5.0 + 9.0) / 2)  # nan joint skipped
 
 
-def test_leaderboard_ranks_by_score() -> None:
-    # the score ranks; success is reported (and breaks ties only). A lost episode makes the
-    # case's mean score inf: last, whatever its cost
+def test_leaderboard_ranks_by_success_then_score() -> None:
+    # missed episodes rank first, then the score: the low score that always fails is last. A
+    # lost episode is a miss, and makes the case's mean score inf
     rows = []
     table = [
         ("good", 1, 5.0, 2.0),
@@ -110,21 +110,22 @@ def test_leaderboard_ranks_by_score() -> None:
     for ctrl, ok, cost, score in table:
         for seed in range(5):
             lost = ctrl == "lost-once" and seed == 2
-            rows += [row(ctrl, "khan-quintic", seed, "success", None, ok)]
+            rows += [row(ctrl, "khan-quintic", seed, "success", None, 0 if lost else ok)]
             rows += [row(ctrl, "khan-quintic", seed, "cost", None, math.inf if lost else cost)]
             rows += [row(ctrl, "khan-quintic", seed, "score", None, math.inf if lost else score)]
     board = leaderboard(rows)
-    assert [b.controller for b in board] == ["low-score-fails", "good", "ok", "lost-once"]
+    assert [b.controller for b in board] == ["good", "ok", "lost-once", "low-score-fails"]
     assert [b.mean_rank for b in board] == [1.0, 2.0, 3.0, 4.0]
     assert [b.position for b in board] == [1, 2, 3, 4]
     table_md = leaderboard_markdown(rows)
-    # without its lost seed ((4/5)^5 = a third of the resamples) lost-once is best: the
-    # intervals show it
-    assert "| good | 2 [2, 3] | 2 | 1 | 5 | 100 % [57, 100]" in table_md
-    assert "| lost-once | 4 [1, 4] | 4 |" in table_md
+    # without its lost seed ((4/5)^5 = a third of the resamples) lost-once misses nothing and
+    # has the lowest score, so it is best: the intervals show it
+    assert "| good | 1 [1, 2] | 1 | 1 | 5 | 100 % [57, 100]" in table_md
+    assert "| lost-once | 3 [1, 3] | 3 |" in table_md
+    assert "| low-score-fails | 4 [4, 4] | 4 |" in table_md
     # with fewer than 5 seeds there is no interval
     few = [r for r in rows if r["seed"] < 4]
-    assert "| good | 2 | 2 | 1 | 4 | 100 % [51, 100]" in leaderboard_markdown(few)
+    assert "| good | 1 | 1 | 1 | 4 | 100 % [51, 100]" in leaderboard_markdown(few)
     st = cell_stats([r for r in rows if r["controller"] == "lost-once"])
     assert st.score_mean == math.inf and st.score_ci == (math.inf, math.inf)
 

@@ -13,7 +13,14 @@ from armbench.envs import RandomWalk
 from armbench.envs.tasks import TASKS
 from armbench.envs.vector import ArmVectorEnv
 from armbench.evaluate.episodes import design_env, simulate
-from armbench.evaluate.scenarios import SCENARIOS, SUITES, get_scenario, select, suite
+from armbench.evaluate.scenarios import (
+    QUICK_SEEDS,
+    SCENARIOS,
+    SUITES,
+    get_scenario,
+    select,
+    suite,
+)
 
 # docs/reference/experiments.md, as named in the evaluator issue
 DOCUMENT_SCENARIOS = (
@@ -51,7 +58,7 @@ def test_suites() -> None:
     quick, q_seeds = suite("quick")
     standard, s_seeds = suite("standard")
     robust, _ = suite("robustness")
-    assert len(quick) <= 8 and q_seeds <= 3
+    assert len(quick) <= 8 and q_seeds == QUICK_SEEDS  # its choice: tests/evaluate/test_defaults.py
     assert s_seeds >= 10
     names = {s.name for s, _ in standard}
     assert set(DOCUMENT_SCENARIOS) - {"marques-uncertainty"} <= names

@@ -373,7 +373,7 @@ def test_a_unit_simulates_its_seeds_in_chunks_with_identical_rows(
     case = sc.cases[0]
     lqr = resolve("lqr").build(episodes.design_env(sc.design_config(case)))
 
-    class StepByStep:  # a user's policy object: run step by step, every step timed
+    class StepByStep:  # a user's policy object: run step by step
         def predict(self, *args: object, **kwargs: object) -> object:
             return lqr.predict(*args, **kwargs)
 
@@ -392,9 +392,9 @@ def test_a_unit_simulates_its_seeds_in_chunks_with_identical_rows(
     assert batches == [2, 2, 2, 2, 1, 1]  # 3 chunks, each with its twin
     assert chunked == whole
     assert run2.steps == run.steps == 2 * 5 * sc.config(case).max_episode_steps
-    horizon = sc.config(case).max_episode_steps  # one time per step of each batch and twin
-    assert run.decision_time_s.shape == (2 * horizon,)
-    assert run2.decision_time_s.shape == (3 * 2 * horizon,)
+    # the decision time is timed once per unit, after the episodes, however they are chunked
+    assert run.timing.times_s.size >= episodes.MIN_TIMED_DECISIONS
+    assert run2.timing.times_s.size >= episodes.MIN_TIMED_DECISIONS
     assert np.array_equal(run2.first.y, run.first.y)
     assert episodes.SEED_CHUNK <= 256  # the default bounds a unit's memory
     with pytest.raises(ValueError, match="chunk must be"):
