@@ -16,6 +16,7 @@ but computed again on the next run: an error may be transient.
 
 from __future__ import annotations
 
+import ast
 import functools
 import hashlib
 import hmac
@@ -68,12 +69,45 @@ SCHEMA = "units-v5"  # bumped when what a unit stores changes (v5: solver_failur
 
 @functools.cache
 def source_digest() -> str:
-    """SHA-256 over the package's Python sources (any code change invalidates stored units)."""
-    root = Path(armbench.__file__).parent
+    """:func:`code_digest` of the installed package: what stored units are keyed to."""
+    return code_digest(Path(armbench.__file__).parent)
+
+
+def code_digest(root: Path) -> str:
+    """SHA-256 over the code of every Python file under ``root``, not its text.
+
+    Each file is parsed and its syntax tree dumped without docstrings (the first string
+    statement of a module, class or function) and without positions; comments are not in the
+    tree. So an edit of a docstring, a comment or the layout keeps every stored unit, and any
+    change that can alter a result (a constant, an operator, a name) invalidates them all. A
+    file that does not parse is hashed by its bytes.
+    """
     sha = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
-        sha.update(str(path.relative_to(root)).encode() + path.read_bytes())
+        sha.update(str(path.relative_to(root)).encode() + b"\0")
+        source = path.read_bytes()
+        try:
+            tree = ast.parse(source, filename=str(path))
+        except (SyntaxError, ValueError):
+            sha.update(source)
+            continue
+        sha.update(ast.dump(_without_docstrings(tree), include_attributes=False).encode())
     return sha.hexdigest()
+
+
+def _without_docstrings(tree: ast.AST) -> ast.AST:
+    """``tree`` with the docstring statement of every module, class and function removed."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
+            body = node.body
+            if (
+                body
+                and isinstance(body[0], ast.Expr)
+                and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)
+            ):
+                node.body = body[1:] or [ast.Pass()]
+    return tree
 
 
 @dataclass(frozen=True)
