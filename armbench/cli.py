@@ -136,6 +136,47 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_submit(args: argparse.Namespace) -> int:
+    from armbench.evaluate.bundle import make_bundle
+
+    made = make_bundle(
+        args.out,
+        controllers=_split(args.controllers),
+        suite_name=args.suite,
+        scenarios=_split(args.scenarios),
+        seeds=args.seeds,
+        results_dir=args.results,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        video=args.video,
+        traces=not args.no_traces,
+        archive=args.zip,
+        command="armbench " + " ".join(sys.argv[1:]),
+        progress=_progress_printer(not args.no_progress),
+    )
+    print(
+        f"bundle: {made.bundle} ({made.files} files, {made.size_bytes / 1e6:.2f} MB, "
+        f"{made.units} units)" + (f"; archive: {made.archive}" if made.archive else "")
+    )
+    print(f"verify it with: armbench verify {made.archive or made.bundle}")
+    return 0
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from armbench.evaluate.verify import verify_bundle
+
+    verdict = verify_bundle(
+        args.bundle,
+        sample=args.sample,
+        sample_seed=args.sample_seed,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        trust=args.trust,
+    )
+    print(json.dumps(verdict.to_json(), indent=1) if args.json else verdict.summary())
+    return 0 if verdict.verified else 1
+
+
 def _split(text: str | None) -> list[str] | None:
     if text is None:
         return None
@@ -486,6 +527,53 @@ def _add_agents_parser(sub: Any) -> None:
     p_hp.set_defaults(func=_cmd_agents_hyperparams)
 
 
+def _add_bundle_parsers(sub: Any) -> None:
+    """``armbench submit`` and ``verify`` (docs/guide/bundles.md)."""
+    p_sub = sub.add_parser(
+        "submit",
+        help="evaluate controllers and write a self-contained submission bundle",
+        description="Runs the evaluation (reusing the finished units of --results OUT) and "
+        "writes BUNDLE/: the entries (agents in the pickle-free format, code entries' source "
+        "files), the command and seeds, the scenarios' definitions and digests, results.csv, "
+        "the unit files, the decision-time table, the provenance and a SHA-256 manifest.",
+    )
+    p_sub.add_argument("--controllers", help="comma-separated entries, as for evaluate")
+    p_sub.add_argument("--suite", help="quick, standard or robustness")
+    p_sub.add_argument("--scenarios", help="comma-separated scenario names or name/case entries")
+    p_sub.add_argument("--seeds", type=int, help="seeds per case, 1000 onwards")
+    p_sub.add_argument("--out", required=True, help="the bundle folder to write (new or empty)")
+    p_sub.add_argument(
+        "--results", metavar="OUT", help="evaluate into this results folder (reuses its units)"
+    )
+    p_sub.add_argument("--zip", action="store_true", help="also write BUNDLE.zip")
+    p_sub.add_argument(
+        "--no-traces", action="store_true", help="leave the units' first-seed traces out"
+    )
+    p_sub.add_argument("--video", action="store_true", help="include videos (armbench[render])")
+    p_sub.add_argument("--jobs", type=int, help="worker processes (default: CPU count)")
+    p_sub.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler to run on")
+    p_sub.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_sub.set_defaults(func=_cmd_submit)
+    p_ver = sub.add_parser(
+        "verify",
+        help="check a bundle's checksums and re-execute its units",
+        description="Refuses a bundle whose files do not match its manifest (naming the file), "
+        "then reruns every unit (or --sample K of them) with the bundle's entries and seeds "
+        "and compares the rows: bit-identical on the same platform and versions, else within "
+        "the documented tolerances. Exit status 1 when a value differs.",
+    )
+    p_ver.add_argument("bundle", help="a bundle folder or .zip")
+    p_ver.add_argument("--sample", type=int, metavar="K", help="rerun a random sample of K units")
+    p_ver.add_argument("--sample-seed", type=int, default=0, help="seed of the sample")
+    p_ver.add_argument("--jobs", type=int, help="worker processes (default: CPU count)")
+    p_ver.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler to run on")
+    p_ver.add_argument(
+        "--trust", action="store_true", help="allow running the bundle's code entries"
+    )
+    p_ver.add_argument("--json", action="store_true", help="print the verdict as JSON")
+    p_ver.set_defaults(func=_cmd_verify)
+
+
 class _DesignHelp(argparse.Action):
     """``armbench design [NAME] --help``: the command's help and, after a shipped baseline's
     name, that baseline's design options with their defaults."""
@@ -589,6 +677,7 @@ def build_parser() -> argparse.ArgumentParser:
         "from report.md (armbench[render])",
     )
     p_ev.set_defaults(func=_cmd_evaluate)
+    _add_bundle_parsers(sub)
     p_rep = sub.add_parser("report", help="rebuild report.md and figures from stored results")
     p_rep.add_argument("dir", help="a results directory of armbench evaluate")
     p_rep.add_argument("--full", action="store_true", help="print the whole report")

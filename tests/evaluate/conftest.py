@@ -1,0 +1,32 @@
+"""A small submission bundle shared by the bundle, verify and site tests (one per xdist
+worker group: ``tests/conftest.py`` keeps its users on one worker)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+#: a code entry imported by path (bundled as its source file)
+USER_ENTRY = f"{ROOT / 'tests' / 'evaluate' / 'user_code.py'}:LQRWrapper"
+AGENT = "sac-khan-tracking-v2"
+BUNDLE_ENTRIES = ["lqr", "pd", USER_ENTRY, AGENT]
+
+
+@pytest.fixture(scope="session")
+def shipped_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """lqr, pd, a code entry and an agent on one scenario and seed, with figures and a zip."""
+    from armbench.evaluate.bundle import make_bundle
+
+    out = tmp_path_factory.mktemp("bundle") / "b"
+    make_bundle(
+        out,
+        controllers=BUNDLE_ENTRIES,
+        scenarios=["khan-quintic"],
+        seeds=1,
+        jobs=1,
+        archive=True,
+        command="test",
+    )
+    return out

@@ -1,0 +1,250 @@
+"""Submission bundles and ``armbench verify``: the round trip, tampering, the tolerance rule,
+trust, the bounds on what a bundle may hold."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import shutil
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from armbench.cli import main
+from armbench.evaluate.bundle import Bundle, make_bundle, open_bundle
+from armbench.evaluate.bundlefiles import (
+    BundleError,
+    BundleTamperedError,
+    unpack_zip,
+    write_manifest,
+)
+from armbench.evaluate.results import to_csv
+from armbench.evaluate.storage import decode_value, rows_digest
+from armbench.evaluate.verify import (
+    EXACT_RULE,
+    TOLERANCE_RULE,
+    BundleTrustError,
+    same,
+    verify_bundle,
+)
+
+AGENT = "sac-khan-tracking-v2"  # the agent of the shared bundle (conftest.py)
+
+
+def _copy(bundle: Path, tmp_path: Path) -> Path:
+    dest = tmp_path / "copy"
+    shutil.copytree(bundle, dest)
+    return dest
+
+
+def _unit_path(bundle: Path, controller: str) -> Path:
+    meta = json.loads((bundle / "bundle.json").read_text())
+    key = next(u["key"] for u in meta["units"] if u["controller"] == controller)
+    return bundle / "units" / f"{key}.json"
+
+
+def _refused(bundle: Path, path: str) -> None:
+    with pytest.raises(BundleTamperedError, match="bundle refused") as info, open_bundle(bundle):
+        pass
+    assert info.value.path == path, str(info.value)
+
+
+def test_bundle_holds_what_it_says(shipped_bundle: Path) -> None:
+    meta = json.loads((shipped_bundle / "bundle.json").read_text())
+    assert meta["seeds"] == [1000]
+    assert {e["name"] for e in meta["entries"]} == {"lqr", "pd", "user_code.py:LQRWrapper", AGENT}
+    agent = next(e for e in meta["entries"] if e["name"] == AGENT)
+    assert (shipped_bundle / agent["entry"] / "weights.npz").is_file()
+    code = next(e for e in meta["entries"] if e.get("code"))
+    assert code["version"] == "test-1" and code["entry"].endswith("user_code.py:LQRWrapper")
+    (scenario,) = meta["suite"]["scenarios"]
+    assert scenario["name"] == "khan-quintic" and len(scenario["digest"]) == 64
+    prov = meta["provenance"]
+    assert {
+        "numpy",
+        "numba",
+        "torch",
+        "stable-baselines3",
+        "gymnasium",
+        "control",
+        "slycot",
+    } <= set(prov["packages"])
+    assert prov["cpu_count"] >= 1 and prov["source_digest"] and prov["cpu_model"]
+    manifest = json.loads((shipped_bundle / "manifest.json").read_text())
+    on_disk = {p.relative_to(shipped_bundle).as_posix() for p in shipped_bundle.rglob("*")}
+    assert set(manifest["files"]) == {p for p in on_disk if (shipped_bundle / p).is_file()} - {
+        "manifest.json"
+    }
+    rows = list(csv.DictReader(io.StringIO((shipped_bundle / "decision_time.csv").read_text())))
+    assert {r["controller"] for r in rows} == {e["name"] for e in meta["entries"]}
+    assert not any(p.suffix in (".pkl", ".zip") for p in shipped_bundle.rglob("*"))
+
+
+def test_round_trip_is_bit_identical(shipped_bundle: Path) -> None:
+    verdict = verify_bundle(shipped_bundle, jobs=1, trust=True)
+    assert verdict.verified, verdict.summary()
+    assert verdict.rule == EXACT_RULE and not verdict.platform_differences
+    assert len(verdict.units_checked) == verdict.units_total == 4
+
+
+def test_cli_verifies_a_sample_of_the_zip(
+    shipped_bundle: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    archive = shipped_bundle.with_suffix(".zip")
+    code = main(
+        [
+            "verify",
+            str(archive),
+            "--sample",
+            "2",
+            "--sample-seed",
+            "3",
+            "--jobs",
+            "1",
+            "--trust",
+            "--json",
+        ]
+    )
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0 and data["verified"] and data["sample_seed"] == 3
+    assert len(data["units_checked"]) == 2 and data["units_total"] == 4
+
+
+def test_code_entry_needs_trust(shipped_bundle: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(BundleTrustError, match="--trust"):
+        verify_bundle(shipped_bundle, jobs=1)
+    assert main(["verify", str(shipped_bundle)]) == 2
+    assert "pass --trust" in capsys.readouterr().err
+
+
+def test_edited_result_is_refused(shipped_bundle: Path, tmp_path: Path) -> None:
+    b = _copy(shipped_bundle, tmp_path)
+    lines = (b / "results.csv").read_text().splitlines()
+    parts = lines[5].split(",")
+    parts[-1] = "0.5"
+    lines[5] = ",".join(parts)
+    (b / "results.csv").write_text("\n".join(lines) + "\n")
+    _refused(b, "results.csv")
+    write_manifest(b)  # re-hashed: the rows no longer agree with the unit files
+    _refused(b, "results.csv")
+
+
+def test_swapped_agent_weights_are_refused(shipped_bundle: Path, tmp_path: Path) -> None:
+    from armbench.agents import pretrained_dir
+
+    b = _copy(shipped_bundle, tmp_path)
+    weights = b / "entries" / AGENT / "weights.npz"
+    shutil.copyfile(pretrained_dir() / "ppo-khan-tracking-v2" / "weights.npz", weights)
+    _refused(b, f"entries/{AGENT}/weights.npz")
+
+
+def test_edited_manifest_is_refused(shipped_bundle: Path, tmp_path: Path) -> None:
+    b = _copy(shipped_bundle, tmp_path)
+    manifest = json.loads((b / "manifest.json").read_text())
+    manifest["files"]["results.csv"] = "0" * 64
+    (b / "manifest.json").write_text(json.dumps(manifest))
+    _refused(b, "manifest.json")
+
+
+def test_unit_moved_between_controllers_is_refused(shipped_bundle: Path, tmp_path: Path) -> None:
+    b = _copy(shipped_bundle, tmp_path)
+    target = _unit_path(b, "pd")
+    shutil.copyfile(_unit_path(b, "lqr"), target)
+    rel = target.relative_to(b).as_posix()
+    _refused(b, rel)
+    write_manifest(b)  # re-hashed: its rows are lqr's, listed as pd's
+    with pytest.raises(BundleTamperedError, match="moved between controllers"), open_bundle(b):
+        pass
+
+
+def test_changed_seed_list_is_refused(shipped_bundle: Path, tmp_path: Path) -> None:
+    b = _copy(shipped_bundle, tmp_path)
+    meta = json.loads((b / "bundle.json").read_text())
+    meta["seeds"] = [1001]
+    (b / "bundle.json").write_text(json.dumps(meta))
+    _refused(b, "bundle.json")
+    write_manifest(b)  # re-hashed: the units hold other seeds
+    with pytest.raises(BundleTamperedError, match="seeds"), open_bundle(b):
+        pass
+
+
+def test_added_file_and_symlink_are_refused(shipped_bundle: Path, tmp_path: Path) -> None:
+    b = _copy(shipped_bundle, tmp_path)
+    (b / "extra.txt").write_text("x")
+    _refused(b, "extra.txt")
+    (b / "extra.txt").unlink()
+    (b / "figures" / "link.png").symlink_to("/etc/passwd")
+    with pytest.raises(BundleTamperedError, match="symbolic link"), open_bundle(b):
+        pass
+
+
+@pytest.mark.parametrize("name", ["../evil.txt", "/abs.txt", "a/../../b.txt", "c:\\x.txt"])
+def test_zip_slip_is_refused(tmp_path: Path, name: str) -> None:
+    archive = tmp_path / "evil.zip"
+    with zipfile.ZipFile(archive, "w") as zf:
+        zf.writestr(name, "x")
+    (tmp_path / "out").mkdir()
+    with pytest.raises(BundleTamperedError, match="leaves the bundle"):
+        unpack_zip(archive, tmp_path / "out")
+    assert not (tmp_path / "evil.txt").exists()
+
+
+def test_not_a_bundle(tmp_path: Path) -> None:
+    with (
+        pytest.raises(BundleError, match=r"no manifest\.json: not an armbench bundle"),
+        open_bundle(tmp_path),
+    ):
+        pass
+    with pytest.raises(FileNotFoundError, match="armbench submit"), open_bundle(tmp_path / "no"):
+        pass
+
+
+def test_other_version_is_compared_under_the_tolerance_rule(
+    shipped_bundle: Path, tmp_path: Path
+) -> None:
+    b = _copy(shipped_bundle, tmp_path)
+    meta = json.loads((b / "bundle.json").read_text())
+    meta["provenance"]["armbench_version"] = "0.0.1-other"
+    (b / "bundle.json").write_text(json.dumps(meta))
+    # lqr's cost nudged within the tolerance, pd's beyond it (unit file and table, re-hashed)
+    for controller, factor in (("lqr", 1 + 1e-9), ("pd", 1.01)):
+        path = _unit_path(b, controller)
+        doc = json.loads(path.read_text())
+        row = next(r for r in doc["rows"] if r["metric"] == "cost")
+        row["value"] *= factor
+        doc["rows_sha256"] = rows_digest(
+            [{**r, "value": decode_value(r["value"])} for r in doc["rows"]]
+        )
+        path.write_text(json.dumps(doc))
+    units = {
+        u["key"]: json.loads((b / "units" / f"{u['key']}.json").read_text()) for u in meta["units"]
+    }
+    rows = Bundle(b, meta, units).rows()  # results.csv rebuilt from the edited units
+    (b / "results.csv").write_text(to_csv(rows))
+    write_manifest(b)
+    verdict = verify_bundle(b, jobs=1, trust=True)
+    assert verdict.rule == TOLERANCE_RULE
+    assert any("armbench_version" in d for d in verdict.platform_differences)
+    assert not verdict.verified
+    (bad,) = verdict.mismatches
+    assert (bad.controller, bad.metric) == ("pd", "cost")
+    assert bad.difference == pytest.approx(abs(bad.stored) * 0.01 / 1.01, rel=1e-6)
+    assert "TOLERANCE" not in verdict.summary() and "pd on khan-quintic" in verdict.summary()
+
+
+def test_tolerance_rule() -> None:
+    assert same("cost", 1.0, 1.0 + 5e-7, exact=False, period_s=0.01)
+    assert not same("cost", 1.0, 1.0 + 5e-7, exact=True, period_s=0.01)
+    assert not same("success", 1.0, 0.0, exact=False, period_s=0.01)
+    assert same("settling_time_s", 1.0, 1.015, exact=False, period_s=0.01)
+    assert not same("settling_time_s", 1.0, 1.03, exact=False, period_s=0.01)
+    assert same("cost", float("nan"), float("nan"), exact=True, period_s=0.01)
+    assert not same("cost", float("inf"), 1e300, exact=False, period_s=0.01)
+
+
+def test_submit_refuses_a_non_empty_folder(tmp_path: Path) -> None:
+    (tmp_path / "x").write_text("x")
+    with pytest.raises(BundleError, match="not an empty folder"):
+        make_bundle(tmp_path, controllers=["lqr"], scenarios=["khan-quintic"], seeds=1)
