@@ -177,6 +177,14 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return 0 if verdict.verified else 1
 
 
+def _cmd_leaderboard(args: argparse.Namespace) -> int:
+    from armbench.evaluate.site import build_site
+
+    site = build_site(args.bundles, args.html, verify_status=args.verified)
+    print(f"site: {site.index} ({site.pages} pages, {len(site.entries)} entries)")
+    return 0
+
+
 def _split(text: str | None) -> list[str] | None:
     if text is None:
         return None
@@ -528,7 +536,7 @@ def _add_agents_parser(sub: Any) -> None:
 
 
 def _add_bundle_parsers(sub: Any) -> None:
-    """``armbench submit`` and ``verify`` (docs/guide/bundles.md)."""
+    """``armbench submit``, ``verify`` and ``leaderboard`` (docs/guide/bundles.md)."""
     p_sub = sub.add_parser(
         "submit",
         help="evaluate controllers and write a self-contained submission bundle",
@@ -572,6 +580,22 @@ def _add_bundle_parsers(sub: Any) -> None:
     )
     p_ver.add_argument("--json", action="store_true", help="print the verdict as JSON")
     p_ver.set_defaults(func=_cmd_verify)
+    p_lb = sub.add_parser(
+        "leaderboard",
+        help="merge bundles into one leaderboard and write a static site",
+        description="Merges bundles of compatible scenario definitions (refusing others, "
+        "naming what differs) and writes a static site that opens from file:// offline.",
+    )
+    p_lb.add_argument("bundles", nargs="+", metavar="BUNDLE", help="bundle folders or .zip")
+    p_lb.add_argument("--html", required=True, metavar="SITE", help="the site folder to write")
+    p_lb.add_argument(
+        "--verified",
+        nargs="*",
+        default=(),
+        metavar="VERDICT.json",
+        help="`armbench verify --json` outputs whose status the entry pages show",
+    )
+    p_lb.set_defaults(func=_cmd_leaderboard)
 
 
 class _DesignHelp(argparse.Action):

@@ -306,6 +306,11 @@ class Bundle:
     units: dict[str, dict[str, Any]]  # key -> the unit file's JSON
 
     @property
+    def digest(self) -> str:
+        """The manifest's digest of its file listing (identifies the bundle)."""
+        return str(read_json(self.root, "manifest.json")["files_sha256"])
+
+    @property
     def seeds(self) -> list[int]:
         """The evaluation seeds."""
         return [int(s) for s in self.meta["seeds"]]

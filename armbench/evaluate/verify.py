@@ -79,6 +79,7 @@ class Verdict:
     """What :func:`verify_bundle` found."""
 
     bundle: str
+    bundle_digest: str  # the manifest's listing digest: which bundle this verdict is of
     verified: bool
     rule: str
     platform_differences: list[str]
@@ -261,6 +262,7 @@ def verify_bundle(
             mismatches += compare(unit.controller.name, unit.label, theirs, mine, exact, period)
         return Verdict(
             str(path),
+            bundle.digest,
             not mismatches,
             EXACT_RULE if exact else TOLERANCE_RULE,
             diffs,

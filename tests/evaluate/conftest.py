@@ -16,7 +16,8 @@ BUNDLE_ENTRIES = ["lqr", "pd", USER_ENTRY, AGENT]
 
 @pytest.fixture(scope="session")
 def shipped_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """lqr, pd, a code entry and an agent on one scenario and seed, with figures and a zip."""
+    """lqr, pd, a code entry and an agent on one scenario and seed, with figures, a video and
+    a zip."""
     from armbench.evaluate.bundle import make_bundle
 
     out = tmp_path_factory.mktemp("bundle") / "b"
@@ -27,6 +28,17 @@ def shipped_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
         seeds=1,
         jobs=1,
         archive=True,
+        video=True,
         command="test",
     )
     return out
+
+
+@pytest.fixture(scope="session")
+def site_dir(shipped_bundle: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The leaderboard site of :func:`shipped_bundle`."""
+    from armbench.evaluate.site import build_site
+
+    site = tmp_path_factory.mktemp("site") / "site"
+    build_site([shipped_bundle], site)
+    return site
