@@ -37,6 +37,8 @@ extensions = [
 source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-nb"}
 exclude_patterns = [
     "_build",
+    "_site_extra",
+    "shipped-bundle",
     "README.md",
     "_ext",
     "_templates",
@@ -75,6 +77,10 @@ html_static_path: list[str] = []
 # arm pictures and the margin designs (a quick local preview).
 _fast = os.environ.get("ARMBENCH_DOCS_FAST") == "1"
 armbench_pages.generate(HERE / "generated", pictures=not _fast, margins=not _fast)
+# The shipped controllers' leaderboard site (docs/guide/bundles.md), built from the committed
+# bundle and copied into the HTML root as leaderboard/
+armbench_pages.leaderboard_page(HERE / "generated", HERE / "shipped-bundle", HERE / "_site_extra")
+html_extra_path = ["_site_extra"]
 
 
 def _markdown_headings(app, what, name, obj, options, lines):  # type: ignore[no-untyped-def]

@@ -297,6 +297,20 @@ def write_bundle(
     write_manifest(bundle)
 
 
+def slim_bundle(bundle: Path, drop: Sequence[str]) -> None:
+    """Remove the files matching the glob patterns ``drop`` (figures, say) from a bundle just
+    made, and write its manifest again. Only for files no check reads (never ``units/``,
+    ``results.csv``, ``bundle.json`` or ``entries/``)."""
+    kept = ("units/", "entries/", "results.csv", "bundle.json", "manifest.json")
+    for pattern in drop:
+        for path in bundle.glob(pattern):
+            rel = path.relative_to(bundle).as_posix()
+            if rel.startswith(kept):
+                raise BundleError(f"{rel} is part of what verify checks; it cannot be dropped")
+            path.unlink()
+    write_manifest(bundle)
+
+
 @dataclass(frozen=True)
 class Bundle:
     """A bundle that passed :func:`open_bundle`'s checks (read-only data)."""
@@ -414,5 +428,6 @@ __all__ = [
     "SubmitResult",
     "make_bundle",
     "open_bundle",
+    "slim_bundle",
     "write_bundle",
 ]

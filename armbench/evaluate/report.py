@@ -643,6 +643,16 @@ def build_report(
             "Not drawn (`--no-figures`): `armbench report DIR` draws them from the stored results."
         ]
     ) + [""]
+    lines += [
+        "## Share and verify these results",
+        "",
+        "`armbench submit --results OUT --out BUNDLE` with this run's options packs it into a "
+        "self-contained submission bundle (entries, seeds, scenario definitions, results, "
+        "provenance, checksums); `armbench verify BUNDLE` re-executes it and compares the rows; "
+        "`armbench leaderboard BUNDLE... --html SITE` merges bundles into a static site "
+        "(docs/guide/bundles.md).",
+        "",
+    ]
     text = "\n".join(lines)
     write_atomic(out_dir / "report.md", text)
     return text

@@ -691,6 +691,46 @@ def reproduce_pages(out: Path) -> list[Path]:
     return pages
 
 
+# --------------------------------------------------------------------------- leaderboard
+
+
+def leaderboard_page(out: Path, bundle: Path, site: Path) -> list[Path]:
+    """``out/leaderboard.md`` and, when ``bundle`` (the shipped controllers' bundle,
+    ``scripts/make_shipped_bundle.py``) exists, its static leaderboard site in
+    ``site/leaderboard/`` (``docs/conf.py`` copies ``site`` into the HTML root)."""
+    from armbench.evaluate.site import build_site
+
+    if site.exists():
+        shutil.rmtree(site)
+    site.mkdir(parents=True)
+    lines = [
+        "# Leaderboard of the shipped controllers",
+        "",
+        "Every classical baseline and every shipped agent on the standard suite, from the "
+        "submission bundle `docs/shipped-bundle/` (see [bundles](../guide/bundles.md); "
+        "`python scripts/make_shipped_bundle.py` regenerates it, `armbench verify "
+        "docs/shipped-bundle` re-executes it).",
+        "",
+    ]
+    if (bundle / "manifest.json").is_file():
+        built = build_site([bundle], site / "leaderboard")
+        lines += [
+            "```{raw} html",
+            '<p><a href="../leaderboard/index.html"><strong>Open the leaderboard</strong></a> '
+            f"({len(built.entries)} entries; sortable tables, Pareto plots, a page per entry "
+            "and scenario).</p>",
+            "```",
+        ]
+    else:
+        lines += [
+            "This build has no bundle: run `python scripts/make_shipped_bundle.py` and build "
+            "the documentation again."
+        ]
+    page = out / "leaderboard.md"
+    page.write_text("\n".join(lines) + "\n")
+    return [page]
+
+
 # --------------------------------------------------------------------------- entry point
 
 

@@ -194,3 +194,21 @@ def test_site_in_a_browser(site_dir: Path, page: Any) -> None:
     page.goto((site_dir / "scenarios" / "khan-quintic.html").as_uri())
     assert page.evaluate("document.images.length") > 0 and _images_loaded(page) == []
     assert page.errors == []
+
+
+def test_docs_leaderboard_page(shipped_bundle: Path, tmp_path: Path) -> None:
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[2]
+    spec = importlib.util.spec_from_file_location(
+        "armbench_pages", root / "docs" / "_ext" / "armbench_pages.py"
+    )
+    assert spec is not None and spec.loader is not None
+    pages = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pages)
+    (page,) = pages.leaderboard_page(tmp_path, shipped_bundle, tmp_path / "extra")
+    assert "../leaderboard/index.html" in page.read_text()
+    assert (tmp_path / "extra" / "leaderboard" / "index.html").is_file()
+    (page,) = pages.leaderboard_page(tmp_path, tmp_path / "no-bundle", tmp_path / "extra")
+    assert "make_shipped_bundle.py" in page.read_text()
+    assert (tmp_path / "extra").is_dir() and not any((tmp_path / "extra").iterdir())
