@@ -39,6 +39,7 @@ from armbench.evaluate.bundlefiles import (
     BundleTamperedError,
     check_manifest,
     read_json,
+    safe_relpath,
     unpack_zip,
     write_manifest,
     write_zip,
@@ -128,7 +129,11 @@ def entry_record(spec: ControllerSpec, root: Path, used: set[str]) -> dict[str, 
     """Copy an entry's files into ``root/entries/`` and describe it for ``bundle.json``."""
     record: dict[str, Any] = {"name": spec.name, "kind": spec.kind, "source": spec.source}
     if spec.kind == "classical":
-        entry = spec.name if spec.name in ALIASES else spec.base
+        kwargs = dict(spec.design_kwargs)
+        entry = next(
+            (a for a, (base, kw) in ALIASES.items() if base == spec.base and kw == kwargs),
+            spec.base,
+        )
         return {**record, "entry": entry, "design_kwargs": dict(spec.design_kwargs)}
     folder = root / "entries" / _slug(spec.name, used)
     folder.mkdir(parents=True)
@@ -371,8 +376,15 @@ def _checked_units(root: Path, meta: dict[str, Any]) -> dict[str, dict[str, Any]
         seeds = {int(s) for s in meta["seeds"]}
         listed = [(str(u["key"]), str(u["controller"]), str(u["scenario"])) for u in meta["units"]]
         entries = {str(e["name"]) for e in meta["entries"]}
+        records = list(meta["entries"])
+        if not isinstance(meta["suite"]["scenarios"], list) or not isinstance(
+            meta["provenance"], dict
+        ):
+            raise TypeError("suite.scenarios must be a list and provenance a mapping")
     except (KeyError, TypeError, ValueError) as exc:
         raise BundleTamperedError("bundle.json", f"malformed ({exc!r})") from None
+    for record in records:
+        _check_entry(root, record)
     out = {}
     for key, controller, scenario in listed:
         rel = f"units/{key}.json"
@@ -391,18 +403,33 @@ def _checked_units(root: Path, meta: dict[str, Any]) -> dict[str, dict[str, Any]
                     f"holds rows of {r.get('controller')!r} on {r.get('scenario')!r}, listed "
                     f"as {controller!r} on {scenario!r} (a unit moved between controllers?)",
                 )
-        kind = (
-            SCENARIOS[scenario.partition("/")[0]].kind
-            if scenario.partition("/")[0] in (SCENARIOS)
-            else "episode"
-        )
+        base = SCENARIOS.get(scenario.partition("/")[0])
         found = {r.get("seed") for r in rows}
-        if kind == "episode" and found != seeds:
+        if (base is None or base.kind == "episode") and found != seeds:
             raise BundleTamperedError(
                 rel, f"its seeds {sorted(found, key=str)} are not the bundle's {sorted(seeds)}"
             )
         out[key] = doc
     return out
+
+
+def _check_entry(root: Path, record: Any) -> None:
+    """An entry's record: a known kind, and for agents and code a path inside ``entries/``
+    that the bundle holds (so nothing downstream reads outside the bundle)."""
+    if not isinstance(record, dict):
+        raise BundleTamperedError("bundle.json", f"entry {record!r} is malformed")
+    kind, entry = record.get("kind"), record.get("entry")
+    if kind not in ("classical", "agent", "user") or not isinstance(entry, str):
+        raise BundleTamperedError("bundle.json", f"entry {record.get('name')!r} is malformed")
+    if kind == "classical":
+        return
+    path = entry.rpartition(":")[0] if kind == "user" else entry
+    if not safe_relpath(path).startswith("entries/") or not (root / path).exists():
+        raise BundleTamperedError(
+            "bundle.json",
+            f"entry {record.get('name')!r} points to {path!r}, not a folder or file of the "
+            "bundle's entries/",
+        )
 
 
 def _check_results(root: Path, units: dict[str, dict[str, Any]]) -> None:

@@ -248,3 +248,14 @@ def test_submit_refuses_a_non_empty_folder(tmp_path: Path) -> None:
     (tmp_path / "x").write_text("x")
     with pytest.raises(BundleError, match="not an empty folder"):
         make_bundle(tmp_path, controllers=["lqr"], scenarios=["khan-quintic"], seeds=1)
+
+
+def test_entry_outside_the_bundle_is_refused(shipped_bundle: Path, tmp_path: Path) -> None:
+    b = _copy(shipped_bundle, tmp_path)
+    meta = json.loads((b / "bundle.json").read_text())
+    agent = next(e for e in meta["entries"] if e["name"] == AGENT)
+    agent["entry"] = "entries/../../elsewhere"
+    (b / "bundle.json").write_text(json.dumps(meta))
+    write_manifest(b)
+    with pytest.raises(BundleTamperedError, match="leaves the bundle"), open_bundle(b):
+        pass
