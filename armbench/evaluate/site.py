@@ -279,6 +279,7 @@ def _pareto_html(task: str, rows: list[dict[str, Any]], png: str | None) -> tupl
         xaxis={"type": "log", "title": "tracking"},
         yaxis={"type": "log", "title": "input rate"},
         height=480,
+        legend={"orientation": "h", "y": -0.2},
     )
     div = fig.to_html(full_html=False, include_plotlyjs=False, div_id=f"pareto-{task}")
     return div, True
