@@ -259,3 +259,30 @@ def test_entry_outside_the_bundle_is_refused(shipped_bundle: Path, tmp_path: Pat
     write_manifest(b)
     with pytest.raises(BundleTamperedError, match="leaves the bundle"), open_bundle(b):
         pass
+
+
+def test_a_forged_result_with_every_checksum_redone_fails_re_execution(
+    shipped_bundle: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The checksums only catch tampering early: the verdict rests on re-execution."""
+    b = _copy(shipped_bundle, tmp_path)
+    meta = json.loads((b / "bundle.json").read_text())
+    path = _unit_path(b, "lqr")
+    doc = json.loads(path.read_text())
+    row = next(r for r in doc["rows"] if r["metric"] == "score")
+    row["value"] *= 0.5  # a better score for lqr
+    doc["rows_sha256"] = rows_digest(
+        [{**r, "value": decode_value(r["value"])} for r in doc["rows"]]
+    )
+    path.write_text(json.dumps(doc))
+    units = {
+        u["key"]: json.loads((b / "units" / f"{u['key']}.json").read_text()) for u in meta["units"]
+    }
+    (b / "results.csv").write_text(to_csv(Bundle(b, meta, units).rows()))
+    write_manifest(b)
+    with open_bundle(b):  # every check of the files passes
+        pass
+    assert main(["verify", str(b), "--trust", "--jobs", "1"]) == 1
+    out = capsys.readouterr().out
+    assert "NOT verified: 1 value(s) differ" in out and "rule: bit-identical" in out
+    assert "lqr on khan-quintic, seed 1000, score: stored" in out
