@@ -230,6 +230,8 @@ def verify_bundle(
 
     if sample is not None and (isinstance(sample, bool) or sample < 1):
         raise ValueError(f"--sample must be an integer >= 1, got {sample!r}")
+    if jobs is not None and (isinstance(jobs, bool) or jobs < 1):
+        raise ValueError(f"--jobs must be an integer >= 1, got {jobs!r}")
     with open_bundle(path) as bundle:
         diffs = differences(bundle.meta["provenance"], provenance())
         _check_scenarios(bundle)

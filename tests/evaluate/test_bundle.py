@@ -286,3 +286,9 @@ def test_a_forged_result_with_every_checksum_redone_fails_re_execution(
     out = capsys.readouterr().out
     assert "NOT verified: 1 value(s) differ" in out and "rule: bit-identical" in out
     assert "lqr on khan-quintic, seed 1000, score: stored" in out
+
+
+@pytest.mark.parametrize(("option", "value"), [("sample", 0), ("jobs", 0)])
+def test_verify_options_are_checked(shipped_bundle: Path, option: str, value: int) -> None:
+    with pytest.raises(ValueError, match=f"--{option} must be an integer >= 1"):
+        verify_bundle(shipped_bundle, **{option: value})  # type: ignore[arg-type]
