@@ -292,3 +292,34 @@ def test_a_forged_result_with_every_checksum_redone_fails_re_execution(
 def test_verify_options_are_checked(shipped_bundle: Path, option: str, value: int) -> None:
     with pytest.raises(ValueError, match=f"--{option} must be an integer >= 1"):
         verify_bundle(shipped_bundle, **{option: value})  # type: ignore[arg-type]
+
+
+def test_cli_submit_from_a_finished_results_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from armbench.evaluate import evaluate
+
+    out = tmp_path / "out"
+    evaluate(scenarios=["khan-quintic"], controllers=["lqr"], seeds=1, out_dir=out, jobs=1)
+    args = ["--controllers", "lqr", "--scenarios", "khan-quintic", "--seeds", "1"]
+    code = main(
+        [
+            "submit",
+            *args,
+            "--results",
+            str(out),
+            "--out",
+            str(tmp_path / "b"),
+            "--jobs",
+            "1",
+            "--no-progress",
+            "--no-traces",
+        ]
+    )
+    printed = capsys.readouterr().out
+    assert code == 0 and "1 units" in printed and "armbench verify" in printed
+    with open_bundle(tmp_path / "b") as bundle:
+        assert bundle.meta["command"].startswith("armbench ")
+        assert bundle.meta["seeds"] == [1000] and bundle.meta["selection"]["suite"] is None
+        (unit,) = bundle.units.values()
+        assert unit["trace"] is None
