@@ -361,6 +361,9 @@ def open_bundle(path: str | Path) -> Iterator[Bundle]:
         if src.is_file():
             root = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="armbench-b-")))
             unpack_zip(src, root)
+            inner = list(root.iterdir())
+            if not (root / "manifest.json").exists() and len(inner) == 1 and inner[0].is_dir():
+                root = inner[0]  # a zip of the bundle folder itself
         check_manifest(root)
         meta = read_json(root, "bundle.json")
         if not isinstance(meta, dict) or meta.get("schema") != SCHEMA:

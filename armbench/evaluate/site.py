@@ -247,9 +247,8 @@ def _pareto_html(task: str, rows: list[dict[str, Any]], png: str | None) -> tupl
         go.Scatter(
             x=[pts[c][0] for c in names],
             y=[pts[c][1] for c in names],
-            mode="markers+text",
+            mode="markers",
             text=names,
-            textposition="top center",
             name="controllers",
             customdata=[[_fmt(pts[c][2])] for c in names],
             hovertemplate="%{text}<br>tracking %{x:.3g}<br>rate %{y:.3g}<br>robust success "

@@ -323,3 +323,13 @@ def test_cli_submit_from_a_finished_results_folder(
         assert bundle.meta["seeds"] == [1000] and bundle.meta["selection"]["suite"] is None
         (unit,) = bundle.units.values()
         assert unit["trace"] is None
+
+
+def test_a_zip_of_the_bundle_folder_opens(shipped_bundle: Path, tmp_path: Path) -> None:
+    archive = tmp_path / "folder.zip"
+    with zipfile.ZipFile(archive, "w") as zf:
+        for path in sorted(shipped_bundle.rglob("*")):
+            if path.is_file():
+                zf.write(path, f"b/{path.relative_to(shipped_bundle).as_posix()}")
+    with open_bundle(archive) as bundle:
+        assert len(bundle.units) == 4
