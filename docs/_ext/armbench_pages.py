@@ -695,8 +695,8 @@ def reproduce_pages(out: Path) -> list[Path]:
 
 
 def leaderboard_page(out: Path, bundle: Path, site: Path) -> list[Path]:
-    """``out/leaderboard.md`` and, when ``bundle`` (the shipped controllers' bundle,
-    ``scripts/make_shipped_bundle.py``) exists, its static leaderboard site in
+    """``out/leaderboard.md`` and, when ``bundle`` (the shipped controllers' bundle folder,
+    ``scripts/make_shipped_bundle.py``) or ``bundle.zip`` exists, its static leaderboard site in
     ``site/leaderboard/`` (``docs/conf.py`` copies ``site`` into the HTML root)."""
     from armbench.evaluate.site import build_site
 
@@ -712,8 +712,9 @@ def leaderboard_page(out: Path, bundle: Path, site: Path) -> list[Path]:
         "docs/shipped-bundle` re-executes it).",
         "",
     ]
-    if (bundle / "manifest.json").is_file():
-        built = build_site([bundle], site / "leaderboard")
+    source = bundle if (bundle / "manifest.json").is_file() else bundle.with_suffix(".zip")
+    if source.exists():
+        built = build_site([source], site / "leaderboard")
         lines += [
             "```{raw} html",
             '<p><a href="../leaderboard/index.html"><strong>Open the leaderboard</strong></a> '
