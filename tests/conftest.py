@@ -13,7 +13,7 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 #: session fixtures too expensive to build on every worker -> the group that shares them
-SHARED_FIXTURES = {"zoo_run": "zoo", "shipped_bundle": "bundle", "site_dir": "bundle"}
+SHARED_FIXTURES = {"zoo_run": "zoo", "small_bundle": "bundle", "site_dir": "bundle"}
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -15,7 +15,7 @@ BUNDLE_ENTRIES = ["lqr", "pd", USER_ENTRY, AGENT]
 
 
 @pytest.fixture(scope="session")
-def shipped_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def small_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """lqr, pd, a code entry and an agent on one scenario and seed, with figures, a video and
     a zip."""
     from armbench.evaluate.bundle import make_bundle
@@ -35,10 +35,10 @@ def shipped_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def site_dir(shipped_bundle: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The leaderboard site of :func:`shipped_bundle`."""
+def site_dir(small_bundle: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The leaderboard site of :func:`small_bundle`."""
     from armbench.evaluate.site import build_site
 
     site = tmp_path_factory.mktemp("site") / "site"
-    build_site([shipped_bundle], site)
+    build_site([small_bundle], site)
     return site

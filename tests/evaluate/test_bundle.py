@@ -51,12 +51,12 @@ def _refused(bundle: Path, path: str) -> None:
     assert info.value.path == path, str(info.value)
 
 
-def test_bundle_holds_what_it_says(shipped_bundle: Path) -> None:
-    meta = json.loads((shipped_bundle / "bundle.json").read_text())
+def test_bundle_holds_what_it_says(small_bundle: Path) -> None:
+    meta = json.loads((small_bundle / "bundle.json").read_text())
     assert meta["seeds"] == [1000]
     assert {e["name"] for e in meta["entries"]} == {"lqr", "pd", "user_code.py:LQRWrapper", AGENT}
     agent = next(e for e in meta["entries"] if e["name"] == AGENT)
-    assert (shipped_bundle / agent["entry"] / "weights.npz").is_file()
+    assert (small_bundle / agent["entry"] / "weights.npz").is_file()
     code = next(e for e in meta["entries"] if e.get("code"))
     assert code["version"] == "test-1" and code["entry"].endswith("user_code.py:LQRWrapper")
     (scenario,) = meta["suite"]["scenarios"]
@@ -72,27 +72,27 @@ def test_bundle_holds_what_it_says(shipped_bundle: Path) -> None:
         "slycot",
     } <= set(prov["packages"])
     assert prov["cpu_count"] >= 1 and prov["source_digest"] and prov["cpu_model"]
-    manifest = json.loads((shipped_bundle / "manifest.json").read_text())
-    on_disk = {p.relative_to(shipped_bundle).as_posix() for p in shipped_bundle.rglob("*")}
-    assert set(manifest["files"]) == {p for p in on_disk if (shipped_bundle / p).is_file()} - {
+    manifest = json.loads((small_bundle / "manifest.json").read_text())
+    on_disk = {p.relative_to(small_bundle).as_posix() for p in small_bundle.rglob("*")}
+    assert set(manifest["files"]) == {p for p in on_disk if (small_bundle / p).is_file()} - {
         "manifest.json"
     }
-    rows = list(csv.DictReader(io.StringIO((shipped_bundle / "decision_time.csv").read_text())))
+    rows = list(csv.DictReader(io.StringIO((small_bundle / "decision_time.csv").read_text())))
     assert {r["controller"] for r in rows} == {e["name"] for e in meta["entries"]}
-    assert not any(p.suffix in (".pkl", ".zip") for p in shipped_bundle.rglob("*"))
+    assert not any(p.suffix in (".pkl", ".zip") for p in small_bundle.rglob("*"))
 
 
-def test_round_trip_is_bit_identical(shipped_bundle: Path) -> None:
-    verdict = verify_bundle(shipped_bundle, jobs=1, trust=True)
+def test_round_trip_is_bit_identical(small_bundle: Path) -> None:
+    verdict = verify_bundle(small_bundle, jobs=1, trust=True)
     assert verdict.verified, verdict.summary()
     assert verdict.rule == EXACT_RULE and not verdict.platform_differences
     assert len(verdict.units_checked) == verdict.units_total == 4
 
 
 def test_cli_verifies_a_sample_of_the_zip(
-    shipped_bundle: Path, capsys: pytest.CaptureFixture[str]
+    small_bundle: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    archive = shipped_bundle.with_suffix(".zip")
+    archive = small_bundle.with_suffix(".zip")
     code = main(
         [
             "verify",
@@ -112,15 +112,15 @@ def test_cli_verifies_a_sample_of_the_zip(
     assert len(data["units_checked"]) == 2 and data["units_total"] == 4
 
 
-def test_code_entry_needs_trust(shipped_bundle: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_code_entry_needs_trust(small_bundle: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(BundleTrustError, match="--trust"):
-        verify_bundle(shipped_bundle, jobs=1)
-    assert main(["verify", str(shipped_bundle)]) == 2
+        verify_bundle(small_bundle, jobs=1)
+    assert main(["verify", str(small_bundle)]) == 2
     assert "pass --trust" in capsys.readouterr().err
 
 
-def test_edited_result_is_refused(shipped_bundle: Path, tmp_path: Path) -> None:
-    b = _copy(shipped_bundle, tmp_path)
+def test_edited_result_is_refused(small_bundle: Path, tmp_path: Path) -> None:
+    b = _copy(small_bundle, tmp_path)
     lines = (b / "results.csv").read_text().splitlines()
     parts = lines[5].split(",")
     parts[-1] = "0.5"
@@ -131,25 +131,25 @@ def test_edited_result_is_refused(shipped_bundle: Path, tmp_path: Path) -> None:
     _refused(b, "results.csv")
 
 
-def test_swapped_agent_weights_are_refused(shipped_bundle: Path, tmp_path: Path) -> None:
+def test_swapped_agent_weights_are_refused(small_bundle: Path, tmp_path: Path) -> None:
     from armbench.agents import pretrained_dir
 
-    b = _copy(shipped_bundle, tmp_path)
+    b = _copy(small_bundle, tmp_path)
     weights = b / "entries" / AGENT / "weights.npz"
     shutil.copyfile(pretrained_dir() / "ppo-khan-tracking-v2" / "weights.npz", weights)
     _refused(b, f"entries/{AGENT}/weights.npz")
 
 
-def test_edited_manifest_is_refused(shipped_bundle: Path, tmp_path: Path) -> None:
-    b = _copy(shipped_bundle, tmp_path)
+def test_edited_manifest_is_refused(small_bundle: Path, tmp_path: Path) -> None:
+    b = _copy(small_bundle, tmp_path)
     manifest = json.loads((b / "manifest.json").read_text())
     manifest["files"]["results.csv"] = "0" * 64
     (b / "manifest.json").write_text(json.dumps(manifest))
     _refused(b, "manifest.json")
 
 
-def test_unit_moved_between_controllers_is_refused(shipped_bundle: Path, tmp_path: Path) -> None:
-    b = _copy(shipped_bundle, tmp_path)
+def test_unit_moved_between_controllers_is_refused(small_bundle: Path, tmp_path: Path) -> None:
+    b = _copy(small_bundle, tmp_path)
     target = _unit_path(b, "pd")
     shutil.copyfile(_unit_path(b, "lqr"), target)
     rel = target.relative_to(b).as_posix()
@@ -159,8 +159,8 @@ def test_unit_moved_between_controllers_is_refused(shipped_bundle: Path, tmp_pat
         pass
 
 
-def test_changed_seed_list_is_refused(shipped_bundle: Path, tmp_path: Path) -> None:
-    b = _copy(shipped_bundle, tmp_path)
+def test_changed_seed_list_is_refused(small_bundle: Path, tmp_path: Path) -> None:
+    b = _copy(small_bundle, tmp_path)
     meta = json.loads((b / "bundle.json").read_text())
     meta["seeds"] = [1001]
     (b / "bundle.json").write_text(json.dumps(meta))
@@ -170,8 +170,8 @@ def test_changed_seed_list_is_refused(shipped_bundle: Path, tmp_path: Path) -> N
         pass
 
 
-def test_added_file_and_symlink_are_refused(shipped_bundle: Path, tmp_path: Path) -> None:
-    b = _copy(shipped_bundle, tmp_path)
+def test_added_file_and_symlink_are_refused(small_bundle: Path, tmp_path: Path) -> None:
+    b = _copy(small_bundle, tmp_path)
     (b / "extra.txt").write_text("x")
     _refused(b, "extra.txt")
     (b / "extra.txt").unlink()
@@ -202,9 +202,9 @@ def test_not_a_bundle(tmp_path: Path) -> None:
 
 
 def test_other_version_is_compared_under_the_tolerance_rule(
-    shipped_bundle: Path, tmp_path: Path
+    small_bundle: Path, tmp_path: Path
 ) -> None:
-    b = _copy(shipped_bundle, tmp_path)
+    b = _copy(small_bundle, tmp_path)
     meta = json.loads((b / "bundle.json").read_text())
     meta["provenance"]["armbench_version"] = "0.0.1-other"
     (b / "bundle.json").write_text(json.dumps(meta))
@@ -250,8 +250,8 @@ def test_submit_refuses_a_non_empty_folder(tmp_path: Path) -> None:
         make_bundle(tmp_path, controllers=["lqr"], scenarios=["khan-quintic"], seeds=1)
 
 
-def test_entry_outside_the_bundle_is_refused(shipped_bundle: Path, tmp_path: Path) -> None:
-    b = _copy(shipped_bundle, tmp_path)
+def test_entry_outside_the_bundle_is_refused(small_bundle: Path, tmp_path: Path) -> None:
+    b = _copy(small_bundle, tmp_path)
     meta = json.loads((b / "bundle.json").read_text())
     agent = next(e for e in meta["entries"] if e["name"] == AGENT)
     agent["entry"] = "entries/../../elsewhere"
@@ -262,10 +262,10 @@ def test_entry_outside_the_bundle_is_refused(shipped_bundle: Path, tmp_path: Pat
 
 
 def test_a_forged_result_with_every_checksum_redone_fails_re_execution(
-    shipped_bundle: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    small_bundle: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """The checksums only catch tampering early: the verdict rests on re-execution."""
-    b = _copy(shipped_bundle, tmp_path)
+    b = _copy(small_bundle, tmp_path)
     meta = json.loads((b / "bundle.json").read_text())
     path = _unit_path(b, "lqr")
     doc = json.loads(path.read_text())
@@ -289,9 +289,9 @@ def test_a_forged_result_with_every_checksum_redone_fails_re_execution(
 
 
 @pytest.mark.parametrize(("option", "value"), [("sample", 0), ("jobs", 0)])
-def test_verify_options_are_checked(shipped_bundle: Path, option: str, value: int) -> None:
+def test_verify_options_are_checked(small_bundle: Path, option: str, value: int) -> None:
     with pytest.raises(ValueError, match=f"--{option} must be an integer >= 1"):
-        verify_bundle(shipped_bundle, **{option: value})  # type: ignore[arg-type]
+        verify_bundle(small_bundle, **{option: value})  # type: ignore[arg-type]
 
 
 def test_cli_submit_from_a_finished_results_folder(
@@ -325,11 +325,11 @@ def test_cli_submit_from_a_finished_results_folder(
         assert unit["trace"] is None
 
 
-def test_a_zip_of_the_bundle_folder_opens(shipped_bundle: Path, tmp_path: Path) -> None:
+def test_a_zip_of_the_bundle_folder_opens(small_bundle: Path, tmp_path: Path) -> None:
     archive = tmp_path / "folder.zip"
     with zipfile.ZipFile(archive, "w") as zf:
-        for path in sorted(shipped_bundle.rglob("*")):
+        for path in sorted(small_bundle.rglob("*")):
             if path.is_file():
-                zf.write(path, f"b/{path.relative_to(shipped_bundle).as_posix()}")
+                zf.write(path, f"b/{path.relative_to(small_bundle).as_posix()}")
     with open_bundle(archive) as bundle:
         assert len(bundle.units) == 4

@@ -68,18 +68,18 @@ def test_site_pages(site_dir: Path) -> None:
     assert (site_dir / "assets" / "tablesort-LICENCE.txt").is_file()
 
 
-def test_crafted_names_are_escaped(shipped_bundle: Path, tmp_path: Path) -> None:
+def test_crafted_names_are_escaped(small_bundle: Path, tmp_path: Path) -> None:
     evil = "<script>alert(1)</script>"
-    crafted = _rename(shipped_bundle, tmp_path / "evil", "pd", evil)
+    crafted = _rename(small_bundle, tmp_path / "evil", "pd", evil)
     site = build_site([crafted], tmp_path / "site")
     pages = [p.read_text() for p in site.index.parent.rglob("*.html")]
     assert not any(evil in page for page in pages)
     assert any("&lt;script&gt;alert(1)&lt;/script&gt;" in page for page in pages)
 
 
-def test_merge_and_refusals(shipped_bundle: Path, tmp_path: Path) -> None:
-    other = _rename(shipped_bundle, tmp_path / "other", "pd", "pd-renamed")
-    site = build_site([shipped_bundle, other], tmp_path / "merged")
+def test_merge_and_refusals(small_bundle: Path, tmp_path: Path) -> None:
+    other = _rename(small_bundle, tmp_path / "other", "pd", "pd-renamed")
+    site = build_site([small_bundle, other], tmp_path / "merged")
     assert "pd-renamed" in site.entries and "pd" in site.entries
     # one name, other results: refused
     meta = json.loads((other / "bundle.json").read_text())
@@ -97,19 +97,17 @@ def test_merge_and_refusals(shipped_bundle: Path, tmp_path: Path) -> None:
     (other / "results.csv").write_text(to_csv(Bundle(other, meta, units).rows()))
     write_manifest(other)
     with pytest.raises(BundleError, match=r"controller 'lqr' is in .* with other results"):
-        build_site([shipped_bundle, other], tmp_path / "m2")
+        build_site([small_bundle, other], tmp_path / "m2")
     # another definition of a scenario: refused, naming it
-    third = _rename(shipped_bundle, tmp_path / "third", "pd", "pd-3")
+    third = _rename(small_bundle, tmp_path / "third", "pd", "pd-3")
     meta = json.loads((third / "bundle.json").read_text())
     meta["suite"]["scenarios"][0]["digest"] = "f" * 64
     meta["suite"]["scenarios"][0]["version"] = 99
     (third / "bundle.json").write_text(json.dumps(meta))
     write_manifest(third)
-    assert (
-        main(["leaderboard", str(shipped_bundle), str(third), "--html", str(tmp_path / "m3")]) == 2
-    )
+    assert main(["leaderboard", str(small_bundle), str(third), "--html", str(tmp_path / "m3")]) == 2
     with pytest.raises(BundleError, match=r"scenario 'khan-quintic' differs: v\d+ .* and v99"):
-        build_site([shipped_bundle, third], tmp_path / "m3")
+        build_site([small_bundle, third], tmp_path / "m3")
 
 
 # --- in a real browser ----------------------------------------------------------------------
@@ -196,7 +194,7 @@ def test_site_in_a_browser(site_dir: Path, page: Any) -> None:
     assert page.errors == []
 
 
-def test_docs_leaderboard_page(shipped_bundle: Path, tmp_path: Path) -> None:
+def test_docs_leaderboard_page(small_bundle: Path, tmp_path: Path) -> None:
     import importlib.util
 
     root = Path(__file__).resolve().parents[2]
@@ -206,7 +204,7 @@ def test_docs_leaderboard_page(shipped_bundle: Path, tmp_path: Path) -> None:
     assert spec is not None and spec.loader is not None
     pages = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(pages)
-    (page,) = pages.leaderboard_page(tmp_path, shipped_bundle, tmp_path / "extra")
+    (page,) = pages.leaderboard_page(tmp_path, small_bundle, tmp_path / "extra")
     assert "../leaderboard/index.html" in page.read_text()
     assert (tmp_path / "extra" / "leaderboard" / "index.html").is_file()
     (page,) = pages.leaderboard_page(tmp_path, tmp_path / "no-bundle", tmp_path / "extra")
