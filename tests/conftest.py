@@ -17,7 +17,7 @@ os.environ.setdefault("ARMBENCH_CONFIG_DIR", tempfile.mkdtemp(prefix="armbench-t
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 #: session fixtures too expensive to build on every worker -> the group that shares them
-SHARED_FIXTURES = {"zoo_run": "zoo"}
+SHARED_FIXTURES = {"zoo_run": "zoo", "small_bundle": "bundle", "site_dir": "bundle"}
 
 
 def pytest_configure(config: pytest.Config) -> None:
