@@ -293,9 +293,19 @@ class SingleAxisParams:
 
 Params = TwoLinkParams | LumpedTwoLinkParams | SingleAxisParams
 
+#: Largest magnitude of a lumped two-link coefficient (SI units; the plants' are below 1e3).
+MAX_LUMPED = 1e12
+
 
 def _checked_two_link(p: npt.NDArray[np.float64], name: str) -> npt.NDArray[np.float64]:
-    """Check that ``M(q)`` is positive definite for every ``q2`` (det > 0 at c2 = ±1)."""
+    """Check that ``M(q)`` is positive definite for every ``q2`` (det > 0 at c2 = ±1), after
+    checking that every lumped coefficient is finite and within :data:`MAX_LUMPED`."""
+    big = ~np.isfinite(p) | (np.abs(p) > MAX_LUMPED)
+    if np.any(big):
+        raise ValueError(
+            f"{name}: a lumped coefficient is {p[big][0]:.4g}, beyond +-{MAX_LUMPED:g} (SI "
+            "units): the dynamics cannot be represented; check the masses, lengths and inertias"
+        )
     for c2 in (-1.0, 1.0, -p[P_BETA12] / p[P_BETA11] if p[P_BETA11] != 0 else 0.0):
         c2 = min(1.0, max(-1.0, c2))
         m11 = p[P_ALPHA11] + p[P_BETA11] * c2

@@ -290,6 +290,11 @@ class TaskConfig:
         for name in ("effort_weight", "termination_cost", "precision_bonus"):
             _number(name, getattr(self, name), ">= 0 (a finite weight)", low=0.0)
         _per_joint_values("action_limit", self.action_limit, "finite and > 0", positive=True)
+        if float(np.max(np.abs(np.asarray(self.action_limit, dtype=np.float64)))) > MAX_ACTION:
+            raise ValueError(
+                f"TaskConfig.action_limit must be within (0, {MAX_ACTION:g}] (input units), got "
+                f"{self.action_limit!r}: the float32 action space must represent it"
+            )
         _per_joint_values("operating_point", self.operating_point, "finite (rad)")
         _per_joint_values("error_scale", self.error_scale, "finite and > 0", positive=True)
         _per_joint_values("qd_max", self.qd_max, "finite and > 0 rad/s", positive=True)
@@ -414,6 +419,8 @@ def check_normalize_actions(value: Any) -> None:
 #: Longest control period a task may have [s] (the tasks' own are 1-10 ms; up to this one a
 #: numerical blow-up is flagged as a diverged, non-finite step).
 MAX_DT = 1000.0
+#: Largest actuator limit a task may have [input units] (the tasks' are at most 2000).
+MAX_ACTION = 1e6
 #: Most RK4 substeps per control period (the tasks use 1-10; one step of 10**9 ran minutes).
 MAX_SUBSTEPS = 1000
 
