@@ -481,6 +481,23 @@ def _margin_text(m: dict[str, Any]) -> str:
     )
 
 
+def _design(summary: dict) -> str:  # type: ignore[type-arg]
+    """The design column: the synthesis' own numbers (gamma, mu) where it has them, else the
+    closed loop's slowest pole and its damping (every design has its poles)."""
+    import math
+
+    extras = [f"{k} = {summary[k]:.4g}" for k in ("gamma_min", "gamma", "mu") if k in summary]
+    poles = [complex(real, imag) for real, imag in summary.get("closed_loop_poles", [])]
+    if poles:
+        slow = max(poles, key=lambda p: p.real)
+        zeta = -slow.real / abs(slow) if abs(slow) > 0 else math.nan
+        text = f"{slow.real:.3g}"
+        if abs(slow.imag) > 1e-9 * abs(slow):
+            text += f" ± {abs(slow.imag):.3g}j"
+        extras.append(f"slowest closed-loop pole {text} rad/s (ζ = {zeta:.2f})")
+    return ", ".join(extras) or "—"
+
+
 def design_rows(name: str, plants: Iterable[str]) -> list[tuple[str, ...]]:
     """``(plant, task, loop, margins per channel, extras)`` of the default design on each plant."""
     import warnings
@@ -507,10 +524,7 @@ def design_rows(name: str, plants: Iterable[str]) -> list[tuple[str, ...]]:
         margins = "<br>".join(
             f"{m['channel']}: {_margin_text(m)}" for m in summary["margins_at_plant_input"]
         )
-        extras = ", ".join(
-            f"{k} = {summary[k]:.4g}" for k in ("gamma_min", "gamma", "mu") if k in summary
-        )
-        rows.append((f"`{plant}`", task, summary["loop"].split(",")[0], margins, extras or "—"))
+        rows.append((f"`{plant}`", task, summary["loop"].split(",")[0], margins, _design(summary)))
     return rows
 
 
