@@ -29,9 +29,11 @@ class WatchedExecutor(Executor):
         self._idle_since: float | None = None
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future[Any]:
+        """Schedule ``fn(*args, **kwargs)`` on the wrapped executor; its future."""
         return self._inner.submit(fn, *args, **kwargs)
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        """Shut the wrapped executor down (as ``Executor.shutdown``)."""
         self._inner.shutdown(wait=wait, cancel_futures=cancel_futures)
 
     def workers(self) -> int:
