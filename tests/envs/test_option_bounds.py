@@ -4,6 +4,7 @@ hang and no non-finite observation (``FUZZ_EXAMPLES`` by default, more under ``s
 
 from __future__ import annotations
 
+import signal
 from typing import Any
 
 import gymnasium as gym
@@ -92,17 +93,35 @@ def _fuzz(kwargs: dict[str, Any]) -> None:
             break
 
 
-FUZZ = settings(deadline=5000, suppress_health_check=[HealthCheck.too_slow])
+#: Each example's limit [s]: a hang is a failure. Hypothesis' own deadline is off: the first
+#: example of a worker may compile the numba kernels on a cold cache (25 s seen in CI), and
+#: hypothesis calls a slow first run flaky rather than slow.
+EXAMPLE_TIMEOUT_S = 120
+FUZZ = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def _expired(signum: int, frame: Any) -> None:
+    raise TimeoutError(f"an example ran longer than {EXAMPLE_TIMEOUT_S} s (a hang)")
+
+
+def _fuzz_with_limit(kwargs: dict[str, Any]) -> None:
+    previous = signal.signal(signal.SIGALRM, _expired)
+    signal.alarm(EXAMPLE_TIMEOUT_S)
+    try:
+        _fuzz(kwargs)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 @settings(FUZZ, max_examples=FUZZ_EXAMPLES)
 @given(option_sets())
 def test_fuzz_env_options(kwargs: dict[str, Any]) -> None:
-    _fuzz(kwargs)
+    _fuzz_with_limit(kwargs)
 
 
 @pytest.mark.slow
 @settings(FUZZ, max_examples=FUZZ_EXAMPLES_SLOW)
 @given(option_sets())
 def test_fuzz_env_options_many(kwargs: dict[str, Any]) -> None:
-    _fuzz(kwargs)
+    _fuzz_with_limit(kwargs)
