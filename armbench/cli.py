@@ -395,8 +395,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
         resume=args.resume,
         action_mode=args.action_mode,
         imitation=_imitation(args),
+        residual=_residual(args),
     )
-    run = train(cfg, expert=_expert(args.imitate) if args.imitate else None)
+    run = train(
+        cfg,
+        expert=_expert(args.imitate) if args.imitate else None,
+        base=_expert(args.residual) if args.residual else None,
+    )
     print(f"trained {cfg.algo} on {cfg.task}: {run} (agent in {run / 'agent'})")
     return 0
 
@@ -421,6 +426,20 @@ def _imitation(args: argparse.Namespace) -> Any:
             raise ValueError(f"{flags} need(s) --imitate CONTROLLER (the controller to clone)")
         return None
     return Imitation(expert=args.imitate, **given)
+
+
+def _residual(args: argparse.Namespace) -> Any:
+    """The ``Residual`` of ``--residual BASE`` (None without it; ``--residual-fraction``
+    alone is an error)."""
+    from armbench.agents.residual import DEFAULT_FRACTION
+    from armbench.evaluate.residual import training_residual
+
+    if not args.residual:
+        if args.residual_fraction is not None:
+            raise ValueError("--residual-fraction needs --residual BASE (the controller to fix)")
+        return None
+    fraction = DEFAULT_FRACTION if args.residual_fraction is None else args.residual_fraction
+    return training_residual(args.task, args.residual, fraction)
 
 
 def _expert(name: str) -> Any:
@@ -789,6 +808,19 @@ def build_parser() -> argparse.ArgumentParser:
         default="input",
         help="rate: the action moves the input at up to the actuator's full-scale slew rate, "
         "the agent observes its previous input (default: the action is the input)",
+    )
+    p_train.add_argument(
+        "--residual",
+        metavar="BASE",
+        help="train a residual agent: a bounded correction added to this controller's input "
+        "(e.g. computed-torque, lqr); it starts as BASE and trains over the task's robustness "
+        "ranges (plant sweeps and delays)",
+    )
+    p_train.add_argument(
+        "--residual-fraction",
+        type=float,
+        help="with --residual: the correction's bound, a fraction of the actuator limit "
+        "(default 0.2)",
     )
     p_train.add_argument(
         "--imitate",

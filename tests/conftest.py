@@ -53,3 +53,45 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         for fixture, group in SHARED_FIXTURES.items():
             if fixture in getattr(item, "fixturenames", ()):
                 item.add_marker(pytest.mark.xdist_group(group))
+
+
+def write_residual_agent(
+    directory: "os.PathLike[str] | str",
+    task: str,
+    base: str,
+    *,
+    fraction: float = 0.2,
+    weight_scale: float = 0.0,
+    bias: float = 0.0,
+) -> "os.PathLike[str] | str":
+    """A residual agent of ``task`` over ``base`` in the safe format: the shipped v0 PPO agent's
+    network and normalisation, its output layer's weights scaled by ``weight_scale`` and its
+    bias set to ``bias`` (both 0: the untrained residual agent, whose correction is exactly 0)."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from armbench.agents import pretrained_dir
+    from armbench.agents.artifact import Layer, read_agent, write_agent
+
+    meta, layers = read_agent(pretrained_dir() / f"ppo-{task}")
+    last = max(i for i, layer in enumerate(layers) if layer.kind == "linear")
+    out = layers[last]
+    layers = [
+        *layers[:last],
+        Layer("linear", out.w * weight_scale, np.full_like(out.b, bias)),
+        *layers[last + 1 :],
+    ]
+    meta = {k: v for k, v in meta.items() if k not in ("format_version", "layers", "imitation")}
+    meta.update(
+        name=f"ppo-{task}-residual-{base}",
+        action_repeat=1,
+        residual={"base": base, "base_version": None, "fraction": fraction},
+    )
+    return write_agent(Path(directory), meta, layers)
+
+
+@pytest.fixture
+def residual_agent():
+    """:func:`write_residual_agent` as a fixture."""
+    return write_residual_agent

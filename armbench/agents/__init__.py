@@ -109,12 +109,17 @@ def load(name_or_path: str | Path, env: Any | None = None) -> LearnedPolicy:
     return policy.for_env(env) if env is not None else policy
 
 
-def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Path:
+def train(
+    config: TrainConfig,
+    expert: Callable[[Any], Any] | None = None,
+    base: Callable[[Any], Any] | None = None,
+) -> Path:
     """Train an agent (see :func:`armbench.agents.training.train`; ``expert`` builds the
-    controller that ``config.imitation`` clones)."""
+    controller that ``config.imitation`` clones, ``base`` the one a ``config.residual`` agent
+    corrects)."""
     from armbench.agents.training import train as _train
 
-    return _train(config, expert)
+    return _train(config, expert, base)
 
 
 __all__ = [

@@ -19,6 +19,7 @@ import io
 import json
 import math
 import os
+import re
 import stat
 import tokenize
 import zipfile
@@ -60,6 +61,12 @@ MAX_RATE_STEP = 2.0
 MAX_OBS_CLIP = 1e4
 #: Range of ``obs_normalization.epsilon`` (SB3's default is 1e-8).
 OBS_EPSILON_RANGE = (1e-12, 1.0)
+
+
+#: the key of ``agent.json`` that makes an agent residual (:mod:`armbench.agents.residual`)
+RESIDUAL_KEY = "residual"
+#: a residual agent's base: a controller's registry name
+RESIDUAL_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,99}$")
 
 
 class AgentFileError(ValueError):
@@ -387,6 +394,7 @@ def check_metadata(meta: dict[str, Any], specs: list[dict[str, Any]]) -> None:
     if "name" in meta and not isinstance(meta["name"], str):
         raise AgentFileError(f"'name' must be a str, got {meta['name']!r}")
     _check_action_mode(meta, names, n_out, repeat)
+    _check_residual(meta)
     norm = meta.get("obs_normalization")
     if norm is None:
         return
@@ -414,6 +422,37 @@ def check_metadata(meta: dict[str, Any], specs: list[dict[str, Any]]) -> None:
             raise AgentFileError(
                 f"'obs_normalization.{key}' must be a number within [{lo:g}, {hi:g}], got {value!r}"
             )
+
+
+def _check_residual(meta: dict[str, Any]) -> None:
+    """Check the ``residual`` entry of an agent file, if it has one
+    (:mod:`armbench.agents.residual`)."""
+    rec = meta.get(RESIDUAL_KEY)
+    if rec is None:
+        return
+    if not isinstance(rec, dict):
+        raise AgentFileError(f"'{RESIDUAL_KEY}' must be an object, got {rec!r}")
+    base = rec.get("base")
+    if not isinstance(base, str) or not RESIDUAL_NAME.match(base):
+        raise AgentFileError(
+            f"'{RESIDUAL_KEY}.base' must be a controller's registry name, got {base!r}"
+        )
+    version = rec.get("base_version")
+    if version is not None and not (isinstance(version, str) and len(version) <= 200):
+        raise AgentFileError(
+            f"'{RESIDUAL_KEY}.base_version' must be a str or null, got {version!r}"
+        )
+    fraction = rec.get("fraction")
+    if not (type(fraction) in (int, float) and math.isfinite(fraction) and 0 < fraction <= 1):
+        raise AgentFileError(
+            f"'{RESIDUAL_KEY}.fraction' must be a number in (0, 1], got {fraction!r}"
+        )
+    if meta.get("action_mode", "input") != "input":
+        raise AgentFileError("a residual agent's correction is an input: 'action_mode' 'input'")
+    if meta.get("action_repeat", 1) != 1:
+        raise AgentFileError(
+            "a residual agent decides every control period, as its base acts: 'action_repeat' 1"
+        )
 
 
 def _fmt(values: npt.NDArray[np.float64]) -> str:

@@ -19,6 +19,7 @@ import yaml
 
 from armbench._names import suggest, unknown_name
 from armbench.agents.imitation import Imitation
+from armbench.agents.residual import Residual
 from armbench.envs.tasks import TASKS
 
 Algo = Literal["ppo", "sac", "td3"]
@@ -300,6 +301,14 @@ class TrainConfig:
         ``armbench train --imitate NAME``): :func:`armbench.agents.train` then needs the
         ``expert`` that builds it. A run is cloned once, at its start (``resume`` does not clone
         again).
+    residual : Residual, optional
+        Train a residual agent (:mod:`armbench.agents.residual`, ``armbench train --residual
+        BASE``): the action is a correction, bounded to ``residual.fraction`` of the actuator
+        limit, added to the base controller's input; the output layer starts at zero (the run
+        starts as its base). :func:`armbench.agents.train` then needs ``base``, which builds the
+        controller. The task runs at its own control period, the agent deciding every period
+        as its base acts, over ``residual.randomization`` when given (else the task's
+        documented ranges) and with ``residual.max_delay_steps``.
     resume : bool
         Continue the run directory's last complete checkpoint (model, observation statistics,
         the replay buffer of SAC/TD3 and the evaluation history) up to ``timesteps``, instead
@@ -326,6 +335,7 @@ class TrainConfig:
     overrides: dict[str, Any] = field(default_factory=dict)
     action_mode: Literal["input", "rate"] = "input"
     imitation: Imitation | None = None
+    residual: Residual | None = None
     resume: bool = False
 
     def __post_init__(self) -> None:
@@ -357,6 +367,7 @@ class TrainConfig:
                 "Imitation.bc_weight (--bc-weight) regularises an off-policy actor against its "
                 "critic; it applies to SAC and TD3, not to PPO"
             )
+        self._check_residual()
         for flag in ("randomize", "resume"):
             if not isinstance(getattr(self, flag), bool):
                 raise TypeError(f"TrainConfig.{flag} must be a bool, got {getattr(self, flag)!r}")
@@ -364,6 +375,31 @@ class TrainConfig:
             v = getattr(self, name)
             if v is not None and (not isinstance(v, int) or v < 1):
                 raise ValueError(f"TrainConfig.{name} must be a positive integer, got {v!r}")
+
+    def _check_residual(self) -> None:
+        """``residual``: a :class:`Residual`, on a headline task, with input actions."""
+        if self.residual is None:
+            return
+        if not isinstance(self.residual, Residual):
+            raise TypeError(
+                f"TrainConfig.residual must be an armbench.agents.residual.Residual, got "
+                f"{self.residual!r}"
+            )
+        if self.task not in AGENT_TASKS:
+            raise ValueError(
+                f"a residual agent trains on a headline task ({', '.join(AGENT_TASKS)}), "
+                f"got {self.task!r}"
+            )
+        if self.action_mode != "input" or self.imitation is not None:
+            raise ValueError(
+                "a residual agent's action is a correction of its base's input: it cannot "
+                "be combined with --action-mode rate or --imitate"
+            )
+        if self.action_repeat not in (None, 1):
+            raise ValueError(
+                "a residual agent decides every control period, as its base acts: "
+                f"action_repeat 1, got {self.action_repeat}"
+            )
 
     @property
     def agent_task(self) -> AgentTask:
@@ -389,10 +425,15 @@ class TrainConfig:
         ``env_kwargs``."""
         if self.task not in AGENT_TASKS:
             return dict(self.env_kwargs)
-        randomization = {"randomization": "default"} if self.randomize else {}
+        randomization: dict[str, Any] = {"randomization": "default"} if self.randomize else {}
         defaults = dict(self.agent_task.train_env_kwargs)
         k = self.action_repeat
-        if k is not None and k != self.agent_task.action_repeat:
+        if self.residual is not None:  # the task's own period: the repeat is the wrapper's
+            for key in ("dt", "substeps", "max_episode_steps"):
+                defaults.pop(key, None)
+            if self.randomize and self.residual.randomization is not None:
+                randomization = {"randomization": self.residual.randomization}
+        elif k is not None and k != self.agent_task.action_repeat:
             task = TASKS[self.task]
             defaults.update(
                 dt=task.dt * k,
@@ -404,6 +445,8 @@ class TrainConfig:
     @property
     def deploy_action_repeat(self) -> int:
         """Control periods of the task's own env per agent decision."""
+        if self.residual is not None:
+            return 1
         if self.task in AGENT_TASKS and self.action_repeat is not None:
             return self.action_repeat
         return self.agent_task.action_repeat

@@ -38,6 +38,7 @@ from armbench.agents.imitation import (
 )
 from armbench.agents.importing import actor_layers, obs_normalization
 from armbench.agents.rate import RateAction, rate_vec_env_class
+from armbench.agents.residual import BaseFactory, residual_vec_env_class, zero_output_layer
 from armbench.files import DirectoryLock, write_atomic
 
 
@@ -47,8 +48,12 @@ def _algo_class(algo: str) -> Any:
     return {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
 
 
-def make_train_env(config: TrainConfig, n_envs: int, seed: int) -> Any:
-    """The native vector env behind SB3's ``VecEnv`` API, with monitor statistics."""
+def make_train_env(
+    config: TrainConfig, n_envs: int, seed: int, base: BaseFactory | None = None
+) -> Any:
+    """The native vector env behind SB3's ``VecEnv`` API, with monitor statistics (for a
+    residual agent, inside its :func:`~armbench.agents.residual.residual_vec_env_class`
+    wrapper around the controller ``base`` builds on the nominal plant)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     from armbench.envs.sb3 import ArmSB3VecEnv
@@ -72,7 +77,35 @@ def make_train_env(config: TrainConfig, n_envs: int, seed: int) -> Any:
     venv.seed(seed)
     if config.action_mode == "rate":
         return VecMonitor(rate_vec_env_class()(venv, _rate_action(venv)))
+    if config.residual is not None:
+        from armbench.envs.arm_env import design_env
+
+        if base is None or cfg is None:
+            raise ValueError(_NO_BASE.format(name=config.residual.base))
+        nominal = design_env(cfg.replace(randomization=None), normalize_actions=True)
+        wrapper = residual_vec_env_class()(
+            venv,
+            base(nominal),
+            config.residual.fraction,
+            max_delay_steps=config.residual.max_delay_steps,
+            seed=seed,
+        )
+        return VecMonitor(wrapper)
     return VecMonitor(venv)
+
+
+_NO_BASE = (
+    "TrainConfig.residual adds a correction to {name!r}: pass base= (a function env -> "
+    "policy, e.g. lambda env: armbench.baselines.make({name!r}, env)); armbench train "
+    "--residual builds it"
+)
+
+
+def _plain(value: Any) -> Any:
+    """JSON for the dataclasses of an env option (a ``Randomization``)."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return dataclasses.asdict(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
 def _rate_action(venv: Any) -> RateAction:
@@ -128,13 +161,14 @@ def export_model(
         "algo": config.algo,
         "task": config.task,
         "env_id": config.env_id,
-        "train_env_kwargs": config.train_env_kwargs,
+        "train_env_kwargs": json.loads(json.dumps(config.train_env_kwargs, default=_plain)),
         "action_repeat": config.deploy_action_repeat,
         "obs_names": obs_names,
         "u_max": vec.sim.umax.tolist(),
         "squash": squash,
         "obs_normalization": obs_normalization(vecnorm),
         **rate,
+        **({"residual": config.residual.record()} if config.residual is not None else {}),
         **_imitation_record(out.parent),
         **extra,
     }
@@ -183,7 +217,7 @@ def _export_best_class() -> Any:
 
         def _on_step(self) -> bool:
             extra = {
-                "name": f"{self.config.algo}-{self.config.task}",
+                "name": agent_name(self.config),
                 "timesteps": int(self.model.num_timesteps),
                 "seed": self.config.seed,
                 "best_mean_reward": float(getattr(self.parent, "best_mean_reward", 0.0)),
@@ -195,7 +229,11 @@ def _export_best_class() -> Any:
     return ExportBest
 
 
-def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Path:
+def train(
+    config: TrainConfig,
+    expert: Callable[[Any], Any] | None = None,
+    base: BaseFactory | None = None,
+) -> Path:
     """Train an agent; returns the run directory (SB3 files, the safe agent, logs, config).
 
     With ``config.imitation``, ``expert(env)`` builds the controller to clone (any policy with
@@ -226,15 +264,21 @@ def train(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Pa
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _train_run(config, expert)
+        return _train_run(config, expert, base)
     finally:
         torch.set_num_threads(threads)
 
 
-def _train_run(config: TrainConfig, expert: Callable[[Any], Any] | None = None) -> Path:
+def _train_run(
+    config: TrainConfig,
+    expert: Callable[[Any], Any] | None = None,
+    base: BaseFactory | None = None,
+) -> Path:
     """:func:`train`'s work, on one torch thread."""
 
     _check_expert(config, expert)
+    if config.residual is not None and base is None:
+        raise ValueError(_NO_BASE.format(name=config.residual.base))
     env_id = config.env_id
     hp = load_hyperparameters(config.algo, env_id, config.hyperparameters)
     if config.overrides:
@@ -244,7 +288,7 @@ def _train_run(config: TrainConfig, expert: Callable[[Any], Any] | None = None) 
     timesteps = config.timesteps or hp.n_timesteps
     run = run_directory(config)
     with DirectoryLock(run, what="--out or --seed"):  # from the first check to the last file
-        return _train_in(run, config, expert, hp, n_envs, timesteps)
+        return _train_in(run, config, expert, hp, n_envs, timesteps, base)
 
 
 def _train_in(
@@ -254,6 +298,7 @@ def _train_in(
     hp: Any,
     n_envs: int,
     timesteps: int,
+    base: BaseFactory | None = None,
 ) -> Path:
     """:func:`train` into the locked run directory ``run``."""
     from stable_baselines3.common.vec_env import VecNormalize
@@ -281,7 +326,7 @@ def _train_in(
     start_steps = resumed.steps if resumed else 0
     # a resumed run's envs and torch: fresh streams, seeded by (seed, steps)
     seed = _segment_seed(config.seed, start_steps)
-    train_env = make_train_env(config, n_envs, seed)
+    train_env = make_train_env(config, n_envs, seed, base)
     if resumed:
         venv = VecNormalize.load(str(resumed.vecnormalize), train_env)
     else:
@@ -292,7 +337,7 @@ def _train_in(
             gamma=hp.algo_kwargs.get("gamma", 0.99),
         )
     eval_env = VecNormalize(
-        make_train_env(config, min(8, config.n_eval_episodes), config.seed + 10_000),
+        make_train_env(config, min(8, config.n_eval_episodes), config.seed + 10_000, base),
         training=False,
         norm_obs=hp.normalize_obs,
         norm_reward=False,
@@ -306,6 +351,8 @@ def _train_in(
             model.load_replay_buffer(resumed.replay_buffer)
     else:
         model = _new_model(algo_cls, venv, hp, config.seed, run)
+        if config.residual is not None:  # the run starts as its base
+            zero_output_layer(model)
     run.mkdir(parents=True, exist_ok=True)
     cloned = _imitation_start(model, venv, config, expert, hp, seed, run, resumed is not None)
     freq = max(1, config.eval_freq // n_envs)
@@ -364,7 +411,7 @@ def _train_in(
         config,
         run / "agent",
         {
-            "name": f"{config.algo}-{config.task}",
+            "name": agent_name(config),
             "timesteps": int(model.num_timesteps),
             "seed": config.seed,
             "wall_time_s": wall,
@@ -376,7 +423,14 @@ def _train_in(
 
 def run_directory(config: TrainConfig) -> Path:
     """The run directory of ``config``: ``<out>/<algo>-<task>-seed<seed>``."""
-    return Path(config.out) / f"{config.algo}-{config.task.replace('/', '_')}-seed{config.seed}"
+    return Path(config.out) / f"{agent_name(config)}-seed{config.seed}"
+
+
+def agent_name(config: TrainConfig) -> str:
+    """The name of the agent a run trains: ``<algo>-<task>``, with ``-residual-<base>`` for a
+    residual agent."""
+    name = f"{config.algo}-{config.task.replace('/', '_')}"
+    return name if config.residual is None else f"{name}-residual-{config.residual.base}"
 
 
 def _check_expert(config: TrainConfig, expert: Callable[[Any], Any] | None) -> None:

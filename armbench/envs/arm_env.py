@@ -365,8 +365,9 @@ class OneLinkArmEnv(ArmEnv):
     family = "single-axis"
 
 
-def design_env(config: Any) -> ArmEnv:
+def design_env(config: Any, normalize_actions: bool = False) -> ArmEnv:
     """A single env of the task ``config`` (a :class:`~armbench.envs.tasks.TaskConfig`): what
-    controllers are designed on and agents check."""
+    controllers are designed on and agents check (physical actions unless
+    ``normalize_actions``)."""
     cls = TwoLinkArmEnv if plant_family(config.plant) == "two-link" else OneLinkArmEnv
-    return cls(task=config)
+    return cls(task=config, normalize_actions=normalize_actions)

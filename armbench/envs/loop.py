@@ -586,3 +586,103 @@ def run_model_episodes(
         if not alive.any():
             break
     return total
+
+
+@jit_kernel
+def run_residual_episodes(  # noqa: C901 (one compiled loop)
+    sim_arrays,
+    dt,
+    substeps,
+    act_scale,
+    is_model,
+    affine,
+    freeze,
+    model,
+    nx,
+    divisor,
+    limit,
+    net,
+    fraction,
+    delay,
+    horizon,
+    ys,
+    rs,
+    us,
+    length,
+    lost,
+    ctrl_div,
+    cost,
+):
+    """:func:`run_affine_episodes` (``is_model`` False: the base's law is ``affine`` with
+    ``freeze``) or :func:`run_model_episodes` (``is_model`` True: the base's law is ``model``
+    with ``nx`` states) for a residual agent: the base's law plus the packed correction
+    network ``net`` (:func:`mlp_actions`), evaluated every step on the whole batch of last
+    seen observations. The unused law is
+    :func:`empty_affine_law` or :func:`empty_model_law`.
+
+    The input sent is ``float32(clip(b + fraction * limit * a, -limit, limit)) * act_scale``
+    with ``b = float32(sat(u) / divisor)`` the base's action and ``limit = u_max / divisor``
+    its actuator limit in action units: with ``a = 0`` exactly the base's input.
+    """
+    u_cmd = sim_arrays[2]
+    obs = sim_arrays[16]
+    rows, n = u_cmd.shape
+    d = obs.shape[1]
+    hist = _history(obs, delay)
+    alive = np.ones(rows, dtype=np.bool_)
+    width = nx if is_model else affine[0].shape[0]
+    xc = np.zeros((rows, width))
+    xn = np.zeros(width)
+    u_sat = np.zeros(n)
+    o = np.zeros(d)
+    seen = np.zeros((rows, d))
+    total = 0
+    for k in range(horizon):
+        slot = k % (delay + 1)
+        for i in range(rows):
+            if alive[i]:
+                for j in range(d):
+                    seen[i, j] = np.float64(hist[slot, i, j])
+        a = mlp_actions(seen, net)
+        for i in range(rows):
+            for q in range(n):
+                u_cmd[i, q] = 0.0  # parked unless alive
+            if not alive[i]:
+                continue
+            for j in range(d):
+                o[j] = seen[i, j]
+            if is_model:
+                ok = _model_row(model, o, xc[i], k == 0, u_sat, xn)
+            else:
+                ok = _affine_row(affine, freeze, o, xc[i], k == 0, u_sat, xn)
+            if not ok:
+                ctrl_div[i] = True
+                length[i] = k
+                alive[i] = False
+                continue
+            xc[i] = xn
+            for q in range(n):
+                b = np.float64(np.float32(u_sat[q] / divisor[q]))
+                v = b + fraction * limit[q] * a[i, q]
+                v = min(max(v, -limit[q]), limit[q])
+                u_cmd[i, q] = np.float64(np.float32(v)) * act_scale[q]
+        _require_finite_actions(u_cmd, k)
+        total += _advance(
+            k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
+        )
+        if not alive.any():
+            break
+    return total
+
+
+def empty_affine_law() -> tuple[np.ndarray, ...]:
+    """A placeholder affine law for :func:`run_residual_episodes` with a model-based base
+    (never evaluated: it only gives the argument its type)."""
+    m, v = np.zeros((0, 0)), np.zeros(0)
+    return (m, m, m, m, v, m, m, v, v, v)
+
+
+def empty_model_law() -> tuple[np.ndarray, ...]:
+    """A placeholder model-based law for :func:`run_residual_episodes` with an affine base."""
+    v = np.zeros(0)
+    return (np.zeros(0, dtype=np.int64), v, v, v, v, v, v)

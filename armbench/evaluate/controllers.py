@@ -51,6 +51,7 @@ from armbench.baselines.mpc import NEEDS_EXTRA, solver_installed
 from armbench.baselines.registry import OPT_IN
 from armbench.baselines.targets import ControllerSpecError, code_digest, is_target, load_target
 from armbench.evaluate.notices import notify
+from armbench.evaluate.residual import residual_policy
 
 #: Classical variants worth comparing by name: registry name and design options.
 ALIASES: dict[str, tuple[str, dict[str, Any]]] = {
@@ -124,7 +125,7 @@ class ControllerSpec:
     def build(self, design_env: Any) -> Any:
         """The policy (SB3 ``predict``) for ``design_env``'s task."""
         if self.kind == "agent":
-            return load(self.base, env=design_env)
+            return residual_policy(load(self.base, env=design_env), design_env)
         if self.kind == "classical":
             return make(self.base, design_env, **dict(self.design_kwargs))
         code = self.obj if self.obj is not None else load_target(str(self.target))

@@ -24,10 +24,18 @@ import numpy.typing as npt
 from gymnasium.vector import AutoresetMode
 
 from armbench.agents.policy import LearnedPolicy, RatePolicy
+from armbench.agents.residual import ResidualPolicy
 from armbench.baselines import ControllerDivergedError
 from armbench.baselines.protocol import AffineLaw, ControllerPolicy, ModelLaw
 from armbench.envs.arm_env import design_env as design_env  # the evaluator's name for it
-from armbench.envs.loop import run_affine_episodes, run_mlp_episodes, run_model_episodes
+from armbench.envs.loop import (
+    empty_affine_law,
+    empty_model_law,
+    run_affine_episodes,
+    run_mlp_episodes,
+    run_model_episodes,
+    run_residual_episodes,
+)
 from armbench.envs.signals import Disturbance
 from armbench.envs.tasks import TASKS, TaskConfig
 from armbench.envs.vector import ArmVectorEnv
@@ -160,6 +168,17 @@ def compiled_agent(policy: Any) -> bool:
     return type(policy) in (LearnedPolicy, RatePolicy)
 
 
+def compiled_residual(policy: Any) -> bool:
+    """True for a residual agent (:class:`~armbench.agents.residual.ResidualPolicy`) whose
+    base has a compiled law and whose correction is armbench's own network: its episodes run
+    in :func:`armbench.envs.loop.run_residual_episodes`."""
+    return (
+        type(policy) is ResidualPolicy
+        and type(policy.agent) is LearnedPolicy
+        and compiled_law(policy.base) is not None
+    )
+
+
 def simulate(
     policy: Any,
     config: TaskConfig,
@@ -174,7 +193,9 @@ def simulate(
     (:mod:`armbench.envs.loop`): the numbers of the step-by-step loop, bit for bit (the tests
     compare them), without Python between the steps.
     """
-    if compiled and (compiled_law(policy) is not None or compiled_agent(policy)):
+    if compiled and (
+        compiled_law(policy) is not None or compiled_agent(policy) or compiled_residual(policy)
+    ):
         return _simulate_compiled(policy, config, tuple(seeds), delay_steps)
     try:
         return _simulate_batch(policy, config, tuple(seeds), delay_steps, stop_on_diverge=False)
@@ -356,7 +377,9 @@ def _simulate_compiled(
     records = (ys, rs, us, length, lost)
     scale = np.asarray(venv.action_scale, dtype=np.float64)
     law = compiled_law(policy)
-    if isinstance(law, ModelLaw):
+    if compiled_residual(policy):
+        steps = _run_residual(policy, arrays, config, scale, delay_steps, records, ctrl_div, cost)
+    elif isinstance(law, ModelLaw):
         steps = run_model_episodes(
             arrays, float(dt), int(config.substeps), scale, law.arrays(), law.action_divisor,
             law.n_states, delay_steps, horizon, *records, ctrl_div, cost,
@@ -377,6 +400,33 @@ def _simulate_compiled(
         )  # fmt: skip
     trajectories = _trajectories(ys, rs, us, length, lost | ctrl_div, y0, sim.umax, dt)
     return Episodes(seeds, trajectories, cost, ctrl_div, int(steps), np.zeros(b))
+
+
+def _run_residual(
+    policy: ResidualPolicy,
+    arrays: tuple[Any, ...],
+    config: TaskConfig,
+    scale: FloatArray,
+    delay_steps: int,
+    records: tuple[Any, ...],
+    ctrl_div: npt.NDArray[np.bool_],
+    cost: FloatArray,
+) -> int:
+    """A residual agent's episodes in :func:`~armbench.envs.loop.run_residual_episodes`."""
+    law = compiled_law(policy.base)
+    divisor = np.asarray(law.action_divisor, dtype=np.float64)
+    limit = np.asarray(policy.limit, dtype=np.float64)
+    if isinstance(law, ModelLaw):
+        parts = (True, empty_affine_law(), np.zeros(0, dtype=np.bool_), law.arrays(), law.n_states)
+    else:
+        freeze = np.ascontiguousarray(law.freeze, dtype=np.bool_)
+        parts = (False, law.arrays(), freeze, empty_model_law(), 0)
+    steps = run_residual_episodes(
+        arrays, float(config.dt), int(config.substeps), scale, *parts, divisor, limit,
+        policy.agent.network, policy.fraction, delay_steps,
+        config.max_episode_steps, *records, ctrl_div, cost,
+    )  # fmt: skip
+    return int(steps)
 
 
 def time_decisions(policy: Any, config: TaskConfig, seeds: Sequence[int]) -> DecisionTiming:

@@ -32,6 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench.agents.policy import LearnedPolicy, RatePolicy, mlp_forward
+from armbench.agents.residual import ResidualPolicy
 from armbench.baselines.protocol import ControllerPolicy, Policy
 
 FloatArray = npt.NDArray[np.float64]
@@ -54,8 +55,9 @@ class PolicyMap:
     ----------
     name : str
         The policy's name.
-    kind : {"learned", "classical", "predict"}
-        Which adapter built it.
+    kind : {"learned", "classical", "predict", "residual"}
+        Which adapter built it (``residual``: a residual agent, its base's map plus the
+        correction network's; ``parts`` holds both).
     n_obs, n_inputs, n_states : int
         Sizes of ``o``, ``u`` and ``c``.
     decision_steps : int
@@ -76,7 +78,7 @@ class PolicyMap:
     """
 
     name: str
-    kind: Literal["learned", "classical", "predict"]
+    kind: Literal["learned", "classical", "predict", "residual"]
     n_obs: int
     n_inputs: int
     n_states: int
@@ -87,6 +89,7 @@ class PolicyMap:
     fd_step: float
     limits: Callable[[FloatArray, FloatArray], tuple[str, ...]]
     policy: Any
+    parts: tuple[Any, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -324,6 +327,68 @@ def _classical_map(policy: ControllerPolicy, env: Any) -> PolicyMap:
     )
 
 
+# ----------------------------------------------------------------------------- residual agents
+def _residual_map(policy: ResidualPolicy, env: Any) -> PolicyMap:
+    """The map of a residual agent: its base's map ``(o, c) -> (u_b, c+)`` plus the correction
+    ``fraction * u_max * a(o)`` [input units], ``a`` the network's unsaturated output (the
+    limits the linearisation ignores: the actuator's, the correction network's squash or clip
+    and the bound, as for its parts alone)."""
+    base = policy_map(policy.base, env)
+    net = _learned_map(policy.agent, env)
+    gain = _correction_gain(policy, env)
+
+    def step(o: FloatArray, c: FloatArray) -> tuple[FloatArray, FloatArray]:
+        u, c_next = base.step(o, c)
+        a, _ = net.step(o, np.zeros((o.shape[0], 0)))
+        return u + a * gain, c_next
+
+    def limits(o: FloatArray, c: FloatArray) -> tuple[str, ...]:
+        return (*base.limits(o, c), *(f"correction {x}" for x in net.limits(o, c)))
+
+    return PolicyMap(
+        name=policy.name,
+        kind="residual",
+        n_obs=base.n_obs,
+        n_inputs=base.n_inputs,
+        n_states=base.n_states,
+        decision_steps=1,
+        initial_state=base.initial_state,
+        step=step,
+        fd_scale=base.fd_scale,
+        fd_step=base.fd_step,
+        limits=limits,
+        policy=policy,
+        parts=(base, net),
+    )
+
+
+def _correction_gain(policy: ResidualPolicy, env: Any) -> FloatArray:
+    """Physical correction per unit of the network's map on ``env`` (the network's map is
+    scaled as an agent's own actions would be: :func:`_learned_output_scale`)."""
+    own = _learned_output_scale(policy.agent, env)
+    return np.asarray(policy.fraction * policy.u_max / own, dtype=np.float64)
+
+
+def _residual_jacobian(
+    pmap: PolicyMap, env: Any, o: FloatArray, c: FloatArray
+) -> ControllerJacobian:
+    """The base's Jacobian (finite differences, exact for an affine law up to rounding) plus
+    the correction's (the chain rule through the network)."""
+    base, net = pmap.parts
+    jb = controller_jacobian(base, env, o, c)
+    jn = _analytic_jacobian(net, env, o)
+    gain = _correction_gain(pmap.policy, env)
+    return ControllerJacobian(
+        jb.u + gain * jn.u,
+        jb.c_next,
+        jb.du_do + gain[:, None] * jn.du_do,
+        jb.du_dc,
+        jb.dc_do,
+        jb.dc_dc,
+        f"{jb.method} + analytic",
+    )
+
+
 # ----------------------------------------------------------------------------- any predict()
 class _StateCodec:
     """Flatten a recurrent state (None, an ndarray or a tuple of ndarrays) to (B, k) and back."""
@@ -414,6 +479,8 @@ def policy_map(policy: Any, env: Any) -> PolicyMap:
         The policy was built for another observation layout.
     """
     env_base(env)
+    if type(policy) is ResidualPolicy:
+        return _residual_map(policy, env)
     if isinstance(policy, RatePolicy):  # its previous input is a state: the generic map
         return _predict_map(policy, env)
     if isinstance(policy, LearnedPolicy):
@@ -481,7 +548,9 @@ def controller_jacobian(
     method : {"auto", "analytic", "autograd", "finite-difference"}
         ``"analytic"`` (the chain rule through the network in numpy) and ``"autograd"``
         (torch) for learned policies only, ``"finite-difference"`` for any policy; ``"auto"``
-        takes the chain rule for a learned policy, finite differences otherwise.
+        takes the chain rule for a learned policy, finite differences otherwise, and for a
+        residual agent its base's finite differences plus its network's chain rule
+        (``"analytic"`` too).
 
     Raises
     ------
@@ -494,6 +563,8 @@ def controller_jacobian(
         )
     ov = np.asarray(o, dtype=np.float64).reshape(pmap.n_obs)
     cv = pmap.initial_state if c is None else np.asarray(c, dtype=np.float64)
+    if pmap.kind == "residual" and method in ("auto", "analytic"):
+        return _residual_jacobian(pmap, env, ov, cv)
     if method in ("analytic", "autograd") and pmap.kind != "learned":
         raise ValueError(
             f"{method} needs a learned agent's network; {pmap.name} is a {pmap.kind} policy: "

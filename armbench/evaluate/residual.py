@@ -1,0 +1,99 @@
+"""Residual agents in the evaluator: their training ranges, read from the scenarios, and
+their deployment (the correction network composed with its base, built here because only this
+layer sees both the agents and the baselines).
+
+The training ranges of a residual agent (:func:`training_residual`) are the task's documented
+randomisation widened to every plant parameter its robustness *sweeps* reach (the held-out
+cases stay held out: they are never trained on), and observation delays up to the longest of
+its delay cases.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from typing import Any
+
+from armbench.agents.artifact import RESIDUAL_KEY
+from armbench.agents.residual import Residual, ResidualPolicy
+from armbench.baselines import make
+from armbench.baselines.catalog import lookup
+from armbench.envs.params import get_params
+from armbench.envs.signals import Randomization
+from armbench.envs.tasks import RANDOMIZATION_PRESETS, TASKS
+from armbench.evaluate.scenarios import SCENARIOS
+
+
+def base_version(name: str) -> str:
+    """The version recorded for base ``name``: its registry version, else armbench's."""
+    from armbench import __version__
+
+    version = lookup(name).version
+    return str(version) if version is not None else f"armbench {__version__}"
+
+
+def training_ranges(task: str) -> tuple[Randomization, int]:
+    """The plant ranges and the longest observation delay [control periods] a residual agent
+    of ``task`` trains over: the task's documented randomisation, widened to the parameter
+    values of its ``sweep`` scenarios (multiplicative where the nominal value is nonzero,
+    absolute where it is zero, e.g. a payload), and its ``delay`` cases' longest delay."""
+    cfg = TASKS[task]
+    preset = RANDOMIZATION_PRESETS.get(cfg.plant, Randomization())
+    scale = {k: list(v) for k, v in preset.scale.items()}
+    absolute = {k: list(v) for k, v in preset.absolute.items()}
+    nominal = dataclasses.asdict(get_params(cfg.plant))
+    delay = 0
+    for scenario in SCENARIOS.values():
+        if scenario.task != task:
+            continue
+        tags = set(scenario.tags)
+        for case in scenario.cases:
+            if "delay" in tags:
+                delay = max(delay, case.delay_steps)
+            if "sweep" not in tags or "held-out" in tags:
+                continue
+            for name, value in dict(case.overrides.get("params", {})).items():
+                ref = nominal[name]
+                target, x = (scale, value / ref) if ref != 0 else (absolute, value)
+                low, high = target.get(name, [1.0, 1.0] if ref != 0 else [0.0, 0.0])
+                target[name] = [min(low, x), max(high, x)]
+    rnd = Randomization(
+        scale={k: (v[0], v[1]) for k, v in scale.items()},
+        absolute={k: (v[0], v[1]) for k, v in absolute.items()},
+    )
+    return rnd, delay
+
+
+def training_residual(task: str, base: str, fraction: float) -> Residual:
+    """The :class:`~armbench.agents.residual.Residual` of ``armbench train --residual BASE``
+    on ``task``: ``base`` with its version, over :func:`training_ranges`."""
+    rnd, delay = training_ranges(task)
+    return Residual(
+        base=base,
+        fraction=fraction,
+        randomization=rnd,
+        max_delay_steps=delay,
+        base_version=base_version(base),
+    )
+
+
+def residual_policy(agent: Any, design_env: Any) -> Any:
+    """The deployed policy of a loaded agent: a :class:`ResidualPolicy` over its base (designed
+    on ``design_env``) when the agent file has a ``residual`` record, else the agent itself.
+
+    A base whose version differs from the one the agent was trained over is used, with a
+    warning naming both (the correction was learnt against the other one)."""
+    record = agent.meta.get(RESIDUAL_KEY)
+    if record is None:
+        return agent
+    name = record["base"]
+    recorded, current = record.get("base_version"), base_version(name)
+    if recorded is not None and recorded != current:
+        warnings.warn(
+            f"residual agent {agent.name!r} was trained over {name} {recorded}; this is "
+            f"{name} {current}",
+            stacklevel=2,
+        )
+    base = make(name, design_env)
+    u_max = design_env.unwrapped.sim.umax
+    return ResidualPolicy(agent, base, float(record["fraction"]), name, u_max)
