@@ -433,6 +433,8 @@ class TrainConfig:
                 defaults.pop(key, None)
             if self.randomize and self.residual.randomization is not None:
                 randomization = {"randomization": self.residual.randomization}
+            if self.residual.reward_floor is not None and "precision_bonus" in defaults:
+                defaults["precision_bonus"] = 0.0  # the log reward is of a cost
         elif k is not None and k != self.agent_task.action_repeat:
             task = TASKS[self.task]
             defaults.update(

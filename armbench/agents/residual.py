@@ -29,6 +29,7 @@ builds it, e.g. with :func:`armbench.baselines.make`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -65,6 +66,16 @@ class Residual:
         observation, as in the evaluator's delay cases).
     base_version : str, optional
         The base's version (its registry version, else armbench's), recorded in the agent file.
+    reward_floor : float, optional
+        While training, the reward is ``-log(1 + c / reward_floor)`` of the task's per-step
+        cost ``c`` (minus its reward, without a precision bonus) instead of ``-c``: a relative
+        measure, so that halving the cost on a plant the base handles well counts as much as
+        on one it handles badly (the verdicts compare score ratios). ``None``: the task's
+        reward as it is.
+    correction_penalty : float
+        While training, each step's reward is lowered by ``correction_penalty`` times the mean
+        square of the correction ``a`` (in the task reward's units per step): a correction
+        that does not pay for itself decays to zero, the base.
     """
 
     base: str
@@ -72,6 +83,8 @@ class Residual:
     randomization: Randomization | None = None
     max_delay_steps: int = 0
     base_version: str | None = None
+    reward_floor: float | None = None
+    correction_penalty: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.base, str) or not RESIDUAL_NAME.match(self.base):
@@ -83,6 +96,20 @@ class Residual:
             raise ValueError(
                 f"Residual.fraction must lie in (0, 1] (a fraction of the actuator limit), got "
                 f"{self.fraction!r}"
+            )
+        floor = self.reward_floor
+        if floor is not None and not (
+            isinstance(floor, int | float) and math.isfinite(floor) and floor > 0
+        ):
+            raise ValueError(f"Residual.reward_floor must be a number > 0 or None, got {floor!r}")
+        if not (
+            isinstance(self.correction_penalty, int | float)
+            and math.isfinite(self.correction_penalty)
+            and self.correction_penalty >= 0
+        ):
+            raise ValueError(
+                f"Residual.correction_penalty must be a finite number >= 0, got "
+                f"{self.correction_penalty!r}"
             )
         if type(self.max_delay_steps) is not int or not 0 <= self.max_delay_steps <= 100:
             raise ValueError(
@@ -105,6 +132,8 @@ class Residual:
                     "absolute": {k: list(v) for k, v in sorted(rnd.absolute.items())},
                 },
                 "max_delay_steps": self.max_delay_steps,
+                "correction_penalty": float(self.correction_penalty),
+                "reward_floor": self.reward_floor,
             },
         }
 
@@ -240,9 +269,10 @@ def residual_vec_env_class() -> type:  # noqa: C901 (one class, built on first u
     class ResidualVecEnv(VecEnvWrapper):  # type: ignore[misc]
         """The training env of a residual agent, over the native vector env (normalised
         actions): the agent's action ``a`` in ``[-1, 1]`` is its correction, the env is stepped
-        with :func:`residual_action` of the base's action. Each episode's observation is
-        delayed by a random ``0 .. max_delay_steps`` periods, for the base and the agent
-        alike; the delay is drawn from ``seed``'s stream.
+        with :func:`residual_action` of the base's action; the reward is the task's, or
+        ``-log(1 + cost / reward_floor)``, lowered by ``correction_penalty * mean(a**2)``.
+        Each episode's observation is delayed by a random ``0 .. max_delay_steps`` periods,
+        for the base and the agent alike; the delay is drawn from ``seed``'s stream.
         """
 
         def __init__(
@@ -252,9 +282,13 @@ def residual_vec_env_class() -> type:  # noqa: C901 (one class, built on first u
             fraction: float,
             max_delay_steps: int = 0,
             seed: int = 0,
+            correction_penalty: float = 0.0,
+            reward_floor: float | None = None,
         ) -> None:
             super().__init__(venv)
             self.base, self.fraction = base, float(fraction)
+            self.penalty = float(correction_penalty)
+            self.floor = reward_floor
             self.max_delay = int(max_delay_steps)
             self.rng = np.random.default_rng(seed)
             n = venv.num_envs
@@ -301,6 +335,10 @@ def residual_vec_env_class() -> type:  # noqa: C901 (one class, built on first u
             act = residual_action(base_action, self.pending, self.fraction, self.limit)
             self.venv.step_async(act)
             obs, rewards, dones, infos = self.venv.step_wait()
+            if self.floor is not None:
+                rewards = -np.log1p(np.maximum(-rewards, 0.0) / self.floor)
+            if self.penalty:
+                rewards = rewards - self.penalty * np.mean(self.pending**2, axis=1)
             for i in np.flatnonzero(dones):
                 term = infos[i].get("terminal_observation")
                 if term is not None:  # what the agent would have seen at the episode's end

@@ -89,6 +89,8 @@ def make_train_env(
             config.residual.fraction,
             max_delay_steps=config.residual.max_delay_steps,
             seed=seed,
+            correction_penalty=config.residual.correction_penalty,
+            reward_floor=config.residual.reward_floor,
         )
         return VecMonitor(wrapper)
     return VecMonitor(venv)

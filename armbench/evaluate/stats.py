@@ -125,6 +125,17 @@ def _matched(
     return np.asarray(d, dtype=np.float64)
 
 
+def paired_differences(
+    a: Mapping[tuple[str, int], float],
+    b: Mapping[tuple[str, int], float],
+    sa: Mapping[tuple[str, int], bool] | None = None,
+    sb: Mapping[tuple[str, int], bool] | None = None,
+) -> FloatArray:
+    """The matched differences ``a - b`` the pairwise tests use (success first when the
+    successes are given; see :func:`pairwise_tests`), in sorted block order."""
+    return _matched(a, b, sa, sb)
+
+
 def _worst_if_nan(v: float) -> float:
     return math.inf if math.isnan(v) else float(v)
 
@@ -394,3 +405,51 @@ def iqm_interval(
     draws = stats.trim_mean(resampled, 0.25, axis=1)
     lo, hi = np.quantile(draws, [(1 - confidence) / 2, (1 + confidence) / 2], method="inverted_cdf")
     return iqm(x), float(lo), float(hi)
+
+
+def iqm_ratio_interval(
+    x: FloatArray,
+    y: FloatArray,
+    confidence: float = 0.95,
+    n_resamples: int = 2000,
+    seed: int = 0,
+) -> tuple[float, float, float]:
+    """``IQM(x) / IQM(y)`` of two ``(runs, tasks)`` score matrices and its stratified-bootstrap
+    interval.
+
+    As ``rliable.library.get_interval_estimates`` on the pair ``(x, y)`` (its
+    ``StratifiedIndependentBootstrap``, percentile method): each resample draws, for every task
+    (column) and independently for ``x`` and ``y``, as many rows with replacement, and takes the
+    ratio of the two IQMs. The tasks are the cases, the runs their episodes. Quantiles without
+    interpolation (``inf`` stays ordered); a ratio with a zero or infinite IQM is ``inf`` or
+    ``nan`` as numpy divides. Returns ``(ratio, low, high)``.
+    """
+    a, b = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    for name, m in (("x", a), ("y", b)):
+        if m.ndim != 2 or m.size == 0 or np.any(np.isnan(m)):
+            raise ValueError(
+                f"{name} must be a non-empty (runs, tasks) matrix without NaN, got {m!r}"
+            )
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"x and y must have the same tasks (columns), got {a.shape}, {b.shape}")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    rng = np.random.default_rng(seed)
+
+    def draws(m: FloatArray) -> FloatArray:
+        runs, tasks = m.shape
+        rows = rng.integers(0, runs, size=(n_resamples, runs, tasks))
+        return np.asarray(
+            stats.trim_mean(m[rows, np.arange(tasks)].reshape(n_resamples, -1), 0.25, axis=1)
+        )
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = draws(a) / draws(b)
+        point = np.float64(iqm(a)) / np.float64(iqm(b))
+    finite = ratios[~np.isnan(ratios)]
+    if finite.size == 0:
+        return float(point), math.nan, math.nan
+    lo, hi = np.quantile(
+        finite, [(1 - confidence) / 2, (1 + confidence) / 2], method="inverted_cdf"
+    )
+    return float(point), float(lo), float(hi)

@@ -181,3 +181,37 @@ def test_iqm_interval_agrees_with_rliable() -> None:
     assert ours[0] == pytest.approx(float(point["x"][0]), rel=1e-12)
     assert ours[1] == pytest.approx(float(interval["x"][0, 0]), abs=0.05)
     assert ours[2] == pytest.approx(float(interval["x"][1, 0]), abs=0.05)
+
+
+def test_iqm_ratio_interval_agrees_with_rliable() -> None:
+    # rliable's independent stratified bootstrap of a pair of score matrices (the one its
+    # probability of improvement uses) with the ratio of the two IQMs as the statistic
+    from rliable import library as rly
+    from rliable import metrics
+
+    from armbench.evaluate.stats import iqm_ratio_interval
+
+    rng = np.random.default_rng(5)
+    x, y = rng.gamma(2.0, 1.0, size=(20, 4)), rng.gamma(2.0, 1.5, size=(20, 4))
+    np.random.seed(0)  # noqa: NPY002 (rliable's bootstrap draws from the global generator)
+    point, interval = rly.get_interval_estimates(
+        {"pair": [x, y]},
+        lambda a, b: np.array([metrics.aggregate_iqm(a) / metrics.aggregate_iqm(b)]),
+        reps=4000,
+        random_state=np.random.RandomState(0),
+    )
+    ours = iqm_ratio_interval(x, y, n_resamples=4000)
+    assert ours[0] == pytest.approx(float(point["pair"][0]), rel=1e-12)
+    assert ours[1] == pytest.approx(float(interval["pair"][0, 0]), abs=0.03)
+    assert ours[2] == pytest.approx(float(interval["pair"][1, 0]), abs=0.03)
+
+
+def test_iqm_ratio_interval_of_a_scaled_matrix_is_the_scale() -> None:
+    from armbench.evaluate.stats import iqm_ratio_interval
+
+    y = np.random.default_rng(1).gamma(2.0, 1.0, size=(12, 3))
+    ratio, lo, hi = iqm_ratio_interval(0.5 * y, y)
+    assert ratio == pytest.approx(0.5, rel=1e-12)
+    assert lo < 0.5 < hi  # independent resampling: the interval has width
+    with pytest.raises(ValueError, match="same tasks"):
+        iqm_ratio_interval(y, y[:, :2])
