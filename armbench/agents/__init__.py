@@ -64,14 +64,24 @@ def newest_agents() -> list[str]:
     return sorted(newest.values())
 
 
+def is_residual_name(name: str) -> bool:
+    """Whether a shipped agent's name is a residual agent's (``<algo>-<task>-residual``,
+    :mod:`armbench.agents.residual`)."""
+    return agent_lineage(name).endswith("-residual")
+
+
 def agent_groups() -> dict[str, list[str]]:
-    """Named groups of shipped agents for ``--controllers``: ``agents`` (the newest generation,
-    the default), ``agents-vN`` (generation ``N``; ``agents-v0`` are the first, cost-reward
-    agents, kept to show what naive RL does on these plants) and ``agents-all``."""
+    """Named groups of shipped agents for ``--controllers``: ``agents`` (the newest generation
+    of every line, the default), ``agents-vN`` (generation ``N`` of the plain agents;
+    ``agents-v0`` are the first, cost-reward agents, kept to show what naive RL does on these
+    plants), ``agents-residual`` (the residual agents over a classical base) and
+    ``agents-all``."""
     names = shipped_agents()
+    plain = [n for n in names if not is_residual_name(n)]
     groups = {"agents": newest_agents(), "agents-all": names}
-    for gen in sorted({agent_generation(n) for n in names}):
-        groups[f"agents-v{gen}"] = [n for n in names if agent_generation(n) == gen]
+    for gen in sorted({agent_generation(n) for n in plain}):
+        groups[f"agents-v{gen}"] = [n for n in plain if agent_generation(n) == gen]
+    groups["agents-residual"] = [n for n in names if is_residual_name(n)]
     return groups
 
 

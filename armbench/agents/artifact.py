@@ -442,8 +442,8 @@ def _check_residual(meta: dict[str, Any]) -> None:
         raise AgentFileError(
             f"'{RESIDUAL_KEY}.base_version' must be a str or null, got {version!r}"
         )
-    fraction = rec.get("fraction")
-    if not (type(fraction) in (int, float) and math.isfinite(fraction) and 0 < fraction <= 1):
+    fraction: Any = rec.get("fraction")
+    if not (_is_number(fraction) and math.isfinite(fraction) and 0 < fraction <= 1):
         raise AgentFileError(
             f"'{RESIDUAL_KEY}.fraction' must be a number in (0, 1], got {fraction!r}"
         )

@@ -72,6 +72,12 @@ class Residual:
         measure, so that halving the cost on a plant the base handles well counts as much as
         on one it handles badly (the verdicts compare score ratios). ``None``: the task's
         reward as it is.
+    masked_inputs : tuple of str
+        Observation entries the correction does not read: its network's first-layer weights
+        on them are zero and stay zero (their gradients are masked), so its tangent has
+        exactly zero entries there. A base with its own integrator keeps the error's
+        integral to itself this way (``ie1, ie2``): otherwise the loop holds two integrators
+        of one error, and a mode at exactly 1 that no input sees.
     correction_penalty : float
         While training, each step's reward is lowered by ``correction_penalty`` times the mean
         square of the correction ``a`` (in the task reward's units per step): a correction
@@ -85,6 +91,7 @@ class Residual:
     base_version: str | None = None
     reward_floor: float | None = None
     correction_penalty: float = 0.0
+    masked_inputs: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.base, str) or not RESIDUAL_NAME.match(self.base):
@@ -134,6 +141,7 @@ class Residual:
                 "max_delay_steps": self.max_delay_steps,
                 "correction_penalty": float(self.correction_penalty),
                 "reward_floor": self.reward_floor,
+                "masked_inputs": list(self.masked_inputs),
             },
         }
 
@@ -262,11 +270,35 @@ def zero_output_layer(model: Any) -> None:
         target.load_state_dict(policy.actor.state_dict())
 
 
+def mask_actor_inputs(model: Any, columns: list[int]) -> None:
+    """Zero the actor's first-layer weights on the observation ``columns`` of an SB3 model
+    (PPO, SAC, TD3) and keep them zero: a hook zeroes their gradients, so no optimiser step
+    moves them (Adam's moments of an always-zero gradient stay zero)."""
+    import torch
+    import torch.nn as nn
+
+    policy = model.policy
+    if hasattr(policy, "mlp_extractor"):  # PPO / A2C
+        trunk = policy.mlp_extractor.policy_net
+    elif hasattr(policy, "actor") and hasattr(policy.actor, "latent_pi"):  # SAC
+        trunk = policy.actor.latent_pi
+    elif hasattr(policy, "actor") and hasattr(policy.actor, "mu"):  # TD3
+        trunk = policy.actor.mu
+    else:
+        raise TypeError(f"cannot find the actor's first layer of {type(model).__name__}")
+    first = next(m for m in trunk.modules() if isinstance(m, nn.Linear))
+    mask = torch.ones_like(first.weight)
+    mask[:, columns] = 0.0
+    with torch.no_grad():
+        first.weight.mul_(mask)
+    first.weight.register_hook(lambda grad: grad * mask)
+
+
 def residual_vec_env_class() -> type:  # noqa: C901 (one class, built on first use)
     """:class:`ResidualVecEnv` (built on first use: SB3 is imported lazily)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
-    class ResidualVecEnv(VecEnvWrapper):  # type: ignore[misc]
+    class ResidualVecEnv(VecEnvWrapper):
         """The training env of a residual agent, over the native vector env (normalised
         actions): the agent's action ``a`` in ``[-1, 1]`` is its correction, the env is stepped
         with :func:`residual_action` of the base's action; the reward is the task's, or
@@ -319,7 +351,7 @@ def residual_vec_env_class() -> type:  # noqa: C901 (one class, built on first u
             self.hist[0] = obs
 
         def reset(self) -> Any:
-            obs = self.venv.reset()
+            obs = np.asarray(self.venv.reset())
             self._restart(np.ones(obs.shape[0], dtype=bool), obs)
             self.base_state = None
             return self._seen()
@@ -334,7 +366,8 @@ def residual_vec_env_class() -> type:  # noqa: C901 (one class, built on first u
             self.starts[:] = False
             act = residual_action(base_action, self.pending, self.fraction, self.limit)
             self.venv.step_async(act)
-            obs, rewards, dones, infos = self.venv.step_wait()
+            raw, rewards, dones, infos = self.venv.step_wait()
+            obs = np.asarray(raw)
             if self.floor is not None:
                 rewards = -np.log1p(np.maximum(-rewards, 0.0) / self.floor)
             if self.penalty:

@@ -38,7 +38,12 @@ from armbench.agents.imitation import (
 )
 from armbench.agents.importing import actor_layers, obs_normalization
 from armbench.agents.rate import RateAction, rate_vec_env_class
-from armbench.agents.residual import BaseFactory, residual_vec_env_class, zero_output_layer
+from armbench.agents.residual import (
+    BaseFactory,
+    mask_actor_inputs,
+    residual_vec_env_class,
+    zero_output_layer,
+)
 from armbench.files import DirectoryLock, write_atomic
 
 
@@ -355,6 +360,7 @@ def _train_in(
         model = _new_model(algo_cls, venv, hp, config.seed, run)
         if config.residual is not None:  # the run starts as its base
             zero_output_layer(model)
+    _mask_residual_inputs(model, venv, config)
     run.mkdir(parents=True, exist_ok=True)
     cloned = _imitation_start(model, venv, config, expert, hp, seed, run, resumed is not None)
     freq = max(1, config.eval_freq // n_envs)
@@ -421,6 +427,21 @@ def _train_in(
         },
     )
     return run
+
+
+def _mask_residual_inputs(model: Any, venv: Any, config: TrainConfig) -> None:
+    """Keep a residual agent's actor off its ``masked_inputs`` (fresh and resumed runs: the
+    gradient hook is not saved with the model)."""
+    if config.residual is None or not config.residual.masked_inputs:
+        return
+    names = list(_native(venv).obs_names)
+    missing = sorted(set(config.residual.masked_inputs) - set(names))
+    if missing:
+        raise ValueError(
+            f"Residual.masked_inputs {missing} are not observation entries of {config.task}: "
+            f"{names}"
+        )
+    mask_actor_inputs(model, [names.index(n) for n in config.residual.masked_inputs])
 
 
 def run_directory(config: TrainConfig) -> Path:

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import armbench
+from armbench.agents import load
 from armbench.baselines.targets import ControllerSpecError
 from armbench.evaluate.controllers import (
     ControllerSpec,
@@ -188,6 +189,20 @@ def _check_user_code(
     return replace(ctrl, digest=identity, batched=batched), skipped
 
 
+def residual_pairs(specs: Sequence[ControllerSpec]) -> list[list[str]]:
+    """``[agent, base, task]`` of every residual agent of the run whose base runs too (by its
+    registry name, as the base's display name)."""
+    names = {s.name for s in specs if s.kind == "classical"}
+    out = []
+    for spec in specs:
+        if spec.kind != "agent" or spec.agent_task is None:
+            continue
+        record = load(spec.base).meta.get("residual")
+        if record is not None and record["base"] in names:
+            out.append([spec.name, str(record["base"]), spec.agent_task])
+    return out
+
+
 def evaluate(
     suite_name: str | None = None,
     scenarios: Sequence[str] | None = None,
@@ -310,6 +325,7 @@ def evaluate(
             "controllers": [c.name for c in specs],
             "controller_sources": {c.name: c.source for c in specs},
             "unversioned": unversioned,
+            "residual_pairs": residual_pairs(specs),
             "recomputed_invalid": sorted(rejected),
             "units": len(units),
             "unit_keys": [u.key for u in units],

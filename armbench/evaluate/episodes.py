@@ -414,17 +414,22 @@ def _run_residual(
 ) -> int:
     """A residual agent's episodes in :func:`~armbench.envs.loop.run_residual_episodes`."""
     law = compiled_law(policy.base)
+    if law is None:
+        raise TypeError(f"{policy.name}: its base {policy.base_name!r} has no compiled law")
     divisor = np.asarray(law.action_divisor, dtype=np.float64)
     limit = np.asarray(policy.limit, dtype=np.float64)
-    if isinstance(law, ModelLaw):
-        parts = (True, empty_affine_law(), np.zeros(0, dtype=np.bool_), law.arrays(), law.n_states)
-    else:
-        freeze = np.ascontiguousarray(law.freeze, dtype=np.bool_)
-        parts = (False, law.arrays(), freeze, empty_model_law(), 0)
+    is_model = isinstance(law, ModelLaw)
+    affine = empty_affine_law() if isinstance(law, ModelLaw) else law.arrays()
+    model = law.arrays() if isinstance(law, ModelLaw) else empty_model_law()
+    nx = law.n_states if isinstance(law, ModelLaw) else 0
+    freeze = np.ascontiguousarray(
+        law.freeze if isinstance(law, AffineLaw) else np.zeros(0), dtype=np.bool_
+    )
+    ys, rs, us, length, lost = records
     steps = run_residual_episodes(
-        arrays, float(config.dt), int(config.substeps), scale, *parts, divisor, limit,
-        policy.agent.network, policy.fraction, delay_steps,
-        config.max_episode_steps, *records, ctrl_div, cost,
+        arrays, float(config.dt), int(config.substeps), scale, is_model, affine, freeze, model,
+        nx, divisor, limit, policy.agent.network, policy.fraction, delay_steps,
+        config.max_episode_steps, ys, rs, us, length, lost, ctrl_div, cost,
     )  # fmt: skip
     return int(steps)
 

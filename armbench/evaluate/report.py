@@ -692,6 +692,9 @@ def build_report(
         "",
         *_scenario_tables(rows, tables.cells),
     ]
+    from armbench.evaluate.residual_cards import residual_markdown
+
+    lines += residual_markdown(rows, meta.get("residual_pairs", ()))
     sweeps = _sweep_tables(rows, tables.cells)
     if sweeps:
         lines += [

@@ -64,16 +64,32 @@ def training_ranges(task: str) -> tuple[Randomization, int]:
     return rnd, delay
 
 
+def masked_inputs(task: str, base: str) -> tuple[str, ...]:
+    """The observation entries a residual agent over ``base`` does not read: the env's error
+    integral (``ie*``) when ``base`` has a state of its own (its integrator), else none (a
+    static base such as computed torque leaves integral action to the correction)."""
+    from armbench.envs.arm_env import design_env
+
+    env = design_env(TASKS[task])
+    controller = make(base, env)
+    if int(getattr(controller, "n_states", 0)) == 0:
+        return ()
+    return tuple(n for n in env.obs_names if n.startswith("ie"))
+
+
 def training_residual(task: str, base: str, fraction: float) -> Residual:
     """The :class:`~armbench.agents.residual.Residual` of ``armbench train --residual BASE``
-    on ``task``: ``base`` with its version, over :func:`training_ranges`."""
+    on ``task``: ``base`` with its version, over :func:`training_ranges`, with the log-cost
+    reward whose floor is :func:`nominal_cost_floor` and the :func:`masked_inputs`."""
     rnd, delay = training_ranges(task)
     return Residual(
+        masked_inputs=masked_inputs(task, base),
         base=base,
         fraction=fraction,
         randomization=rnd,
         max_delay_steps=delay,
         base_version=base_version(base),
+        reward_floor=nominal_cost_floor(task, base),
     )
 
 
@@ -97,3 +113,35 @@ def residual_policy(agent: Any, design_env: Any) -> Any:
     base = make(name, design_env)
     u_max = design_env.unwrapped.sim.umax
     return ResidualPolicy(agent, base, float(record["fraction"]), name, u_max)
+
+
+#: episodes of the base on the nominal plant that set the training reward's floor
+FLOOR_SEEDS = (0, 1, 2, 3)
+
+
+def nominal_cost_floor(task: str, base: str) -> float:
+    """The training reward's floor of a residual agent over ``base`` on ``task``: the median
+    per-step cost (minus the ``-v1`` reward, without a precision bonus) of ``base`` on the
+    task's nominal plant over :data:`FLOOR_SEEDS` episodes. Deterministic."""
+    import gymnasium as gym
+    import numpy as np
+
+    cfg = TASKS[task]
+    if cfg.score_env_id is None:
+        raise ValueError(f"task {task!r} has no score (-v1) env")
+    kwargs: dict[str, Any] = {"precision_bonus": 0.0} if cfg.agent is not None else {}
+    env = gym.make(cfg.score_env_id, **kwargs)
+    policy = make(base, env)
+    costs: list[float] = []
+    for seed in FLOOR_SEEDS:
+        obs, _ = env.reset(seed=seed)
+        state, start = None, np.ones(1, dtype=bool)
+        done = False
+        while not done:
+            action, state = policy.predict(obs[None], state=state, episode_start=start)
+            start = np.zeros(1, dtype=bool)
+            obs, reward, terminated, truncated, _ = env.step(action[0])
+            costs.append(-float(reward))
+            done = terminated or truncated
+    env.close()
+    return float(np.median(costs))

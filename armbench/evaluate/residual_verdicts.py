@@ -7,8 +7,8 @@ A residual agent (:mod:`armbench.agents.residual`) is judged where its base's mo
    (two-sided Wilcoxon signed-rank test on the matched episodes, success first as the
    leaderboard ranks, Holm-adjusted over the agent's three tests), and by how much (the IQM of
    its scores over its base's, with a 95 % stratified-bootstrap interval)?
-2. on the **nominal** cases (the task's tracking cases: nominal plant, no disturbance): is it
-   not significantly worse?
+2. on the **nominal** cases (the task's tracking cases on the nominal plant: no parameter
+   override, no disturbance, no robustness tag): is it not significantly worse?
 3. its **input variation** at most :data:`TV_BAR` times its base's;
 4. its **tangent loop** at the task's operating point stable.
 
@@ -34,15 +34,16 @@ from armbench.evaluate.stats import (
     iqm_ratio_interval,
     min_blocks,
     paired_differences,
+    signed_rank_sum,
     wilcoxon_p,
 )
 
 FloatArray = npt.NDArray[np.float64]
 
 #: the categories a residual agent must improve on (robustness, disturbance) and must not
-#: worsen (the task's tracking cases: nominal plant, no disturbance)
+#: worsen (``nominal``: the task's tracking cases on the nominal plant)
 GAIN_CATEGORIES = ("robustness", "disturbance")
-NOMINAL_CATEGORY = "tracking"
+NOMINAL_CATEGORY = "nominal"
 #: the level of the tests (Holm over the three tests of one agent)
 ALPHA = 0.05
 #: largest allowed ratio of the agent's input variation to its base's
@@ -64,6 +65,9 @@ class CategoryVerdict:
     median_difference : float
         Median of the paired differences agent - base (success first: ``-inf`` where only the
         agent met the band).
+    rank_sum : float
+        Wilcoxon's signed-rank sum of those differences: its sign is the direction of the
+        test (negative: the agent lower), what ``better``/``worse`` read.
     p_value, p_holm : float
         Two-sided Wilcoxon signed-rank p-value and its Holm adjustment over the agent's three
         tests (robustness, disturbance, nominal).
@@ -80,16 +84,17 @@ class CategoryVerdict:
     p_value: float
     p_holm: float
     testable: bool
+    rank_sum: float = 0.0
 
     @property
     def better(self) -> bool:
         """Significantly better than the base (Holm-adjusted, lower scores)."""
-        return self.p_holm < ALPHA and self.median_difference < 0
+        return self.p_holm < ALPHA and self.rank_sum < 0
 
     @property
     def worse(self) -> bool:
         """Significantly worse than the base."""
-        return self.p_holm < ALPHA and self.median_difference > 0
+        return self.p_holm < ALPHA and self.rank_sum > 0
 
 
 @dataclass(frozen=True)
@@ -143,6 +148,21 @@ class ResidualVerdict:
     def passes(self) -> bool:
         """All four bars: robustness better, nominal not worse, smooth, stable."""
         return self.robustness_better and self.nominal_not_worse and self.smooth and self.stable
+
+
+def verdict_category(label: str) -> str:
+    """The report's category of a case label (:func:`armbench.evaluate.report.category`),
+    with its tracking cases on the nominal plant (no parameter override) as ``nominal``."""
+    cat = category(label)
+    if cat != "tracking":
+        return cat
+    name, _, case_label = label.partition("/")
+    scenario = SCENARIOS.get(name)
+    if scenario is None:
+        return cat
+    case = next((c for c in scenario.cases if c.label == case_label), scenario.cases[0])
+    overrides = {**scenario.overrides, **case.overrides}
+    return "tracking" if overrides.get("params") else NOMINAL_CATEGORY
 
 
 def _episode_values(
@@ -210,9 +230,9 @@ def residual_verdict(
     success = {c: {k: v == 1.0 for k, v in _episode_values(mine, c, "success").items()}
                for c in (agent, base)}  # fmt: skip
     keys = sorted(set(scores[agent]) & set(scores[base]))
-    tests: dict[str, tuple[int, int, float, float, tuple[float, float], float]] = {}
+    tests: dict[str, tuple[int, int, float, float, tuple[float, float], float, float]] = {}
     for cat in (*GAIN_CATEGORIES, NOMINAL_CATEGORY):
-        ks = [k for k in keys if category(k[0]) == cat]
+        ks = [k for k in keys if verdict_category(k[0]) == cat]
         if not ks:
             continue
         a = {k: scores[agent][k] for k in ks}
@@ -221,11 +241,14 @@ def residual_verdict(
         x, y = _matrices(a, b, ks)
         ratio, lo, hi = iqm_ratio_interval(x, y)
         cases = len({c for c, _ in ks})
-        tests[cat] = (cases, len(ks), ratio, float(np.median(d)), (lo, hi), wilcoxon_p(d))
+        med = float(np.median(d))
+        tests[cat] = (cases, len(ks), ratio, med, (lo, hi), wilcoxon_p(d), signed_rank_sum(d))
     adjusted = holm([t[5] for t in tests.values()]) if tests else np.zeros(0)
     needed = min_blocks(max(1, len(tests)), ALPHA)
     categories = {
-        cat: CategoryVerdict(cat, t[0], t[1], t[2], t[4], t[3], t[5], float(q), t[1] >= needed)
+        cat: CategoryVerdict(
+            cat, t[0], t[1], t[2], t[4], t[3], t[5], float(q), t[1] >= needed, t[6]
+        )
         for (cat, t), q in zip(tests.items(), adjusted, strict=True)
     }
     tv_a, tv_b = _variation(mine, agent), _variation(mine, base)

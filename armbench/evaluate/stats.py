@@ -136,6 +136,19 @@ def paired_differences(
     return _matched(a, b, sa, sb)
 
 
+def signed_rank_sum(differences: Sequence[float] | FloatArray) -> float:
+    """Wilcoxon's signed-rank sum ``R+ - R-`` of paired differences (zeros dropped, ties
+    averaged, ``inf`` ranked largest): its sign is the direction the test found (negative:
+    the first of the pair lower), which the median need not share when infinite differences
+    (episodes only one met the band) carry the largest ranks."""
+    d = np.asarray(differences, dtype=np.float64)
+    d = d[d != 0]
+    if d.size == 0:
+        return 0.0
+    ranks = stats.rankdata(np.abs(d))
+    return float(np.sum(np.sign(d) * ranks))
+
+
 def _worst_if_nan(v: float) -> float:
     return math.inf if math.isnan(v) else float(v)
 

@@ -14,7 +14,7 @@ CASES = {
     "khan-friction-sweep/x2": "robustness",
     "khan-delay/20ms": "robustness",
     "khan-constant-disturbance": "disturbance",
-    "khan-quintic": "tracking",
+    "khan-quintic": "nominal",
 }
 
 
@@ -39,14 +39,16 @@ def _scores(rng: np.random.Generator, scale: dict[str, float], n: int = 12):
 def test_an_agent_that_halves_the_robustness_scores_is_better_there() -> None:
     rng = np.random.default_rng(0)
     base = _scores(rng, {})
-    agent = {c: [v * (0.5 if CASES[c] == "robustness" else 1.0) for v in vs] for c, vs in base.items()}
+    agent = {
+        c: [v * (0.5 if CASES[c] == "robustness" else 1.0) for v in vs] for c, vs in base.items()
+    }
     rows = _rows("base", base, 10.0) + _rows("agent", agent, 20.0)
     v = residual_verdict(rows, "agent", "base", "khan-tracking", 0.99, 0.98)
     rob = v.categories["robustness"]
     assert rob.iqm_ratio == pytest.approx(0.5, rel=1e-12) and rob.better
     assert rob.cases == 2 and rob.episodes == 24
     assert not v.categories["disturbance"].better  # identical scores there: no evidence
-    assert v.categories["tracking"].p_value == 1.0 and v.nominal_not_worse
+    assert v.categories["nominal"].p_value == 1.0 and v.nominal_not_worse
     assert v.tv_ratio == pytest.approx(2.0) and v.smooth and v.stable and v.passes
 
 
@@ -54,13 +56,13 @@ def test_a_worse_nominal_a_rough_input_or_an_unstable_tangent_fails_its_bar() ->
     rng = np.random.default_rng(1)
     base = _scores(rng, {})
     agent = {
-        c: [v * {"robustness": 0.5, "tracking": 3.0}.get(CASES[c], 1.0) for v in vs]
+        c: [v * {"robustness": 0.5, "nominal": 3.0}.get(CASES[c], 1.0) for v in vs]
         for c, vs in base.items()
     }
     rows = _rows("base", base, 10.0) + _rows("agent", agent, 10.0 * (TV_BAR + 0.5))
     v = residual_verdict(rows, "agent", "base", "khan-tracking", 1.02, 0.98)
     assert v.robustness_better
-    assert v.categories["tracking"].worse and not v.nominal_not_worse
+    assert v.categories["nominal"].worse and not v.nominal_not_worse
     assert not v.smooth and not v.stable and not v.passes
 
 
