@@ -433,6 +433,7 @@ def _document() -> list[Scenario]:
 def _beyond() -> list[Scenario]:
     bhadra_step = {**_BHADRA_STEP, "reference": Step(final=(91 * DEG, 0.0), initial=(90 * DEG, 0))}
     marques_2v = {**_MARQUES_STEP_STABLE, "reference": Step(final=2.0, initial=0.0, time=0.5)}
+    marques_1v_inverted = _marques_1v_inverted()
     bh_noise = TASKS["bhadra-upright"].noise
     kh_noise = TASKS["khan-tracking"].noise
     mq_noise = TASKS["marques-stable"].noise
@@ -511,6 +512,18 @@ def _beyond() -> list[Scenario]:
             tags=("delay",),
         ),
         Scenario(
+            "marques-inverted-delay",
+            "marques-inverted",
+            "the 1 V step about the inverted pose with the measurement delayed by 5 and 10 ms",
+            "armbench",
+            marques_1v_inverted,
+            cases=tuple(Case(f"{k}ms", {}, k) for k in (5, 10)),
+            step_time=0.5,
+            success_band=0.02,  # 2 % of the step, as marques-steps-inverted/1V
+            success_window_s=0.5,
+            tags=("delay",),
+        ),
+        Scenario(
             "khan-saturation",
             "khan-tracking",
             "the quintic move with the actuators limited to 40 and 25 N m (gravity needs 13.7)",
@@ -546,12 +559,20 @@ def _beyond() -> list[Scenario]:
             success_window_s=5.0,
             tags=("long",),
         ),
-        *_sweeps(bhadra_step, marques_2v),
+        *_sweeps(bhadra_step, marques_2v, marques_1v_inverted),
         *_linear(),
     ]
 
 
-def _sweeps(bhadra_step: dict[str, Any], marques_2v: dict[str, Any]) -> list[Scenario]:
+def _marques_1v_inverted() -> dict[str, Any]:
+    """The 1 V step about the inverted pose at t = 0.5 s (marques-steps-inverted/1V)."""
+    step = Step(final=Y_INVERTED + 1.0, initial=Y_INVERTED, time=0.5)
+    return {**_MARQUES_STEP_INVERTED, "reference": step}
+
+
+def _sweeps(
+    bhadra_step: dict[str, Any], marques_2v: dict[str, Any], marques_1v_inverted: dict[str, Any]
+) -> list[Scenario]:
     # [Marques] interval model (docs/reference/plants.md): Km +-9.0 %, J +-54.3 %, B +-68.7 %
     interval = {
         "Km": 0.0373 / 0.4127,
@@ -612,6 +633,20 @@ def _sweeps(bhadra_step: dict[str, Any], marques_2v: dict[str, Any]) -> list[Sce
             nominal_case="nominal",
             step_time=0.5,
             success_band=0.04,
+            success_window_s=0.5,
+            tags=("sweep",),
+        ),
+        Scenario(
+            "marques-inverted-vertices",
+            "marques-inverted",
+            "the 1 V step about the inverted pose on the nominal plant and the 8 vertices of the "
+            "identified interval model",
+            "[Marques] interval model (identified plant uncertainty)",
+            marques_1v_inverted,
+            cases=(Case("nominal"), *vertices),
+            nominal_case="nominal",
+            step_time=0.5,
+            success_band=0.02,
             success_window_s=0.5,
             tags=("sweep",),
         ),
