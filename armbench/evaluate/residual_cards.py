@@ -114,6 +114,24 @@ def case_table(rows: Sequence[Row], agent: str, base: str, task_cases: Sequence[
     return out
 
 
+def _ranges(rnd: Any) -> str:
+    """``m1 x0.7-1.3, m3 +0-5`` of a recorded randomisation (the task's own: ``None``)."""
+    if not rnd:
+        return "the task's documented ranges"
+    scale = [f"{k} x{lo:.3g}-{hi:.3g}" for k, (lo, hi) in sorted(rnd.get("scale", {}).items())]
+    absolute = [
+        f"{k} {lo:.3g}-{hi:.3g} (absolute)"
+        for k, (lo, hi) in sorted(rnd.get("absolute", {}).items())
+    ]
+    return ", ".join(scale + absolute)
+
+
+def _masked(names: Any) -> str:
+    if not names:
+        return "the correction reads every observation entry"
+    return "the correction does not read " + ", ".join(f"`{n}`" for n in names)
+
+
 def _median(values: Sequence[float]) -> float:
     v = np.asarray([math.inf if math.isnan(x) else x for x in values], dtype=np.float64)
     return float(np.quantile(v, 0.5, method="inverted_cdf")) if v.size else math.nan
@@ -145,8 +163,9 @@ def residual_card(
         f"applied input is `{base}`'s plus a learned correction bounded to "
         f"{rec['fraction']:g} of the actuator limit, starting at zero (step 0 is `{base}`)",
         f"- trained with PPO (Stable-Baselines3) on `{meta['env_id']}` over the robustness "
-        f"sweeps' plant ranges {training.get('randomization')} and observation delays up to "
-        f"{training.get('max_delay_steps')} control periods; reward "
+        f"sweeps' plant ranges ({_ranges(training.get('randomization'))}) and observation "
+        f"delays of 0 to {training.get('max_delay_steps')} control periods; "
+        f"{_masked(training.get('masked_inputs'))}; reward "
         + (
             f"-log(1 + cost / {training['reward_floor']:.4g}), the cost relative to `{base}`'s "
             "median per-step cost on the nominal plant"

@@ -76,8 +76,8 @@ def test_the_training_env_with_a_zero_correction_is_the_base_alone() -> None:
     for _ in range(60):
         action, state = twin.predict(o1, state=state, episode_start=start)
         start = np.zeros(4, dtype=bool)
-        o1, r1, d1, _ = plain.step(action)
-        o2, r2, d2, _ = wrapped.step(np.zeros((4, 2), dtype=np.float32))
+        o1, r1, _d1, _ = plain.step(action)
+        o2, r2, _d2, _ = wrapped.step(np.zeros((4, 2), dtype=np.float32))
         np.testing.assert_array_equal(o1, o2)
         np.testing.assert_array_equal(r1, r2)
 

@@ -4,6 +4,7 @@ linearisation is the base's plus the network's tangent."""
 
 from __future__ import annotations
 
+import math
 import pickle
 from pathlib import Path
 
@@ -200,3 +201,71 @@ def test_the_training_ranges_are_the_robustness_sweeps_without_the_held_out_case
     bhadra, delay = training_ranges("bhadra-upright")
     assert bhadra.scale["m1"] == (0.7, 1.3) and bhadra.absolute["m3"] == (0.0, 5.0)
     assert delay == 5
+
+
+def test_the_report_judges_a_residual_agent_against_its_base(tmp_path: Path) -> None:
+    """The shipped residual agent and its base in one run: the report's section has its row;
+    without the base the section is absent."""
+    from armbench.evaluate import evaluate
+
+    run = evaluate(
+        scenarios=["bhadra-step-q1", "bhadra-delay/10ms"],
+        controllers=["lqr", "ppo-bhadra-upright-residual"],
+        seeds=8,
+        out_dir=tmp_path / "both",
+        jobs=1,
+        figures=False,
+    )
+    section = run.report.split("## Residual agents against their bases", 1)
+    assert len(section) == 2
+    row = next(ln for ln in section[1].splitlines() if ln.startswith("| ppo-bhadra"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == "lqr" and cells[-1] == "n/a (no -linear case)"
+    alone = evaluate(
+        scenarios=["bhadra-step-q1"],
+        controllers=["ppo-bhadra-upright-residual"],
+        seeds=2,
+        out_dir=tmp_path / "alone",
+        jobs=1,
+        figures=False,
+    )
+    assert "## Residual agents against their bases" not in alone.report
+
+
+def _card_cases(card: str) -> dict[str, list[str]]:
+    section = card.split("## The shipped agent", 1)[1].split("## Reproduce", 1)[0]
+    rows = [ln.strip("|").split("|") for ln in section.splitlines() if ln.startswith("| ")]
+    return {cells[0].strip(): [c.strip() for c in cells[1:]] for cells in rows[2:]}
+
+
+RESIDUAL_AGENTS = __import__("armbench.agents", fromlist=["agent_groups"]).agent_groups()[
+    "agents-residual"
+]
+
+
+@pytest.mark.parametrize("name", RESIDUAL_AGENTS)
+def test_a_shipped_cards_cases_are_what_the_agent_does(name: str) -> None:
+    """The card's nominal case and its first robustness case, re-run on the card's seeds:
+    the same success rates and median scores for the agent and its base."""
+    from armbench.agents import pretrained_dir
+    from armbench.evaluate.api import FIRST_SEED
+    from armbench.evaluate.episodes import run_case
+    from armbench.evaluate.residual_cards import _num, _pct
+
+    card = (pretrained_dir() / name / "card.md").read_text()
+    cases = _card_cases(card)
+    picked = [next(c for c, v in cases.items() if v[0] == cat) for cat in ("nominal", "robustness")]
+    spec = resolve(name)
+    base = load(name).meta["residual"]["base"]
+    for label in picked:
+        scenario, case = _case(label)
+        env = design_env(scenario.design_config(case))
+        seeds = range(FIRST_SEED, FIRST_SEED + 10)
+        measured = []
+        for policy in (spec.build(env), make(base, env)):
+            rows, _ = run_case(policy, scenario, case, seeds)
+            ok = [v for _, m, j, v in rows if m == "success" and j is None]
+            sc = sorted(math.inf if math.isnan(v) else v for _, m, _, v in rows if m == "score")
+            measured.append((_pct(float(np.mean(ok))), _num(sc[(len(sc) - 1) // 2], 4)))
+        (sa, ma), (sb, mb) = measured
+        assert cases[label][1:5] == [sa, sb, ma, mb], label
