@@ -435,11 +435,16 @@ def _residual(args: argparse.Namespace) -> Any:
     from armbench.evaluate.residual import training_residual
 
     if not args.residual:
-        if args.residual_fraction is not None:
-            raise ValueError("--residual-fraction needs --residual BASE (the controller to fix)")
+        for flag, value in (("--residual-fraction", args.residual_fraction),
+                            ("--residual-mask", args.residual_mask)):  # fmt: skip
+            if value is not None:
+                raise ValueError(f"{flag} needs --residual BASE (the controller to fix)")
         return None
     fraction = DEFAULT_FRACTION if args.residual_fraction is None else args.residual_fraction
-    return training_residual(args.task, args.residual, fraction)
+    mask = (
+        None if args.residual_mask is None else tuple(filter(None, args.residual_mask.split(",")))
+    )
+    return training_residual(args.task, args.residual, fraction, mask)
 
 
 def _expert(name: str) -> Any:
@@ -821,6 +826,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         help="with --residual: the correction's bound, a fraction of the actuator limit "
         "(default 0.2)",
+    )
+    p_train.add_argument(
+        "--residual-mask",
+        metavar="ENTRIES",
+        help="with --residual: comma-separated observation entries the correction does not "
+        "read, e.g. q1,q2,r1,r2 for a correction that sees the errors only (default: the env's "
+        "error integral ie* when BASE has an integrator of its own, else none)",
     )
     p_train.add_argument(
         "--imitate",

@@ -31,10 +31,13 @@ def train_command(run: Path) -> str:
     """The ``armbench train`` command of a residual run (from its ``config.json``)."""
     cfg = json.loads((run / "config.json").read_text())
     c = cfg["config"]
+    mask = ",".join(c["residual"].get("masked_inputs") or ()) or '""'
     return (
         f"armbench train --algo {c['algo']} --task {c['task']} --residual "
         f"{c['residual']['base']} --residual-fraction {c['residual']['fraction']:g} "
-        f"--seed {c['seed']} --timesteps {cfg['timesteps']} --eval-freq {c['eval_freq']}"
+        f"--residual-mask {mask} --seed {c['seed']} --timesteps {cfg['timesteps']} "
+        f"--eval-freq {c['eval_freq']}"
+        + "".join(f" --hyperparams {k}={v}" for k, v in sorted(c.get("overrides", {}).items()))
     )
 
 

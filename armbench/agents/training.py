@@ -380,7 +380,8 @@ def _train_in(
     if resumed:
         restore_evaluations(evaluation, resumed)
         _restore_best(run, resumed, train_env, config, hp, algo_cls)
-    if cloned:
+    if cloned or (config.residual is not None and resumed is None):
+        # a clone, or a residual agent at step 0 (its base): RL must beat it to replace it
         _evaluate_clone(evaluation, model, venv, eval_env, config, hp, run)
     warmup = config.imitation.critic_warmup if config.imitation else 0
     callbacks = [
@@ -512,7 +513,7 @@ def _start_from_clone(
         write_atomic(run / DEMONSTRATIONS, buf.getvalue())
         _regularize(model, venv, config.imitation, demos, seed)
     extra = {
-        "name": f"{config.algo}-{config.task}",
+        "name": agent_name(config),
         "timesteps": 0,
         "seed": config.seed,
         "hyperparameters": dataclasses.asdict(hp),
@@ -586,8 +587,9 @@ def _evaluate_clone(
     hp: Any,
     run: Path,
 ) -> None:
-    """Evaluate the clone as the run's first evaluation (at 0 env steps) and export it as the
-    best agent so far: reinforcement learning must beat the clone to replace it."""
+    """Evaluate the clone (or a residual agent before its first update: its base) as the run's
+    first evaluation (at 0 env steps) and export it as the best agent so far: reinforcement
+    learning must beat it to replace it."""
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
@@ -615,7 +617,7 @@ def _evaluate_clone(
             ep_lengths=evaluation.evaluations_length,
         )
     extra = {
-        "name": f"{config.algo}-{config.task}",
+        "name": agent_name(config),
         "timesteps": 0,
         "seed": config.seed,
         "best_mean_reward": evaluation.best_mean_reward,

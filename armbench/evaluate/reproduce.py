@@ -32,6 +32,7 @@ from armbench.analysis.loops import (
     singular_values,
     step_metrics,
 )
+from armbench.analysis.plotting import subplots
 from armbench.analysis.psm import (
     PSMResult,
     characteristic_basis,
@@ -157,15 +158,6 @@ def row(entry: Published, measured: float) -> ReproRow:
 
 
 # ------------------------------------------------------------------------------ figures
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 @dataclass(frozen=True)
 class Figure:
     """A re-created figure: its file and what the original shows."""
@@ -178,7 +170,6 @@ def _save(fig: Any, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    _plt().close(fig)
     return path
 
 
@@ -305,8 +296,7 @@ def _bhadra(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
 
     figures: list[Figure] = []
     if out is not None:
-        plt = _plt()
-        fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+        fig, axes = subplots(1, 2, figsize=(10, 3.6))
         for ax, (t, y), name in zip(axes, responses, ("theta1", "theta2"), strict=True):
             ax.plot(t, y[:, 0], label="theta1")
             ax.plot(t, y[:, 1], label="theta2")
@@ -320,7 +310,7 @@ def _bhadra(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
         ))  # fmt: skip
         w = np.logspace(-2, 3, 400)
         loop = make_loop(plant_deg, design.controller)
-        fig, ax = plt.subplots(figsize=(6, 4))
+        fig, ax = subplots(figsize=(6, 4))
         for sys, label in ((tl, "target loop (Kalman filter)"), (loop.loop_output, "recovered")):
             svs = singular_values(sys, w)
             ax.loglog(w, svs[:, 0], label=f"{label}, max")
@@ -380,8 +370,7 @@ def _khan(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
 
     figures: list[Figure] = []
     if out is not None:
-        plt = _plt()
-        fig, ax = plt.subplots(figsize=(6, 3.6))
+        fig, ax = subplots(figsize=(6, 3.6))
         ax.plot(t, e)
         ax.axvline(recovery, color="k", lw=0.5, ls="--", label=f"1 % of peak: {recovery:.0f} s")
         ax.set(title="[Khan] design, 100 N m at both joints (linear model)", xlabel="t (s)",
@@ -612,8 +601,7 @@ def _marques(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
 
     figures: list[Figure] = []
     if out is not None:
-        plt = _plt()
-        fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+        fig, axes = subplots(1, 3, figsize=(13, 3.6))
         for ax, region in zip(axes[:2], ("stable", "inverted"), strict=False):
             for v, y in curves[region]:
                 ax.plot(np.arange(1, y.size + 1) * 1e-3, y, label=f"{v:g} V")
@@ -657,8 +645,7 @@ def _cs223a(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
 
     figures: list[Figure] = []
     if out is not None:
-        plt = _plt()
-        fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+        fig, axes = subplots(1, 2, figsize=(10, 3.6))
         dt_rr = float(rr_env.unwrapped.dt)  # type: ignore[attr-defined]
         t = np.arange(1, len(xs_rr) + 1) * dt_rr
         axes[0].plot(t, xs_rr[:, 0], label="e1")
@@ -688,13 +675,12 @@ def _keel(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
     m = {"keel/rho": res.rho, "keel/omega": res.omega}
     figures: list[Figure] = []
     if out is not None:
-        plt = _plt()
         basis = characteristic_basis(
             loop.plant_num, loop.plant_den, len(loop.controller_num), len(loop.controller_den)
         )
         w = np.logspace(-2, 4, 4000)
         norms = psm_sweep(basis, res.coefficients, w)
-        fig, ax = plt.subplots(figsize=(6, 3.6))
+        fig, ax = subplots(figsize=(6, 3.6))
         ax.loglog(w, norms)
         ax.plot([res.omega], [res.rho], "o", label=f"rho = {res.rho:.9f} at {res.omega:.4f} rad/s")
         ax.set(title="Keel-Bhattacharyya example 1: PSM sweep", xlabel="omega (rad/s)",

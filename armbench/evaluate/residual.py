@@ -77,13 +77,16 @@ def masked_inputs(task: str, base: str) -> tuple[str, ...]:
     return tuple(n for n in env.obs_names if n.startswith("ie"))
 
 
-def training_residual(task: str, base: str, fraction: float) -> Residual:
+def training_residual(
+    task: str, base: str, fraction: float, mask: tuple[str, ...] | None = None
+) -> Residual:
     """The :class:`~armbench.agents.residual.Residual` of ``armbench train --residual BASE``
     on ``task``: ``base`` with its version, over :func:`training_ranges`, with the log-cost
-    reward whose floor is :func:`nominal_cost_floor` and the :func:`masked_inputs`."""
+    reward whose floor is :func:`nominal_cost_floor`, not reading ``mask`` (default: the
+    :func:`masked_inputs`)."""
     rnd, delay = training_ranges(task)
     return Residual(
-        masked_inputs=masked_inputs(task, base),
+        masked_inputs=masked_inputs(task, base) if mask is None else mask,
         base=base,
         fraction=fraction,
         randomization=rnd,

@@ -127,6 +127,8 @@ def test_a_residual_run_names_its_base_and_keeps_masked_inputs_at_zero(tmp_path:
     assert np.all(first[:, cols] == 0.0)
     assert np.any(first[:, [i for i in range(first.shape[1]) if i not in cols]] != 0.0)
     assert json.loads((run / "config.json").read_text())["config"]["residual"]["base"]
+    # the first evaluation is of the base itself (step 0): RL must beat it
+    assert int(np.load(run / "eval" / "evaluations.npz")["timesteps"][0]) == 0
 
 
 def test_a_residual_run_needs_its_base(tmp_path: Path) -> None:

@@ -33,6 +33,23 @@ def test_drawing_figures_keeps_the_callers_matplotlib_backend() -> None:
     assert done.stdout.split() == ["svg", "0"]  # the backend kept, no figure left in pyplot
 
 
+def test_reproducing_a_document_keeps_the_callers_matplotlib_backend() -> None:
+    """``armbench reproduce``'s figures are drawn without pyplot too."""
+    code = (
+        "import matplotlib, tempfile\n"
+        "matplotlib.use('svg')\n"
+        "from armbench.evaluate.reproduce import write\n"
+        "write(tempfile.mkdtemp(), ['khan'])\n"
+        "import matplotlib.pyplot as plt\n"
+        "print(matplotlib.get_backend(), len(plt.get_fignums()))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=False, timeout=300
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["svg", "0"]
+
+
 def test_a_scenario_registered_after_a_call_is_seen() -> None:
     """No cache over the public, mutable ``SCENARIOS``: a label read before its scenario was
     registered is not stuck on the unknown answer."""
