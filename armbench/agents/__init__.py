@@ -142,6 +142,7 @@ __all__ = [
     "TrainConfig",
     "UntrustedFileError",
     "import_agent",
+    "is_residual_name",
     "load",
     "load_hyperparameters",
     "shipped_agents",

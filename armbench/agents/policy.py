@@ -152,7 +152,22 @@ class LearnedPolicy:
         episode_start: npt.NDArray[Any] | None = None,
         deterministic: bool = True,
     ) -> tuple[npt.NDArray[np.float32], FloatArray | None]:
-        """SB3-compatible: actions (and the hold state when ``action_repeat > 1``)."""
+        """SB3-compatible: actions (and the hold state when ``action_repeat > 1``).
+
+        Raises
+        ------
+        TypeError
+            A residual agent's network (its actions are a correction of its base's input, not
+            an input): deploy it with :func:`armbench.evaluate.residual.residual_policy`.
+        """
+        if self.meta.get("residual") is not None:
+            base = self.meta["residual"].get("base")
+            raise TypeError(
+                f"{self.name!r} is a residual agent: its network's output is a correction of "
+                f"{base!r}'s input, not an input. Deploy it with its base: "
+                "armbench.evaluate.residual.residual_policy(armbench.agents.load(name, env), env) "
+                "(armbench evaluate does this for it)"
+            )
         batch, single = as_batch(observation)
         a = self.actions(batch)
         next_state = None

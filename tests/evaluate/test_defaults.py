@@ -6,7 +6,13 @@ from collections import Counter
 
 import pytest
 
-from armbench.agents import agent_generation, agent_groups, newest_agents, shipped_agents
+from armbench.agents import (
+    agent_generation,
+    agent_groups,
+    is_residual_name,
+    newest_agents,
+    shipped_agents,
+)
 from armbench.evaluate.api import FIRST_SEED, plan
 from armbench.evaluate.controllers import default_controllers, expand_groups
 from armbench.evaluate.report import category
@@ -19,13 +25,18 @@ def test_the_default_agents_are_the_newest_generation() -> None:
     newest = set(newest_agents())
     assert newest <= names
     assert not (set(shipped_agents()) - newest) & names  # no older generation by default
-    assert all(agent_generation(n) == 2 for n in newest)  # today's newest: the v2 agents
+    plain = {n for n in newest if not is_residual_name(n)}
+    assert all(agent_generation(n) == 2 for n in plain)  # today's newest: the v2 agents
+    assert set(agent_groups()["agents-residual"]) <= names  # and the residual ones
     assert "ppo-khan-tracking" not in names and "ppo-khan-tracking-v2" in names
 
 
 def test_agent_groups_expand_in_order_and_once() -> None:
     groups = agent_groups()
-    assert set(groups["agents-v0"]) == {n for n in shipped_agents() if not n.endswith("-v2")}
+    assert set(groups["agents-v0"]) == {
+        n for n in shipped_agents() if not n.endswith("-v2") and not is_residual_name(n)
+    }
+    assert groups["agents-residual"] and all(is_residual_name(n) for n in groups["agents-residual"])
     assert groups["agents"] == newest_agents()
     assert sorted(groups["agents-all"]) == shipped_agents()
     out = expand_groups(["lqr", "agents-v0", "ppo-khan-tracking"])

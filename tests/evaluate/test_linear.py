@@ -18,7 +18,7 @@ import pytest
 from scipy.optimize import brentq, linear_sum_assignment
 
 import armbench  # noqa: F401  (registers the envs)
-from armbench.agents import AGENT_TASKS, load, shipped_agents
+from armbench.agents import AGENT_TASKS, is_residual_name, load, shipped_agents
 from armbench.analysis.loops import (
     Loop,
     closed_loop_matrix,
@@ -211,7 +211,13 @@ def test_multivariable_margins_and_peaks_equal_analytic() -> None:
 #: the shipped agents whose map is their network alone (a rate agent's previous input is a
 #: state: its map is the generic one, finite differences only; its loop is checked by the
 #: v2 cards' tests)
-NETWORK_AGENTS = [n for n in shipped_agents() if load(n).meta.get("action_mode") != "rate"]
+#: (a residual agent's network is a correction: its map with its base is tested in
+#: tests/evaluate/test_residual.py)
+NETWORK_AGENTS = [
+    n
+    for n in shipped_agents()
+    if load(n).meta.get("action_mode") != "rate" and not is_residual_name(n)
+]
 
 
 def forward_rounding_bound(agent, o: np.ndarray, scale: np.ndarray) -> np.ndarray:

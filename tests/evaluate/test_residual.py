@@ -269,3 +269,13 @@ def test_a_shipped_cards_cases_are_what_the_agent_does(name: str) -> None:
             measured.append((_pct(float(np.mean(ok))), _num(sc[(len(sc) - 1) // 2], 4)))
         (sa, ma), (sb, mb) = measured
         assert cases[label][1:5] == [sa, sb, ma, mb], label
+
+
+def test_a_residual_agents_network_alone_refuses_to_act(tmp_path: Path, residual_agent) -> None:
+    """Its output is a correction: acting with it alone would be silently wrong."""
+    path = residual_agent(tmp_path / "agent", "bhadra-upright", "lqr")
+    scenario, case = _case("bhadra-step-q1")
+    env = design_env(scenario.design_config(case))
+    agent = load(str(path), env=env)
+    with pytest.raises(TypeError, match="residual agent.*residual_policy"):
+        agent.predict(env.reset(seed=0)[0])
