@@ -9,6 +9,19 @@ from pathlib import Path
 from types import TracebackType
 
 
+def unique_slug(name: str, used: set[str], fallback: str = "entry") -> str:
+    """A file name for ``name``: its letters, digits and ``._-+`` (anything else ``_``), at
+    most 60 characters (``fallback`` when none is left), made unique among ``used`` with a
+    ``-2``, ``-3``... suffix; added to ``used``."""
+    base = "".join(c if c.isalnum() or c in "._-+" else "_" for c in name)[:60] or fallback
+    slug, n = base, 1
+    while slug in used:
+        n += 1
+        slug = f"{base}-{n}"
+    used.add(slug)
+    return slug
+
+
 def write_atomic(path: Path, text: str | bytes) -> None:
     """Write ``text`` (or bytes) to ``path`` via a temporary file in the same directory and a
     rename, so a reader never sees a partly written file."""

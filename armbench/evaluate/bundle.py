@@ -48,6 +48,7 @@ from armbench.evaluate.controllers import ALIASES, ControllerSpec, default_contr
 from armbench.evaluate.results import from_csv, sort_rows, to_csv
 from armbench.evaluate.scenarios import SCENARIOS, Scenario
 from armbench.evaluate.storage import decode_value, rows_digest
+from armbench.files import unique_slug
 
 #: The files of an agent directory a bundle carries (never SB3's pickles).
 AGENT_FILES = ("agent.json", "weights.npz", "manifest.json", "card.md")
@@ -87,13 +88,7 @@ def suite_digest(scenarios: Sequence[dict[str, Any]]) -> str:
 
 
 def _slug(name: str, used: set[str]) -> str:
-    base = "".join(c if c.isalnum() or c in "._-+" else "_" for c in name)[:60] or "entry"
-    slug, n = base, 1
-    while slug in used:
-        n += 1
-        slug = f"{base}-{n}"
-    used.add(slug)
-    return slug
+    return unique_slug(name, used, "entry")
 
 
 def _agent_dir(spec: ControllerSpec) -> Path:

@@ -31,6 +31,7 @@ from armbench.evaluate.figures import pareto_front, pareto_points
 from armbench.evaluate.report import CATEGORIES, TaskTables, leaderboard, task_of
 from armbench.evaluate.results import wilson
 from armbench.evaluate.timing import DecisionTime, decision_times
+from armbench.files import unique_slug
 
 ASSETS = ("tablesort.min.js", "tablesort.number.min.js", "tablesort-LICENCE.txt", "site.css")
 
@@ -59,13 +60,7 @@ def esc(value: Any) -> str:
 
 
 def _slug(name: str, used: set[str]) -> str:
-    base = "".join(c if c.isalnum() or c in "-_." else "_" for c in name)[:60] or "x"
-    slug, n = base, 1
-    while slug in used:
-        n += 1
-        slug = f"{base}-{n}"
-    used.add(slug)
-    return slug
+    return unique_slug(name, used, "x")
 
 
 def check_compatible(bundles: Sequence[Bundle], names: Sequence[str]) -> None:
