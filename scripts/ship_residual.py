@@ -6,7 +6,8 @@ base (``armbench train --residual BASE``, one per seed). Every seed's best evalu
 (:func:`armbench.evaluate.evaluate`); each seed gets the verdicts of
 :mod:`armbench.evaluate.residual_verdicts`. The median seed by robustness IQM ratio ships as
 ``armbench/agents/pretrained/<algo>-<task>-residual/`` with ``card.md`` showing every seed;
-``--dry-run`` prints the card without shipping. ``--work DIR`` keeps the evaluation (resumable).
+``--dry-run`` prints the card without shipping. ``--work DIR`` keeps the evaluation (resumable);
+``--notes FILE`` adds a "What was tried" section (the variants that did not ship, with numbers).
 """
 
 from __future__ import annotations
@@ -47,6 +48,9 @@ def main() -> None:
     parser.add_argument("--dry-run", action="store_true")
     parser.add_argument("--work", type=Path)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument(
+        "--notes", type=Path, help="markdown of what was tried, for the card's own section"
+    )
     args = parser.parse_args()
     metas = [read_agent(run / "agent-best")[0] for run in args.runs]
     task, base = metas[0]["task"], metas[0]["residual"]["base"]
@@ -91,6 +95,9 @@ def main() -> None:
     name = f"{metas[0]['algo']}-{task}-residual"
     meta = next(m for m in metas if int(m["seed"]) == shipped.seed)
     card = residual_card(name, meta, verdicts, shipped, rows, cases, seeds_n)
+    if args.notes is not None:
+        head, _, tail = card.partition("## Reproduce")
+        card = f"{head}## What was tried\n\n{args.notes.read_text().strip()}\n\n## Reproduce{tail}"
     print(card)
     if args.dry_run:
         return
