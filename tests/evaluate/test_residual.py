@@ -233,7 +233,7 @@ def test_the_report_judges_a_residual_agent_against_its_base(tmp_path: Path) -> 
 
 
 def _card_cases(card: str) -> dict[str, list[str]]:
-    section = card.split("## The shipped agent", 1)[1].split("## Reproduce", 1)[0]
+    section = card.split("## The shipped agent", 1)[1].split("\n## ", 1)[0]
     rows = [ln.strip("|").split("|") for ln in section.splitlines() if ln.startswith("| ")]
     return {cells[0].strip(): [c.strip() for c in cells[1:]] for cells in rows[2:]}
 
