@@ -54,7 +54,7 @@ def _ratio(v: ResidualVerdict, cat: str) -> str:
     note = ""
     if c.iqm_ratio == 0.0 or math.isinf(c.iqm_ratio) or math.isnan(c.iqm_ratio):
         note = " (an IQM is infinite: a quarter or more of the episodes were lost)"
-    return f"{_num(c.iqm_ratio)} [{_num(c.ci[0])}, {_num(c.ci[1])}]{note}"
+    return f"{_num(c.iqm_ratio, 4)} [{_num(c.ci[0], 4)}, {_num(c.ci[1], 4)}]{note}"
 
 
 def _significance(v: ResidualVerdict, cat: str) -> str:
