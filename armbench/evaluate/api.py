@@ -27,6 +27,7 @@ from armbench.evaluate.episodes import design_env
 from armbench.evaluate.figures import prune_stale_figures, start_figures, write_figures
 from armbench.evaluate.notices import notify
 from armbench.evaluate.report import TaskTables, build_report, leaderboard_markdown, unit_files
+from armbench.evaluate.residual_cards import residual_markdown
 from armbench.evaluate.results import cell_table, sort_rows, write_tables
 from armbench.evaluate.runner import (
     Row,
@@ -379,7 +380,15 @@ def _write_outputs(
         tables = TaskTables.build(rows, cells=cells)
         write_tables(rows, out)
         drawn = drawing.result() if drawing is not None else None
-    return build_report(out, rows, meta, drawn, finished, tables), tables
+    return build_report(
+        out,
+        rows,
+        meta,
+        drawn,
+        finished,
+        tables,
+        residual_markdown(rows, meta.get("residual_pairs", ())),
+    ), tables
 
 
 def _check_unique(specs: Sequence[ControllerSpec]) -> None:
@@ -433,7 +442,15 @@ def report(out_dir: str | Path, command: str = "") -> str:
         units = unit_files(out, meta.get("unit_keys"))
         tables = TaskTables.build(rows)
         drawn = write_figures(out, rows, units=units, cells=tables.cells)
-        text = build_report(out, rows, meta, drawn, units, tables)
+        text = build_report(
+            out,
+            rows,
+            meta,
+            drawn,
+            units,
+            tables,
+            residual_markdown(rows, meta.get("residual_pairs", ())),
+        )
         write_summary_tables(out, tables, units)
         return text
 

@@ -606,11 +606,14 @@ def build_report(
     figures: Sequence[Path] | None,
     units: Sequence[dict[str, Any]] | None = None,
     tables: TaskTables | None = None,
+    sections: Sequence[str] = (),
 ) -> str:
     """Write ``report.md`` into ``out_dir`` and return the markdown; ``figures`` are the PNGs
     drawn for it (:func:`armbench.evaluate.figures.write_figures`), None when not drawn.
     ``units``: the run's units as :func:`unit_files` reads them (None: read them);
-    ``tables``: :meth:`TaskTables.build` of ``rows`` (None: built here)."""
+    ``tables``: :meth:`TaskTables.build` of ``rows`` (None: built here); ``sections``: markdown
+    lines inserted before the robustness tables (the residual agents' verdicts,
+    :func:`armbench.evaluate.residual_cards.residual_markdown`)."""
     from armbench.evaluate.video import videos_markdown
 
     drawn = list(figures or ())
@@ -692,9 +695,7 @@ def build_report(
         "",
         *_scenario_tables(rows, tables.cells),
     ]
-    from armbench.evaluate.residual_cards import residual_markdown
-
-    lines += residual_markdown(rows, meta.get("residual_pairs", ()))
+    lines += list(sections)
     sweeps = _sweep_tables(rows, tables.cells)
     if sweeps:
         lines += [
