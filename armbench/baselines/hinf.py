@@ -37,7 +37,6 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import linalg
 
-from armbench.envs import make_model
 from armbench.errors import DesignError, SynthesisError, SynthesisTimeout
 
 Array = NDArray[np.float64]
@@ -510,80 +509,6 @@ def loops(
 
 
 # ----------------------------------------------------------------------------- [Marques]
-
-
-def _tustin_to_continuous(Gd: ct.StateSpace) -> ct.StateSpace:
-    """Inverse Tustin map z = (1 + sT/2)/(1 − sT/2) of a discrete state-space model."""
-    Ad, Bd, Cd, Dd = _mats(Gd)
-    T, eye = float(Gd.dt), np.eye(Ad.shape[0])
-    A = (2.0 / T) * np.linalg.solve(eye + Ad, Ad - eye)
-    Minv = np.linalg.inv((eye + Ad) * T / 2.0)
-    return ct.ss(A, Minv @ Bd, Cd @ (eye - (T / 2.0) * A), Dd - (T / 2.0) * Cd @ Minv @ Bd)
-
-
-def marques_design_plant(
-    *, d_frequency: float = 100.0, tustin_preprocess: bool = False, sample_time: float = 0.05
-) -> ct.StateSpace:
-    """Hanging one-link model with ``D = +|G(j·d_frequency)|`` (the document's nonzero D term).
-
-    Note ``|G(j100)|`` = 0.0030 for the model; the document's "≈ 0.0008" is ``|G(j193)|``.
-    A positive D puts the new zeros at −1.46 ± 100j (a negative one would put a real zero in
-    the RHP). With ``tustin_preprocess`` the plant is instead ZOH-discretised at ``sample_time`` and
-    mapped back by Tustin; that model is biproper by itself (D ≈ −0.00047) and keeps it.  It
-    has zeros at −1638 (the published controller's pole at −1658) and at +2/T = +40 rad/s.
-    """
-    G = make_model("marques").linearize([0.0])
-    if tustin_preprocess:
-        if not (np.isfinite(sample_time) and sample_time > 0):
-            raise DesignError(f"sample_time must be positive (got {sample_time})")
-        return _tustin_to_continuous(ct.sample_system(G, sample_time, method="zoh"))
-    if not (np.isfinite(d_frequency) and d_frequency > 0):
-        raise DesignError(f"d_frequency must be positive rad/s (got {d_frequency})")
-    d = abs(complex(ct.evalfr(G, 1j * d_frequency)))
-    return ct.ss(G.A, G.B, G.C, [[d]])
-
-
-def marques_weights(
-    *,
-    s_dc: float = 0.01,
-    s_hf: float = 2.0,
-    s_wc: float = 5.0,
-    effort: float = 50.0,
-    effort_corner: float = 100.0,
-    t_dc: float = 1.25,
-    t_hf: float = 0.01,
-    t_wc: float = 60.0,
-    zeta: float = 0.7,
-) -> tuple[ct.StateSpace, ct.StateSpace, ct.StateSpace]:
-    """Reconstructed [Marques] weights (W1, W2, W3); the document's own formula is ambiguous.
-
-    - ``W1 = 1/gen_filter(s_dc, s_hf, s_wc, ζ, ζ)``: the ``|S|`` bound is −40 dB at DC, rises
-      40 dB/dec from about ωc/√α ≈ 3.5 rad/s and tops out at +6 dB (peak-sensitivity bound).
-    - ``W3 = 1/gen_filter(t_dc, t_hf, t_wc, ζ, ζ)``: the ``|T|`` bound is +2 dB up to ≈ 60 rad/s
-      and then falls 40 dB/dec to −40 dB (roll-off of T above ~100 rad/s).
-    - ``W2 = (s/ωe + 1) / (effort · (s/(100 ωe) + 1))``: ``|K S|`` ≲ ``effort`` V/V up to
-      ``effort_corner`` rad/s, 40 dB less at high frequency (keeps K from growing where the
-      design plant's artificial D term would matter, and bounds the ±10 V input).
-    """
-    if not (effort > 0 and effort_corner > 0):
-        raise DesignError("effort and effort_corner must be positive")
-    W1 = ct.ss(1 / gen_filter(s_dc, s_hf, s_wc, zeta, zeta))
-    W3 = ct.ss(1 / gen_filter(t_dc, t_hf, t_wc, zeta, zeta))
-    W2 = ct.ss(ct.tf([1.0 / effort_corner, 1.0], [1.0 / (100 * effort_corner), 1.0]) / effort)
-    return W1, W2, W3
-
-
-def marques_mixsyn(
-    *,
-    weights: tuple[Weight, Weight, Weight] | None = None,
-    plant: ct.StateSpace | None = None,
-    gamma_factor: float = 1.1,
-    timeout_s: float = 120.0,
-) -> HinfDesign:
-    """[Marques] mixed-sensitivity design on :func:`marques_design_plant` (10 % suboptimal γ)."""
-    W1, W2, W3 = weights if weights is not None else marques_weights()
-    G = plant if plant is not None else marques_design_plant()
-    return mixsyn_design(G, W1, W2, W3, timeout_s=timeout_s, gamma_factor=gamma_factor)
 
 
 # ----------------------------------------------------------------------------- two-link arm

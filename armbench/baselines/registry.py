@@ -22,7 +22,7 @@ from armbench.baselines.design import (
     design_pd,
     design_servo_lqr,
 )
-from armbench.baselines.hinf import arm_mixsyn, marques_mixsyn
+from armbench.baselines.hinf import arm_mixsyn
 from armbench.baselines.loopshaping import (
     WeightsWarning,
     auto_pd_weights,
@@ -30,7 +30,7 @@ from armbench.baselines.loopshaping import (
     loop_shaping_synthesis,
 )
 from armbench.baselines.lqg import design_lqg_ltr, observer_antiwindup_gain
-from armbench.baselines.marques import marques_controller
+from armbench.baselines.marques import marques_controller, marques_mixsyn
 from armbench.baselines.mpc import MPCOptions
 from armbench.baselines.nmpc import NMPCOptions
 from armbench.baselines.options import (

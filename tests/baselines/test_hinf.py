@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from armbench.baselines import hinf
+from armbench.baselines import marques as mq
 from armbench.envs import make_model
 from armbench.errors import DesignError, SynthesisError, SynthesisTimeout
 
@@ -46,12 +47,12 @@ def inverted() -> ct.StateSpace:
 
 @pytest.fixture(scope="module")
 def design_plant() -> ct.StateSpace:
-    return hinf.marques_design_plant()
+    return mq.marques_design_plant()
 
 
 @pytest.fixture(scope="module")
 def marques() -> hinf.HinfDesign:
-    return hinf.marques_mixsyn()
+    return mq.marques_mixsyn()
 
 
 # ----------------------------------------------------------------------------- gen_filter, plant
@@ -82,7 +83,7 @@ def test_design_plant_d_term(hanging: ct.StateSpace, design_plant: ct.StateSpace
 
 def test_tustin_preprocessing_matches_zoh_model(hanging: ct.StateSpace) -> None:
     T = 0.05
-    Gt = hinf.marques_design_plant(tustin_preprocess=True, sample_time=T)
+    Gt = mq.marques_design_plant(tustin_preprocess=True, sample_time=T)
     Gz = ct.sample_system(hanging, T, method="zoh")
     for w in (0.1, 3.0, 10.0, 100.0):
         z = (1 + 1j * w * T / 2) / (1 - 1j * w * T / 2)
@@ -180,13 +181,13 @@ def test_a_problem_is_solved_once_per_process(monkeypatch: pytest.MonkeyPatch) -
 
     monkeypatch.setattr(hinf, "_run_bounded", counted)
     hinf._solved.cache_clear()
-    a = hinf.marques_mixsyn()
-    b = hinf.marques_mixsyn()
+    a = mq.marques_mixsyn()
+    b = mq.marques_mixsyn()
     assert calls == [1.1]
     for x, y in zip(ct.ssdata(a.K), ct.ssdata(b.K), strict=True):
         np.testing.assert_array_equal(x, y)
     assert a.K is not b.K
-    hinf.marques_mixsyn(gamma_factor=1.2)
+    mq.marques_mixsyn(gamma_factor=1.2)
     assert calls == [1.1, 1.2]
     hinf._solved.cache_clear()
 
@@ -333,7 +334,7 @@ def test_hinfsyn_d21_rank(clock: Clock) -> None:
 @pytest.mark.parametrize("tiny", [1e-3, 1e-6])
 def test_timeout_kills_the_child(tiny: float, clock: Clock) -> None:
     with pytest.raises(SynthesisTimeout, match="timeout_s") as info:
-        hinf.marques_mixsyn(timeout_s=tiny)
+        mq.marques_mixsyn(timeout_s=tiny)
     assert isinstance(info.value, TimeoutError) and isinstance(info.value, SynthesisError)
     assert clock() < PRECHECK_BOUND_S
     assert _no_children()

@@ -277,5 +277,5 @@ def test_a_residual_agents_network_alone_refuses_to_act(tmp_path: Path, residual
     scenario, case = _case("bhadra-step-q1")
     env = design_env(scenario.design_config(case))
     agent = load(str(path), env=env)
-    with pytest.raises(TypeError, match="residual agent.*residual_policy"):
+    with pytest.raises(TypeError, match=r"residual agent.*residual_policy"):
         agent.predict(env.reset(seed=0)[0])
