@@ -46,6 +46,7 @@ from armbench.evaluate.metrics import (
     disturbance_error_rms,
     episode_score,
     recovery_time,
+    steady_state_samples,
     tracking_metrics,
     trajectory_step_metrics,
 )
@@ -551,7 +552,7 @@ def _joint_metrics(
     if scenario.step_time is not None:
         out.update(trajectory_step_metrics(traj, step_time=scenario.step_time))
     else:  # as in trajectory_step_metrics: the mean error over the last tenth of the record
-        n_ss = -(-traj.t.size // 10)
+        n_ss = steady_state_samples(traj.t.size)
         out["steady_state_error"] = np.mean(traj.error[-n_ss:], axis=0)
     if twin is not None:
         comparable = not twin.diverged and twin.t.size == traj.t.size

@@ -284,6 +284,16 @@ def _step_split(traj: Trajectory, step_time: float) -> tuple[FloatArray, FloatAr
     return y_initial, r_f, post
 
 
+#: the steady state of a record: its last ``1 / STEADY_STATE_DIVISOR`` (rounded up)
+STEADY_STATE_DIVISOR = 10
+
+
+def steady_state_samples(n_samples: int) -> int:
+    """The samples a record's steady-state error is the mean over: its last
+    ``ceil(n_samples / STEADY_STATE_DIVISOR)`` (the last tenth)."""
+    return -(-int(n_samples) // STEADY_STATE_DIVISOR)
+
+
 def trajectory_step_metrics(
     traj: Trajectory, *, settling_band: float = 0.02, step_time: float = 0.0
 ) -> dict[str, FloatArray]:
@@ -313,7 +323,7 @@ def trajectory_step_metrics(
     y_initial, r_f, post = _step_split(traj, step_time)
     times = np.concatenate(([0.0], traj.t[post] - step_time))
     ys = np.vstack((y_initial, traj.y[post]))
-    n_ss = min(-(-traj.t.size // 10), int(np.count_nonzero(post)))
+    n_ss = min(steady_state_samples(traj.t.size), int(np.count_nonzero(post)))
     out = {name: np.full(traj.y.shape[1], np.nan) for name in STEP_METRICS}
     out["steady_state_error"] = np.mean(r_f - traj.y[-n_ss:], axis=0)
     for j in range(traj.y.shape[1]):

@@ -374,3 +374,12 @@ def test_metric_names():
     assert {"disturbance_attenuation", "recovery_time_s"} < set(METRIC_NAMES)
     assert all(re.fullmatch(r"[a-z][a-z0-9_]*", n) for n in METRIC_NAMES)
     assert WHOLE_LOOP_METRICS == ("success", "diverged")
+
+
+def test_the_steady_state_is_the_last_tenth_rounded_up() -> None:
+    import math
+
+    from armbench.evaluate.metrics import steady_state_samples
+
+    for n in (1, 9, 10, 11, 99, 500, 6001):
+        assert steady_state_samples(n) == math.ceil(n / 10)
