@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from armbench.evaluate.episodes import design_env
-from armbench.evaluate.report import category, task_of
+from armbench.evaluate.report import category, score_blocks, success_blocks, task_of
 from armbench.evaluate.runner import Row
 from armbench.evaluate.scenarios import SCENARIOS
 from armbench.evaluate.stats import (
@@ -165,21 +165,6 @@ def verdict_category(label: str) -> str:
     return "tracking" if overrides.get("params") else NOMINAL_CATEGORY
 
 
-def _episode_values(
-    rows: Sequence[Row], controller: str, metric: str
-) -> dict[tuple[str, int], float]:
-    out: dict[tuple[str, int], float] = {}
-    for r in rows:
-        if (
-            r["controller"] == controller
-            and r["metric"] == metric
-            and r["seed"] is not None
-            and r["joint"] is None
-        ):
-            out[(r["scenario"], int(r["seed"]))] = float(r["value"])
-    return out
-
-
 def _variation(rows: Sequence[Row], controller: str) -> dict[tuple[str, int], float]:
     """Mean ``input_variation_per_s`` over the joints of each episode (NaN: lost)."""
     per: dict[tuple[str, int], list[float]] = {}
@@ -226,9 +211,9 @@ def residual_verdict(
     :func:`armbench.evaluate.linear.linear_analysis` on ``<task>-linear``.
     """
     mine = [r for r in rows if task_of(r["scenario"]) == task]
-    scores = {c: _episode_values(mine, c, "score") for c in (agent, base)}
-    success = {c: {k: v == 1.0 for k, v in _episode_values(mine, c, "success").items()}
-               for c in (agent, base)}  # fmt: skip
+    blocks, met = score_blocks(mine), success_blocks(mine)
+    scores = {c: blocks.get(c, {}) for c in (agent, base)}
+    success = {c: met.get(c, {}) for c in (agent, base)}
     keys = sorted(set(scores[agent]) & set(scores[base]))
     tests: dict[str, tuple[int, int, float, float, tuple[float, float], float, float]] = {}
     for cat in (*GAIN_CATEGORIES, NOMINAL_CATEGORY):
