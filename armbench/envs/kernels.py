@@ -12,12 +12,11 @@ Kernels are private; the public entry points are :mod:`armbench.envs.models` and
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numba as nb
 import numpy as np
 
-from armbench.envs.jit_cache import purge_stale
+from armbench.envs.jit_cache import register as register_kernel_cache
 from armbench.envs.params import (
     KIND_TWO_LINK,
     P_ALPHA11,
@@ -43,9 +42,10 @@ from armbench.envs.params import (
     S_V_COULOMB,
 )
 
-# cache=True: numba keys a cached function on its own file's timestamp only; functions here are
-# inlined into stepper.py, so the cache of both files is dropped when either source changes
-purge_stale(Path(__file__).resolve().parent)
+# cache=True: numba keys a cached function on its own file only, and functions here are inlined
+# into stepper.py and loop.py: their cache lives in a per-user folder keyed by every kernel
+# source (armbench.envs.jit_cache), never in the package
+register_kernel_cache()
 jit_kernel = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 jit_inline = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 #: the threaded kernels: rows shared among numba's threads by ``prange`` (thread count set by the
