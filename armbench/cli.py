@@ -7,6 +7,7 @@ import json
 import math
 import os
 import re
+import shlex
 import sys
 import warnings
 from collections.abc import Callable, Sequence
@@ -40,7 +41,7 @@ def _cmd_envs(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from armbench.evaluate.scenarios import SCENARIOS, SUITES
+    from armbench.evaluate.spec.scenarios import SCENARIOS, SUITES
 
     if args.json:
         print(
@@ -100,8 +101,8 @@ def _progress_printer(enabled: bool) -> Callable[[int, int, Any], None] | None:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from armbench.evaluate.api import evaluate
-    from armbench.evaluate.report import leaderboards_by_task
-    from armbench.evaluate.results import to_csv, to_json_list
+    from armbench.evaluate.reporting.report import leaderboards_by_task
+    from armbench.evaluate.run.results import to_csv, to_json_list
 
     result = evaluate(
         suite_name=args.suite,
@@ -112,7 +113,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         scheduler=args.scheduler,
         progress=_progress_printer(not args.no_progress),
-        command="armbench " + " ".join(sys.argv[1:]),
+        command=args.command_line,
         video=args.video,
         figures=not args.no_figures,
     )
@@ -138,7 +139,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_submit(args: argparse.Namespace) -> int:
-    from armbench.evaluate.bundle import make_bundle
+    from armbench.evaluate.bundles.bundle import make_bundle
 
     made = make_bundle(
         args.out,
@@ -152,7 +153,7 @@ def _cmd_submit(args: argparse.Namespace) -> int:
         video=args.video,
         traces=not args.no_traces,
         archive=args.zip,
-        command="armbench " + " ".join(sys.argv[1:]),
+        command=args.command_line,
         progress=_progress_printer(not args.no_progress),
     )
     print(
@@ -164,7 +165,7 @@ def _cmd_submit(args: argparse.Namespace) -> int:
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
-    from armbench.evaluate.verify import verify_bundle
+    from armbench.evaluate.bundles.verify import verify_bundle
 
     verdict = verify_bundle(
         args.bundle,
@@ -179,7 +180,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
 
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
-    from armbench.evaluate.site import build_site
+    from armbench.evaluate.bundles.site import build_site
 
     site = build_site(args.bundles, args.html, verify_status=args.verified)
     print(f"site: {site.index} ({site.pages} pages, {len(site.entries)} entries)")
@@ -196,10 +197,10 @@ def _split(text: str | None) -> list[str] | None:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from armbench.evaluate.api import report
+    from armbench.evaluate.api import report_document
 
-    text = report(args.dir, command="armbench " + " ".join(sys.argv[1:]))
-    print(text if args.full else text.split("## All tasks pooled")[0].rstrip())
+    document = report_document(args.dir, command=args.command_line)
+    print(document.text if args.full else document.summary)
     return 0
 
 
@@ -216,7 +217,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     env = gym.make(f"armbench/{family}", **kwargs)
     policy = make(args.name, env)
     if args.loop == "evaluator":  # the loop armbench evaluate's *-linear scenarios analyse
-        from armbench.evaluate.closedloop import EVALUATOR_LOOP, linearize_loop
+        from armbench.evaluate.linear.closedloop import EVALUATOR_LOOP, linearize_loop
 
         loop = linearize_loop(policy, env).loop
         summary = design_summary(policy, env, loop, EVALUATOR_LOOP)
@@ -325,7 +326,7 @@ def _cmd_psm(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from armbench.evaluate.reproduce import reproduce, to_markdown, write
+    from armbench.evaluate.papers.reproduce import reproduce, to_markdown, write
 
     names = args.documents or None
     rows = write(args.out, names) if args.out else reproduce(names)
@@ -432,7 +433,7 @@ def _residual(args: argparse.Namespace) -> Any:
     """The ``Residual`` of ``--residual BASE`` (None without it; ``--residual-fraction``
     alone is an error)."""
     from armbench.agents.residual import DEFAULT_FRACTION
-    from armbench.evaluate.residual import training_residual
+    from armbench.evaluate.run.residual import training_residual
 
     if not args.residual:
         for flag, value in (("--residual-fraction", args.residual_fraction),
@@ -459,7 +460,7 @@ def _expert(name: str) -> Any:
 
 def _cmd_controllers(args: argparse.Namespace) -> int:
     from armbench.agents import agent_groups
-    from armbench.evaluate.listing import controller_listing
+    from armbench.evaluate.run.listing import controller_listing
 
     entries = controller_listing()
     if args.json:
@@ -674,19 +675,46 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser.add_argument("--version", action="version", version=f"armbench {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+    _add_controllers_parser(sub)
+    _add_agents_parser(sub)
+    _add_envs_parser(sub)
+    _add_scenarios_parser(sub)
+    _add_evaluate_parser(sub)
+    _add_bundle_parsers(sub)
+    _add_report_parser(sub)
+    _add_design_parser(sub)
+    _add_train_parser(sub)
+    _add_reproduce_parser(sub)
+    _add_analyze_parser(sub)
+    return parser
+
+
+def _add_controllers_parser(sub: Any) -> None:
+    """The ``armbench controllers`` subcommand."""
     p_ctrl = sub.add_parser(
         "controllers",
         help="list every controller name: shipped, registered and plugin (entry points)",
     )
     p_ctrl.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p_ctrl.set_defaults(func=_cmd_controllers)
-    _add_agents_parser(sub)
+
+
+def _add_envs_parser(sub: Any) -> None:
+    """The ``armbench envs`` subcommand."""
     p_envs = sub.add_parser("envs", help="list the registered environment ids")
     p_envs.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p_envs.set_defaults(func=_cmd_envs)
+
+
+def _add_scenarios_parser(sub: Any) -> None:
+    """The ``armbench scenarios`` subcommand."""
     p_sc = sub.add_parser("scenarios", help="list the evaluation scenarios and suites")
     p_sc.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p_sc.set_defaults(func=_cmd_scenarios)
+
+
+def _add_evaluate_parser(sub: Any) -> None:
+    """The ``armbench evaluate`` subcommand."""
     p_ev = sub.add_parser(
         "evaluate",
         help="compare controllers and agents on a scenario suite (the main job)",
@@ -740,11 +768,18 @@ def build_parser() -> argparse.ArgumentParser:
         "from report.md (armbench[render])",
     )
     p_ev.set_defaults(func=_cmd_evaluate)
-    _add_bundle_parsers(sub)
+
+
+def _add_report_parser(sub: Any) -> None:
+    """The ``armbench report`` subcommand."""
     p_rep = sub.add_parser("report", help="rebuild report.md and figures from stored results")
     p_rep.add_argument("dir", help="a results directory of armbench evaluate")
     p_rep.add_argument("--full", action="store_true", help="print the whole report")
     p_rep.set_defaults(func=_cmd_report)
+
+
+def _add_design_parser(sub: Any) -> None:
+    """The ``armbench design`` subcommand."""
     p_design = sub.add_parser(
         "design", help="design a classical controller and analyse its loop", add_help=False
     )
@@ -771,6 +806,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_design.add_argument("--plot", metavar="DIR", help="save the standard figures to DIR")
     p_design.set_defaults(func=_cmd_design)
+
+
+def _add_train_parser(sub: Any) -> None:
+    """The ``armbench train`` subcommand."""
     p_train = sub.add_parser("train", help="train an SB3 agent on a task (native vector env)")
     p_train.add_argument("--algo", required=True, help="ppo, sac or td3")
     p_train.add_argument(
@@ -871,6 +910,10 @@ def build_parser() -> argparse.ArgumentParser:
         "the same options, --timesteps may be raised)",
     )
     p_train.set_defaults(func=_cmd_train)
+
+
+def _add_reproduce_parser(sub: Any) -> None:
+    """The ``armbench reproduce`` subcommand."""
     p_repro = sub.add_parser(
         "reproduce",
         help="the source documents' published numbers next to armbench's",
@@ -889,6 +932,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", metavar="DIR", help="write reproduce.md, reproduce.json and the figures here"
     )
     p_repro.set_defaults(func=_cmd_reproduce)
+
+
+def _add_analyze_parser(sub: Any) -> None:
+    """The ``armbench analyze`` subcommand."""
     p_analyze = sub.add_parser("analyze", help="analysis tools on user-supplied loops")
     analyze = p_analyze.add_subparsers(dest="tool", required=True)
     p_psm = analyze.add_parser(
@@ -909,7 +956,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_psm.add_argument("--json", action="store_true", help="print JSON")
     p_psm.set_defaults(func=_cmd_psm)
-    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -924,7 +970,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     from gymnasium.error import DependencyNotInstalled
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(words)
+    # the command as recorded in run.json and bundles: the words this call was given, quoted
+    # so that a shell gives them back (not sys.argv: main() may be called with its own argv)
+    args.command_line = shlex.join(["armbench", *words])
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_notice

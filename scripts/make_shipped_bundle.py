@@ -3,30 +3,41 @@
 Usage (from the repository root)::
 
     python scripts/make_shipped_bundle.py [--out docs/shipped-bundle] [--results DIR] [--jobs N]
-        [--traces] [--zip]
+        [--traces] [--folder]
 
 Every classical baseline (``nmpc`` only when named, as ``armbench evaluate`` does) and every
-shipped agent, on the ``standard`` suite at its seeds. The bundle is kept small: the units
-without their first-seed traces and the report's figures without the per-case response
-figures (the docs' leaderboard shows the Pareto plots); ``--traces`` keeps both. ``--results``
-evaluates into a results folder whose finished units are reused (an interrupted run resumes).
-The documentation build (``docs/conf.py``) turns the bundle (the folder, or ``--zip``'s
-``docs/shipped-bundle.zip``) into the site's leaderboard pages. Measured on 2 shared cores:
-848 units, 33 min; 51 MB as a folder, 7.1 MB zipped (94 MB with ``--traces``).
+shipped agent, all generations (``agents-all``: the v0 agents stay next to their successors),
+on the ``standard`` suite at its seeds. The bundle is kept small: the units without their
+first-seed traces and the report's figures without the per-case response figures (the docs'
+leaderboard shows the Pareto plots); ``--traces`` keeps both. It is written as
+``OUT.zip`` with LZMA compression (the file the repository holds); ``--folder`` keeps the
+folder instead. ``--results`` evaluates into a results folder whose finished units are reused
+(an interrupted run resumes). The documentation build (``docs/conf.py``) turns the bundle
+into the site's leaderboard pages; ``armbench verify docs/shipped-bundle.zip`` re-executes it.
+The sizes and times it took are in docs/guide/bundles.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import shlex
 import shutil
-import sys
 import time
 from pathlib import Path
 
-from armbench.evaluate.bundle import make_bundle, slim_bundle
-from armbench.evaluate.bundlefiles import write_zip
+from armbench.agents import agent_groups
+from armbench.evaluate.bundles.bundle import make_bundle, slim_bundle
+from armbench.evaluate.bundles.bundlefiles import write_zip
+from armbench.evaluate.run.controllers import default_controllers
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def shipped_controllers() -> list[str]:
+    """Every default controller (the baselines and the newest agents), then the older
+    generations of the shipped agents."""
+    names = [spec.name for spec in default_controllers()]
+    return names + [n for n in agent_groups()["agents-all"] if n not in names]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,27 +47,31 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--results", type=Path, help="results folder to evaluate into (reused)")
     parser.add_argument("--jobs", type=int, help="worker processes (default: CPU count)")
     parser.add_argument("--traces", action="store_true", help="keep traces and response figures")
-    parser.add_argument(
-        "--zip", action="store_true", help="keep only OUT.zip (what the docs build also reads)"
-    )
+    parser.add_argument("--folder", action="store_true", help="keep the folder, not OUT.zip")
     args = parser.parse_args(argv)
-    if args.out.exists():
-        shutil.rmtree(args.out)
+    archive = args.out.with_suffix(".zip")
+    for old in (args.out, archive):
+        if old.is_dir():
+            shutil.rmtree(old)
+        elif old.exists():
+            old.unlink()
     start = time.perf_counter()
     made = make_bundle(
         args.out,
+        controllers=shipped_controllers(),
         suite_name="standard",
         results_dir=args.results,
         jobs=args.jobs,
         traces=args.traces,
-        command="python scripts/make_shipped_bundle.py " + " ".join(sys.argv[1:]),
+        command=shlex.join(["python", "scripts/make_shipped_bundle.py", *(argv or [])]),
     )
     if not args.traces:
         slim_bundle(args.out, drop=("figures/response_*.png", "figures/robustness_*.png"))
     size = sum(p.stat().st_size for p in args.out.rglob("*") if p.is_file())
     where = args.out
-    if args.zip:
-        where = write_zip(args.out, args.out.with_suffix(".zip"))
+    if not args.folder:
+        where = write_zip(args.out, archive, method="lzma")
+        print(f"{args.out}: {size / 1e6:.2f} MB as a folder")
         shutil.rmtree(args.out)
         size = where.stat().st_size
     print(
@@ -67,4 +82,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    import sys
+
+    raise SystemExit(main(sys.argv[1:]))

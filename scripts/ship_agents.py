@@ -8,10 +8,10 @@ are evaluated on 20 seeds of the task's nominal scenario, the learning curve is 
 
 v2 agents: ``python scripts/ship_agents.py --v2 [--ship SEED --reason TEXT] [--suite] RUN_DIR
 ...``, the training seeds of one algorithm and task. Every seed's best evaluated agent is
-measured against the shipping bars (:mod:`armbench.evaluate.verdicts`); the median seed by mean
-score ships as ``<algo>-<task>-v2`` (or ``--ship SEED``, with the card stating ``--reason``), with
-a card that shows every seed; ``--suite`` adds the standard-suite success of it and of the v0
-agent.
+measured against the shipping bars (:mod:`armbench.evaluate.shipping.verdicts`); the median
+seed by mean score ships as ``<algo>-<task>-v2`` (or ``--ship SEED``, with the card stating
+``--reason``), with a card that shows every seed; ``--suite`` adds the standard-suite success
+of it and of the v0 agent.
 """
 
 from __future__ import annotations
@@ -30,14 +30,14 @@ import armbench  # noqa: F401
 from armbench.agents import load, pretrained_dir
 from armbench.agents.artifact import read_agent, write_agent
 from armbench.baselines import make
-from armbench.evaluate.cards import (
+from armbench.evaluate.shipping.cards import (
     SeedResult,
     evaluate_card,
     median_seed,
     model_card,
     model_card_v2,
 )
-from armbench.evaluate.verdicts import agent_verdicts
+from armbench.evaluate.shipping.verdicts import agent_verdicts
 
 
 def train_command(cfg: dict[str, Any]) -> str:

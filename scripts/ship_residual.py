@@ -4,8 +4,8 @@
 base (``armbench train --residual BASE``, one per seed). Every seed's best evaluated agent
 (``agent-best/``) and the base run the task's standard-suite cases on the same seeds
 (:func:`armbench.evaluate.evaluate`); each seed gets the verdicts of
-:mod:`armbench.evaluate.residual_verdicts`. The median seed by robustness IQM ratio ships as
-``armbench/agents/pretrained/<algo>-<task>-residual/`` with ``card.md`` showing every seed;
+:mod:`armbench.evaluate.shipping.residual_verdicts`. The median seed by robustness IQM ratio
+ships as ``armbench/agents/pretrained/<algo>-<task>-residual/`` with ``card.md`` showing every seed;
 ``--dry-run`` prints the card without shipping. ``--work DIR`` keeps the evaluation (resumable);
 ``--notes FILE`` adds a "What was tried" section (the variants that did not ship, with numbers).
 """
@@ -22,10 +22,10 @@ from pathlib import Path
 from armbench.agents import pretrained_dir
 from armbench.agents.artifact import read_agent, write_agent
 from armbench.evaluate import evaluate
-from armbench.evaluate.controllers import resolve
-from armbench.evaluate.residual_cards import SeedVerdict, residual_card
-from armbench.evaluate.residual_verdicts import residual_verdict, tangent_radius
-from armbench.evaluate.scenarios import SUITES, get_scenario
+from armbench.evaluate.run.controllers import resolve
+from armbench.evaluate.shipping.residual_cards import SeedVerdict, residual_card
+from armbench.evaluate.shipping.residual_verdicts import residual_verdict, tangent_radius
+from armbench.evaluate.spec.scenarios import SUITES, get_scenario
 
 
 def train_command(run: Path) -> str:

@@ -11,7 +11,7 @@ import tempfile
 import pytest
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-# the per-user results key of the stored units (armbench.evaluate.storage.results_key): one for
+# the per-user results key of the stored units (armbench.evaluate.run.storage.results_key): one for
 # the session (its workers and subprocesses inherit it), never the user's own
 os.environ.setdefault("ARMBENCH_CONFIG_DIR", tempfile.mkdtemp(prefix="armbench-test-config-"))
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")

@@ -62,7 +62,7 @@ def test_evaluate_json_format_is_the_tidy_rows(
 
 
 def test_scenarios_lists_every_scenario(capsys: pytest.CaptureFixture[str]) -> None:
-    from armbench.evaluate.scenarios import SCENARIOS
+    from armbench.evaluate.spec.scenarios import SCENARIOS
 
     assert main(["scenarios", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
@@ -110,10 +110,10 @@ def test_design_and_evaluate_name_their_loop_and_agree_on_the_same_one(
     """issue 12: the design's continuous loop (the documents' margins) and the evaluator's
     discrete loop differ (64.2 deg against 61.8 deg for LQR on bhadra); each is named, and asked
     for the evaluator's loop, ``design`` gives the ``bhadra-upright-linear`` numbers."""
-    from armbench.evaluate.controllers import resolve
-    from armbench.evaluate.episodes import design_env
-    from armbench.evaluate.linear import linear_analysis
-    from armbench.evaluate.scenarios import get_scenario
+    from armbench.evaluate.linear.analysis import linear_analysis
+    from armbench.evaluate.run.controllers import resolve
+    from armbench.evaluate.run.episodes import design_env
+    from armbench.evaluate.spec.scenarios import get_scenario
 
     args = ["design", "lqr", "--arm", "bhadra", "--task", "bhadra-upright", "--json"]
     assert main(args) == 0
@@ -133,7 +133,7 @@ def test_design_and_evaluate_name_their_loop_and_agree_on_the_same_one(
     assert design_pm[0] == pytest.approx(64.2, abs=0.05)  # the continuous loop: another loop
     # the report names the loop of its linear tables the same way, with each controller's T
     from armbench.evaluate import evaluate
-    from armbench.evaluate.closedloop import EVALUATOR_LOOP
+    from armbench.evaluate.linear.closedloop import EVALUATOR_LOOP
 
     res = evaluate(
         scenarios=["bhadra-upright-linear"], controllers=["lqr"], out_dir=tmp_path, figures=False
@@ -211,7 +211,7 @@ def test_design_marques_mixsyn(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_documented_suite_sizes_match_the_registry() -> None:
-    from armbench.evaluate.scenarios import SCENARIOS, suite
+    from armbench.evaluate.spec.scenarios import SCENARIOS, suite
 
     # the evaluation guide of the docs site (moved there from the README)
     text = " ".join((ROOT / "docs" / "guide" / "evaluation.md").read_text().split())
@@ -269,3 +269,20 @@ def test_warnings_lose_terminal_colours_when_stderr_is_not_a_terminal(
     _show_notice("\x1b[33mWARN: out of date\x1b[0m", DeprecationWarning, "f.py", 1)
     err = capsys.readouterr().err
     assert err == "armbench: DeprecationWarning: WARN: out of date\n"
+
+
+def test_the_recorded_command_is_the_call_s_own_words_quoted_for_a_shell(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """main(argv) records argv, not the process's sys.argv (pytest's here), and quotes a word
+    with a space so that a shell gives the same words back."""
+    import shlex
+
+    words = ["evaluate", "--scenarios", "khan-quintic", "--controllers", "pd"]
+    words += ["--seeds", "1", "--no-figures", "--no-progress", "--out", str(tmp_path / "a b")]
+    assert main(words) == 0
+    command = json.loads((tmp_path / "a b" / "run.json").read_text())["command"]
+    assert command == "armbench evaluate --scenarios khan-quintic --controllers pd " + (
+        f"--seeds 1 --no-figures --no-progress --out '{tmp_path / 'a b'}'"
+    )
+    assert shlex.split(command)[1:] == words

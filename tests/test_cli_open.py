@@ -177,7 +177,7 @@ def test_example_d_a_plugin_package_appears_without_code_in_armbench(tmp_path: P
         "import json, sys\n"
         "from armbench.evaluate import evaluate\n"
         "from armbench_example_plugin import make_soft_lqr\n"
-        "from armbench.evaluate.controllers import default_controllers\n"
+        "from armbench.evaluate.run.controllers import default_controllers\n"
         "assert 'example-lqr-soft' in [c.name for c in default_controllers()]\n"
         "kw = dict(scenarios=['marques-steps-stable/1V'], seeds=1, jobs=1, figures=False)\n"
         f"a = evaluate(controllers=['example-lqr-soft'], out_dir={str(tmp_path / 'n')!r}, **kw)\n"

@@ -19,7 +19,7 @@ import pytest
 import armbench
 from armbench.baselines.catalog import builtins
 from armbench.envs.tasks import TASKS
-from armbench.evaluate.scenarios import SCENARIOS
+from armbench.evaluate.spec.scenarios import SCENARIOS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -137,7 +137,7 @@ def test_every_shipped_agent_has_its_card(site: tuple[ModuleType, Path]) -> None
 
 
 def test_every_document_has_its_reproduce_page(site: tuple[ModuleType, Path]) -> None:
-    from armbench.evaluate.reproduce import document_names
+    from armbench.evaluate.papers.reproduce import document_names
 
     _, out = site
     toc = (out / "reproduce-toc.md").read_text()

@@ -34,6 +34,19 @@ RANK = {
     "agents": 3,
 }
 RANK |= {"evaluate": 4, "cli": 5, "__main__": 6}
+#: the evaluator's rooms, bottom up: a module of ``armbench.evaluate`` may import its own room
+#: and the rooms of a lower rank (``api`` runs the evaluation; ``bundles`` sits on top of it;
+#: the package's ``__init__`` re-exports the public names)
+ROOMS = {
+    "spec": 0,
+    "linear": 0,
+    "papers": 1,
+    "run": 2,
+    "reporting": 3,
+    "shipping": 4,
+    "api": 5,
+    "bundles": 6,
+}
 #: third-party packages the linear analysis may use (matplotlib for its optional figures)
 ANALYSIS_THIRD_PARTY = {"numpy", "scipy", "control", "slycot", "matplotlib"}
 
@@ -118,6 +131,27 @@ def layer(module: str) -> str:
     return parts[1] if len(parts) > 1 else "armbench"
 
 
+def room(module: str) -> str | None:
+    """The evaluator room of ``module`` (``None`` outside ``armbench.evaluate`` and for the
+    package itself)."""
+    parts = module.split(".")
+    return parts[2] if len(parts) > 2 and parts[1] == "evaluate" else None
+
+
+def room_violation(e: Edge) -> str | None:
+    src, dst = room(e.source), room(e.target)
+    if layer(e.source) != "evaluate" or layer(e.target) != "evaluate" or src is None:
+        return None
+    if dst is None:  # ``armbench.evaluate`` itself: its __init__ imports every room
+        return f"a room imports the package armbench.evaluate: {e.source}:{e.line}"
+    if src not in ROOMS or dst not in ROOMS:
+        unknown = src if src not in ROOMS else dst
+        return f"{unknown!r} is no room of the evaluator (add it to ROOMS): {e.source}"
+    if src != dst and ROOMS[dst] >= ROOMS[src]:
+        return f"upward or sideways import between rooms: {e.source}:{e.line} imports {e.target}"
+    return None
+
+
 def violations(root: Path) -> list[str]:
     """Every broken rule, one line each (empty: the layers hold)."""
     mods, edges, third = graph(root)
@@ -129,6 +163,8 @@ def violations(root: Path) -> list[str]:
             continue  # the package's own __init__ (registration) and ``armbench.__version__``
         if src != dst and RANK.get(dst, 99) >= RANK.get(src, -1):
             out.append(f"upward or sideways import: {where}")
+        if (wrong := room_violation(e)) is not None:
+            out.append(wrong)
         private = [n for n in e.names if n.startswith("_") and not n.startswith("__")]
         if private and e.target != e.source:
             out.append(f"private name(s) {private} across modules: {where}")
@@ -163,10 +199,26 @@ def write(root: Path, files: dict[str, str]) -> Path:
     [
         (  # a cycle hidden in a function-level import
             {
-                "evaluate/a.py": "from armbench.evaluate import b\n",
-                "evaluate/b.py": "def f():\n    from armbench.evaluate.a import x\n",
+                "evaluate/run/a.py": "from armbench.evaluate.run import b\n",
+                "evaluate/run/b.py": "def f():\n    from armbench.evaluate.run.a import x\n",
             },
-            "import cycle: armbench.evaluate.a <-> armbench.evaluate.b",
+            "import cycle: armbench.evaluate.run.a <-> armbench.evaluate.run.b",
+        ),
+        (  # the runner must not reach up into the report
+            {"evaluate/run/runner.py": "def f():\n    import armbench.evaluate.reporting.report\n"},
+            "upward or sideways import between rooms: armbench.evaluate.run.runner:2",
+        ),
+        (  # nor the linear analysis sideways into the scenarios
+            {"evaluate/linear/jacobian.py": "from armbench.evaluate.spec.scenarios import X\n"},
+            "upward or sideways import between rooms: armbench.evaluate.linear.jacobian:1",
+        ),
+        (  # a room below the api must not import the package (its __init__ loads the api)
+            {"evaluate/spec/stats.py": "from armbench.evaluate import SCENARIOS\n"},
+            "a room imports the package armbench.evaluate",
+        ),
+        (  # a new folder must be given its place
+            {"evaluate/misc/x.py": "import armbench.evaluate.spec.stats\n"},
+            "'misc' is no room of the evaluator",
         ),
         (  # analysis must not load the baselines
             {"analysis/loops.py": "from armbench.baselines.errors import DesignError\n"},
@@ -177,7 +229,11 @@ def write(root: Path, files: dict[str, str]) -> Path:
             "upward or sideways import: armbench.agents.x:2",
         ),
         (
-            {"evaluate/fragility.py": "from armbench.evaluate.closedloop import _closed_loop\n"},
+            {
+                "evaluate/linear/fragility.py": (
+                    "from armbench.evaluate.linear.closedloop import _closed_loop\n"
+                )
+            },
             "private name(s) ['_closed_loop'] across modules",
         ),
         ({"analysis/psm.py": "import torch\n"}, "analysis.psm imports ['torch']"),

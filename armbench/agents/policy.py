@@ -158,14 +158,15 @@ class LearnedPolicy:
         ------
         TypeError
             A residual agent's network (its actions are a correction of its base's input, not
-            an input): deploy it with :func:`armbench.evaluate.residual.residual_policy`.
+            an input): deploy it with :func:`armbench.evaluate.run.residual.residual_policy`.
         """
         if self.meta.get("residual") is not None:
             base = self.meta["residual"].get("base")
             raise TypeError(
                 f"{self.name!r} is a residual agent: its network's output is a correction of "
                 f"{base!r}'s input, not an input. Deploy it with its base: "
-                "armbench.evaluate.residual.residual_policy(armbench.agents.load(name, env), env) "
+                "armbench.evaluate.run.residual.residual_policy("
+                "armbench.agents.load(name, env), env) "
                 "(armbench evaluate does this for it)"
             )
         batch, single = as_batch(observation)

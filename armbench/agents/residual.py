@@ -21,7 +21,7 @@ ICRA). What differs here: the base is a model-based design (LQR, computed torque
 loop-shaping H-infinity) rather than a hand-tuned or scripted controller, the correction is
 bounded to a documented fraction of the actuator limit (the safety envelope is the base's
 plus ``f``), training randomises the plant over the evaluator's robustness ranges, and the
-agent is judged against its own base on matched episodes (:mod:`armbench.evaluate.residual`).
+agent is judged against its own base on matched episodes (:mod:`armbench.evaluate.run.residual`).
 
 This module needs only the envs: the base is any policy with SB3's ``predict`` (the caller
 builds it, e.g. with :func:`armbench.baselines.make`).

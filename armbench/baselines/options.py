@@ -1,11 +1,12 @@
 """Typed design options of the shipped classical baselines.
 
-Every baseline's options are one frozen dataclass, so ``help()``, the docs and
-``armbench controllers`` show what a design accepts; ``armbench.baselines.make(name, env,
-**options)`` and ``armbench evaluate --controllers 'lqr(prefilter_rad_s=5)'`` fill it by
-keyword (:func:`options_from_kwargs`: an unknown option is a :class:`DesignError` naming the
-options). ``None`` means "the plant's default" where the default depends on the plant (the
-tables in :mod:`armbench.baselines.registry`).
+Every baseline's options are one frozen dataclass, so ``help()``, the docs and ``armbench
+controllers`` show what a design accepts; ``armbench.baselines.make(name, env, **options)``
+fills it by keyword (:func:`options_from_kwargs`: an unknown option is a :class:`DesignError`
+naming the options). The evaluator runs a design with options as a controller entry of its own
+(a factory ``lambda env: make("lqr", env, prefilter_rad_s=5)`` with a display name,
+:mod:`armbench.evaluate.run.controllers`). ``None`` means "the plant's default" where the
+default depends on the plant (the tables in :mod:`armbench.baselines.registry`).
 """
 
 from __future__ import annotations

@@ -12,13 +12,14 @@ with the state entries flagged in ``freeze`` held at ``x_k`` on the steps where 
 saturates (conditional integration), and ``x_0 = E o_0``. Every discrete LTI controller and the
 servo LQR of :mod:`armbench.baselines` have this form (their ``affine_law()``).
 
-:func:`run_affine_episodes` does exactly what the evaluator's Python loop does with that
-controller's ``predict`` (:mod:`armbench.evaluate.episodes`): observations delayed by ``delay``
-steps, actions saturated at the controller's limits and cast to float32, rows whose episode
-ended parked with a zero input, a row whose controller output or state stops being finite
-stopped there (what the seed-by-seed re-run of the Python loop records), and a non-finite
-action (a controller output that is finite but overflows the float32 action or its scale) an
-error (``ValueError``), as ``env.step`` raises on one. The plant step is
+:func:`run_law_episodes` does exactly what the evaluator's Python loop
+(:mod:`armbench.evaluate.run.episodes`) does with that controller's ``predict``, with a
+model-based law's and with a residual agent's (a law plus a correction network): observations
+delayed by ``delay`` steps, actions saturated at the controller's limits and cast to float32,
+rows whose episode ended parked with a zero input, a row whose controller output or state stops
+being finite stopped there (what the seed-by-seed re-run of the Python loop records), and a
+non-finite action (a controller output that is finite but overflows the float32 action or its
+scale) an error (``ValueError``), as ``env.step`` raises on one. The plant step is
 :func:`armbench.envs.stepper.step_batch`, the same compiled kernel the envs run.
 
 :func:`run_mlp_episodes` does the same for a feed-forward policy network (the learned
@@ -30,6 +31,7 @@ loops compute the very same actions.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -222,7 +224,7 @@ def run_mlp_episodes(
     lost,
     cost,
 ):
-    """:func:`run_affine_episodes` for a packed actor (:func:`mlp_actions`).
+    """:func:`run_law_episodes` for a packed actor (:func:`mlp_actions`) alone.
 
     Every ``repeat``-th step the actor runs on the whole batch of last seen observations (rows
     whose episode ended keep their last one, as in the Python loop) and its action is held
@@ -272,7 +274,7 @@ def run_mlp_episodes(
 @jit_inline
 def _affine_row(law, freeze, o, x, start, u_sat, x_next):  # noqa: C901 (one compiled step)
     """One step of an affine law for one row (the one arithmetic of :func:`affine_step` and
-    :func:`run_affine_episodes`): writes ``u_sat`` and ``x_next``; False if the unsaturated
+    :func:`run_law_episodes`): writes ``u_sat`` and ``x_next``; False if the unsaturated
     input or the next state is not finite (``x_next`` is then undefined).
 
     ``u = u0 + (C x) + (D o)`` and ``x+ = ((A x) + (B o)) + x_off``, each product summed from
@@ -335,97 +337,6 @@ def affine_step(law, freeze, o, x, start, u_sat, x_next):
     for i in range(o.shape[0]):
         bad[i] = not _affine_row(law, freeze, o[i], x[i], start[i], u_sat[i], x_next[i])
     return bad
-
-
-@jit_kernel
-def run_affine_episodes(
-    sim_arrays,
-    dt,
-    substeps,
-    act_scale,
-    law,
-    freeze,
-    delay,
-    horizon,
-    ys,
-    rs,
-    us,
-    length,
-    lost,
-    ctrl_div,
-    cost,
-):
-    """Run every row for up to ``horizon`` steps; returns the controller steps of live rows.
-
-    Parameters
-    ----------
-    sim_arrays : tuple
-        The simulator's arrays in :func:`~armbench.envs.stepper.step_batch` order, from
-        ``kind`` to ``status`` without ``dt`` and ``substeps``: ``(kind, x, u_cmd, u_applied,
-        d_applied, params, umax, steps, keys, ref_kind, ref_par, dist_par, dist_state, integ,
-        cfg_f, cfg_i, obs, reward, status)``, after the reset (written in place).
-    dt : float
-        Control period [s].
-    substeps : int
-        RK4 substeps per period.
-    act_scale : (n,) float64
-        The env's action scale (its ``u_max`` for normalised actions, else ones).
-    law : tuple
-        ``(A (nx, nx), B (nx, d), C (n, nx), D (n, d), u0 (n), E (nx, d), L (nx, n),
-        u_max (n), action_divisor (n), x_off (nx))``: the controller, its input limits
-        [input units] and the divisor that turns its input into its action (``u_max`` for
-        normalised actions).
-    freeze : (nx,) bool
-        The state entries held while an input saturates.
-    delay : int
-        Observation delay [steps].
-    horizon : int
-        Steps per episode.
-    ys, rs, us : (horizon, N, n) float64
-        Written: noise-free output, exact reference and applied input after each step.
-    length : (N,) int64
-        Written: steps of each row's episode (``horizon`` when it ran to the end).
-    lost, ctrl_div : (N,) bool
-        Written: the plant left its safe region or went non-finite; the controller diverged.
-    cost : (N,) float64
-        Written: minus the sum of the rewards of each row's live steps.
-    """
-    divisor = law[8]
-    u_cmd = sim_arrays[2]
-    obs = sim_arrays[16]
-    rows, n = u_cmd.shape
-    nx = law[0].shape[0]
-    hist = _history(obs, delay)
-    alive = np.ones(rows, dtype=np.bool_)
-    xc = np.zeros((rows, nx))
-    xn = np.zeros(nx)
-    u_sat = np.zeros(n)
-    o = np.zeros(obs.shape[1])
-    total = 0
-    for k in range(horizon):
-        slot = k % (delay + 1)
-        for i in range(rows):
-            for q in range(n):
-                u_cmd[i, q] = 0.0  # parked unless alive
-            if not alive[i]:
-                continue
-            for j in range(o.shape[0]):
-                o[j] = np.float64(hist[slot, i, j])
-            if not _affine_row(law, freeze, o, xc[i], k == 0, u_sat, xn):
-                ctrl_div[i] = True  # the controller diverged: its episode stops before this step
-                length[i] = k
-                alive[i] = False
-                continue
-            xc[i] = xn
-            for q in range(n):
-                u_cmd[i, q] = np.float64(np.float32(u_sat[q] / divisor[q])) * act_scale[q]
-        _require_finite_actions(u_cmd, k)
-        total += _advance(
-            k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
-        )
-        if not alive.any():
-            break
-    return total
 
 
 #: kinds of a model-based law (:func:`model_step`)
@@ -532,64 +443,7 @@ def model_step(law, o, x, start, u_sat, x_next):
 
 
 @jit_kernel
-def run_model_episodes(
-    sim_arrays,
-    dt,
-    substeps,
-    act_scale,
-    law,
-    divisor,
-    nx,
-    delay,
-    horizon,
-    ys,
-    rs,
-    us,
-    length,
-    lost,
-    ctrl_div,
-    cost,
-):
-    """:func:`run_affine_episodes` for a model-based law with ``nx`` states; its actions are
-    ``float32(sat(u) / divisor)``."""
-    u_cmd = sim_arrays[2]
-    obs = sim_arrays[16]
-    rows, n = u_cmd.shape
-    hist = _history(obs, delay)
-    alive = np.ones(rows, dtype=np.bool_)
-    xc = np.zeros((rows, nx))
-    xn = np.zeros(nx)
-    u_sat = np.zeros(n)
-    o = np.zeros(obs.shape[1])
-    total = 0
-    for k in range(horizon):
-        slot = k % (delay + 1)
-        for i in range(rows):
-            for q in range(n):
-                u_cmd[i, q] = 0.0  # parked unless alive
-            if not alive[i]:
-                continue
-            for j in range(o.shape[0]):
-                o[j] = np.float64(hist[slot, i, j])
-            if not _model_row(law, o, xc[i], k == 0, u_sat, xn):
-                ctrl_div[i] = True
-                length[i] = k
-                alive[i] = False
-                continue
-            xc[i] = xn
-            for q in range(n):
-                u_cmd[i, q] = np.float64(np.float32(u_sat[q] / divisor[q])) * act_scale[q]
-        _require_finite_actions(u_cmd, k)
-        total += _advance(
-            k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
-        )
-        if not alive.any():
-            break
-    return total
-
-
-@jit_kernel
-def run_residual_episodes(  # noqa: C901 (one compiled loop)
+def run_law_episodes(  # noqa: C901 (one compiled loop)
     sim_arrays,
     dt,
     substeps,
@@ -613,21 +467,59 @@ def run_residual_episodes(  # noqa: C901 (one compiled loop)
     ctrl_div,
     cost,
 ):
-    """:func:`run_affine_episodes` (``is_model`` False: the base's law is ``affine`` with
-    ``freeze``) or :func:`run_model_episodes` (``is_model`` True: the base's law is ``model``
-    with ``nx`` states) for a residual agent: the base's law plus the packed correction
-    network ``net`` (:func:`mlp_actions`), evaluated every step on the whole batch of last
-    seen observations. The unused law is
-    :func:`empty_affine_law` or :func:`empty_model_law`.
+    """Run every row for up to ``horizon`` steps under a compiled control law, alone or with
+    a residual agent's correction; returns the controller steps of live rows.
 
-    The input sent is ``float32(clip(b + fraction * limit * a, -limit, limit)) * act_scale``
-    with ``b = float32(sat(u) / divisor)`` the base's action and ``limit = u_max / divisor``
-    its actuator limit in action units: with ``a = 0`` exactly the base's input.
+    The law is ``affine`` with ``freeze`` (``is_model`` False; :func:`affine_step`) or the
+    model-based ``model`` with ``nx`` states (``is_model`` True; :func:`model_step`); the
+    unused one is :func:`empty_affine_law` or :func:`empty_model_law`. The law's action is
+    ``b = float32(sat(u) / divisor)``. With ``fraction`` 0 the input sent is
+    ``b * act_scale``. Otherwise the packed correction network ``net``
+    (:func:`mlp_actions`; :func:`empty_network` with ``fraction`` 0) runs every step on the
+    whole batch of last seen observations and the input sent is
+    ``float32(clip(b + fraction * limit * a, -limit, limit)) * act_scale``, with
+    ``limit = u_max / divisor`` the actuator limit in action units: with ``a = 0`` exactly the
+    law's input.
+
+    Parameters
+    ----------
+    sim_arrays : tuple
+        The simulator's arrays in :func:`~armbench.envs.stepper.step_batch` order, from
+        ``kind`` to ``status`` without ``dt`` and ``substeps``: ``(kind, x, u_cmd, u_applied,
+        d_applied, params, umax, steps, keys, ref_kind, ref_par, dist_par, dist_state, integ,
+        cfg_f, cfg_i, obs, reward, status)``, after the reset (written in place).
+    dt : float
+        Control period [s].
+    substeps : int
+        RK4 substeps per period.
+    act_scale : (n,) float64
+        The env's action scale (its ``u_max`` for normalised actions, else ones).
+    affine : tuple
+        ``(A (nx, nx), B (nx, d), C (n, nx), D (n, d), u0 (n), E (nx, d), L (nx, n),
+        u_max (n), action_divisor (n), x_off (nx))``: the controller and its input limits
+        [input units].
+    freeze : (nx,) bool
+        The affine law's state entries held while an input saturates.
+    divisor : (n,) float64
+        What turns the law's input into its action (``u_max`` for normalised actions).
+    delay : int
+        Observation delay [steps].
+    horizon : int
+        Steps per episode.
+    ys, rs, us : (horizon, N, n) float64
+        Written: noise-free output, exact reference and applied input after each step.
+    length : (N,) int64
+        Written: steps of each row's episode (``horizon`` when it ran to the end).
+    lost, ctrl_div : (N,) bool
+        Written: the plant left its safe region or went non-finite; the controller diverged.
+    cost : (N,) float64
+        Written: minus the sum of the rewards of each row's live steps.
     """
     u_cmd = sim_arrays[2]
     obs = sim_arrays[16]
     rows, n = u_cmd.shape
     d = obs.shape[1]
+    corrected = fraction != 0.0
     hist = _history(obs, delay)
     alive = np.ones(rows, dtype=np.bool_)
     width = nx if is_model else affine[0].shape[0]
@@ -636,6 +528,7 @@ def run_residual_episodes(  # noqa: C901 (one compiled loop)
     u_sat = np.zeros(n)
     o = np.zeros(d)
     seen = np.zeros((rows, d))
+    a = np.zeros((rows, n))
     total = 0
     for k in range(horizon):
         slot = k % (delay + 1)
@@ -643,7 +536,8 @@ def run_residual_episodes(  # noqa: C901 (one compiled loop)
             if alive[i]:
                 for j in range(d):
                     seen[i, j] = np.float64(hist[slot, i, j])
-        a = mlp_actions(seen, net)
+        if corrected:
+            a = mlp_actions(seen, net)
         for i in range(rows):
             for q in range(n):
                 u_cmd[i, q] = 0.0  # parked unless alive
@@ -656,16 +550,17 @@ def run_residual_episodes(  # noqa: C901 (one compiled loop)
             else:
                 ok = _affine_row(affine, freeze, o, xc[i], k == 0, u_sat, xn)
             if not ok:
-                ctrl_div[i] = True
+                ctrl_div[i] = True  # the controller diverged: its episode stops before this step
                 length[i] = k
                 alive[i] = False
                 continue
             xc[i] = xn
             for q in range(n):
                 b = np.float64(np.float32(u_sat[q] / divisor[q]))
-                v = b + fraction * limit[q] * a[i, q]
-                v = min(max(v, -limit[q]), limit[q])
-                u_cmd[i, q] = np.float64(np.float32(v)) * act_scale[q]
+                if corrected:
+                    v = b + fraction * limit[q] * a[i, q]
+                    b = np.float64(np.float32(min(max(v, -limit[q]), limit[q])))
+                u_cmd[i, q] = b * act_scale[q]
         _require_finite_actions(u_cmd, k)
         total += _advance(
             k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
@@ -676,13 +571,21 @@ def run_residual_episodes(  # noqa: C901 (one compiled loop)
 
 
 def empty_affine_law() -> tuple[np.ndarray, ...]:
-    """A placeholder affine law for :func:`run_residual_episodes` with a model-based base
-    (never evaluated: it only gives the argument its type)."""
+    """A placeholder affine law for :func:`run_law_episodes` with a model-based law (never
+    evaluated: it only gives the argument its type)."""
     m, v = np.zeros((0, 0)), np.zeros(0)
     return (m, m, m, m, v, m, m, v, v, v)
 
 
 def empty_model_law() -> tuple[np.ndarray, ...]:
-    """A placeholder model-based law for :func:`run_residual_episodes` with an affine base."""
+    """A placeholder model-based law for :func:`run_law_episodes` with an affine law."""
     v = np.zeros(0)
     return (np.zeros(0, dtype=np.int64), v, v, v, v, v, v)
+
+
+def empty_network() -> tuple[Any, ...]:
+    """A placeholder packed network for :func:`run_law_episodes` without a correction
+    (``fraction`` 0: never evaluated), of the types ``pack_network`` gives."""
+    ints, floats = np.zeros(0, dtype=np.int64), np.zeros(0)
+    return (ints, floats, ints, np.zeros((0, 2), dtype=np.int64), floats, ints, floats, floats,
+            floats, floats, math.inf, False, 0)  # fmt: skip

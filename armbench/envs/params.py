@@ -31,6 +31,24 @@ PlantKind = Literal["two-link", "single-axis"]
 #: Potentiometer gain of the [Marques] rig: 0-360 deg <-> 0-6.96 V, in V/rad.
 MARQUES_POT_GAIN_V_PER_RAD = 6.96 / (2.0 * math.pi)
 
+#: [Marques]'s identified interval model of the arm (docs/reference/plants.md),
+#: ``G(s) = (0.4127 ± 0.0373) / ((0.0138 ± 0.0075) s² + (0.0402 ± 0.0276) s ± 1)`` in V/V with
+#: the gravity term normalised to 1 (``+1`` hanging, ``-1`` inverted): each coefficient's
+#: nominal value and half-width, ``Km`` [V/V], ``J`` [s²], ``B`` [s]. The nominal plant, the
+#: randomisation preset and the vertex scenarios all read it.
+MARQUES_INTERVAL: dict[str, tuple[float, float]] = {
+    "Km": (0.4127, 0.0373),
+    "J": (0.0138, 0.0075),
+    "B": (0.0402, 0.0276),
+}
+
+
+def marques_interval_fractions() -> dict[str, float]:
+    """Half-width over nominal of each coefficient of :data:`MARQUES_INTERVAL` (``Km`` 9.0 %,
+    ``J`` 54.3 %, ``B`` 68.7 %), as fractions."""
+    return {name: half / nominal for name, (nominal, half) in MARQUES_INTERVAL.items()}
+
+
 #: Index of the plant kinds in the compiled kernel.
 KIND_TWO_LINK = 0
 KIND_SINGLE_AXIS = 1
@@ -358,10 +376,10 @@ PARAMETER_SETS: dict[str, Params] = {
     # [Marques] one-link arm, normalised MgL = 1 N m; Km = 0.4127 / A so that the V->V DC gain
     # of the hanging model is 0.4127.
     "marques": SingleAxisParams(
-        J=0.0138,
-        B=0.0402,
+        J=MARQUES_INTERVAL["J"][0],
+        B=MARQUES_INTERVAL["B"][0],
         MgL=1.0,
-        Km=0.4127 / MARQUES_POT_GAIN_V_PER_RAD,
+        Km=MARQUES_INTERVAL["Km"][0] / MARQUES_POT_GAIN_V_PER_RAD,
         output_gain=MARQUES_POT_GAIN_V_PER_RAD,
     ),
     # [CS223A] 1-DOF block 4 xdd + 20 xd + 25 x = f (units: kg, N s/m, N/m, N, m).

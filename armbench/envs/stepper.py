@@ -2,7 +2,7 @@
 
 The reward is minus the task cost (``reward="cost"``, the ``-v0`` ids) or minus the step of the
 benchmark score (``reward="score"``, the ``-v1`` ids; definition in :mod:`armbench.envs.tasks`,
-the numpy reference is :func:`armbench.evaluate.metrics.episode_score`).
+the numpy reference is :func:`armbench.evaluate.spec.metrics.episode_score`).
 
 One kernel advances a batch of environments; the single env calls it with N = 1, the native vector
 env with N = 4096. Per-env arrays have a leading batch axis; ``cfg_f``/``cfg_i`` are shared

@@ -22,9 +22,9 @@ cs223a-block*      1         1         Coulomb smoothing (30 N over 0.01 m/s on 
 The benchmark score
 -------------------
 Every task states the three physical scales of the benchmark's per-episode ``score`` (lower is
-better; :func:`armbench.evaluate.metrics.episode_score` computes it from a recorded episode, the
-``-v1`` envs pay minus its per-step terms as reward). Per step ``k`` of an episode of ``N``
-steps, summed over joints ``j``:
+better; :func:`armbench.evaluate.spec.metrics.episode_score` computes it from a recorded
+episode, the ``-v1`` envs pay minus its per-step terms as reward). Per step ``k`` of an episode
+of ``N`` steps, summed over joints ``j``:
 
 .. math::
 
@@ -74,7 +74,7 @@ import numpy.typing as npt
 
 from armbench._names import suggest as _suggest
 from armbench._names import unknown_name as _unknown
-from armbench.envs.params import MARQUES_POT_GAIN_V_PER_RAD
+from armbench.envs.params import MARQUES_POT_GAIN_V_PER_RAD, marques_interval_fractions
 from armbench.envs.signals import (
     Disturbance,
     Hold,
@@ -459,9 +459,9 @@ def _per_joint_values(name: str, value: object, allowed: str, positive: bool = F
 
 #: Documented per-episode parameter ranges (``randomization="default"``). Multiplicative
 #: ``scale`` ranges and absolute ``absolute`` ranges (payload in kg).
-#: ``marques`` is the identified interval model of [Marques] (docs/reference/plants.md):
-#: ``(0.4127 ± 0.0373) / ((0.0138 ± 0.0075) s² + (0.0402 ± 0.0276) s + 1)``, i.e. ``Km`` ±9.0 %,
-#: ``J`` ±54.3 %, ``B`` ±68.7 % with ``MgL`` fixed. The others are armbench's choice: ±10-20 %
+#: ``marques`` is the identified interval model of [Marques]
+#: (:data:`~armbench.envs.params.MARQUES_INTERVAL`): ``Km`` ±9.0 %, ``J`` ±54.3 %, ``B`` ±68.7 %
+#: with ``MgL`` fixed. The others are armbench's choice: ±10-20 %
 #: on masses and inertias, ±30 % on friction, and [Khan]'s uncertain payload ``m3`` up to 0.5 kg.
 RANDOMIZATION_PRESETS: dict[str, Randomization] = {
     "bhadra": Randomization(
@@ -476,11 +476,7 @@ RANDOMIZATION_PRESETS: dict[str, Randomization] = {
         scale={"alpha11": (0.9, 1.1), "alpha12": (0.9, 1.1), "alpha22": (0.95, 1.05)}
     ),
     "marques": Randomization(
-        scale={
-            "Km": (1 - 0.0373 / 0.4127, 1 + 0.0373 / 0.4127),
-            "J": (1 - 0.0075 / 0.0138, 1 + 0.0075 / 0.0138),
-            "B": (1 - 0.0276 / 0.0402, 1 + 0.0276 / 0.0402),
-        }
+        scale={name: (1 - f, 1 + f) for name, f in marques_interval_fractions().items()}
     ),
     "cs223a-block": Randomization(scale={"J": (0.8, 1.2), "B": (0.8, 1.2), "k": (0.8, 1.2)}),
     "cs223a-block-coulomb": Randomization(

@@ -6,7 +6,7 @@ results, ``report.md`` and figures; see :mod:`armbench.evaluate.api`.
 """
 
 from armbench.evaluate.api import Evaluation, evaluate, plan, report
-from armbench.evaluate.scenarios import SCENARIOS, SUITES, Case, Scenario, get_scenario, select
+from armbench.evaluate.spec.scenarios import SCENARIOS, SUITES, Case, Scenario, get_scenario, select
 
 __all__ = [
     "SCENARIOS",

@@ -16,20 +16,27 @@ from typing import Any
 import armbench
 from armbench.agents import load
 from armbench.baselines.targets import ControllerSpecError
-from armbench.evaluate.controllers import (
+from armbench.evaluate.reporting.figures import prune_stale_figures, start_figures, write_figures
+from armbench.evaluate.reporting.report import (
+    ReportDocument,
+    TaskTables,
+    build_report,
+    leaderboard_markdown,
+    unit_files,
+)
+from armbench.evaluate.reporting.tables import LeaderboardRow, to_pandas, write_summary_tables
+from armbench.evaluate.reporting.timing import DecisionTime
+from armbench.evaluate.run.controllers import (
     ControllerSpec,
     default_controllers,
     expand_groups,
     probe,
     resolve,
 )
-from armbench.evaluate.episodes import design_env
-from armbench.evaluate.figures import prune_stale_figures, start_figures, write_figures
-from armbench.evaluate.notices import notify
-from armbench.evaluate.report import TaskTables, build_report, leaderboard_markdown, unit_files
-from armbench.evaluate.residual_cards import residual_markdown
-from armbench.evaluate.results import cell_table, sort_rows, write_tables
-from armbench.evaluate.runner import (
+from armbench.evaluate.run.episodes import design_env
+from armbench.evaluate.run.notices import notify
+from armbench.evaluate.run.results import cell_table, sort_rows, write_tables
+from armbench.evaluate.run.runner import (
     Row,
     Unit,
     UnitResult,
@@ -39,10 +46,9 @@ from armbench.evaluate.runner import (
     stored_results,
     write_atomic,
 )
-from armbench.evaluate.scenarios import Case, Scenario, select, suite
-from armbench.evaluate.storage import ResultsLock, check_writable
-from armbench.evaluate.tables import LeaderboardRow, to_pandas, write_summary_tables
-from armbench.evaluate.timing import DecisionTime
+from armbench.evaluate.run.storage import ResultsLock, check_writable
+from armbench.evaluate.shipping.residual_cards import residual_markdown
+from armbench.evaluate.spec.scenarios import Case, Scenario, select, suite
 
 DEFAULT_OUT = Path("armbench-results")
 #: Evaluation seeds are FIRST_SEED, FIRST_SEED + 1, ...: away from the seeds training uses
@@ -72,7 +78,7 @@ class Evaluation:
     reused : int
         Units loaded from an earlier (interrupted or identical) run.
     leaderboard : list of LeaderboardRow
-        ``leaderboard.csv``: every task's leaderboard (:mod:`armbench.evaluate.tables`).
+        ``leaderboard.csv``: every task's leaderboard (:mod:`armbench.evaluate.reporting.tables`).
     decision_times : list of DecisionTime
         ``decision_time.csv``: each controller's decision time per task.
     """
@@ -103,7 +109,7 @@ class Evaluation:
 
     def to_pandas(self, table: str = "results") -> Any:
         """``results``, ``leaderboard`` or ``decision_time`` as a ``pandas.DataFrame``
-        (:func:`armbench.evaluate.tables.to_pandas`; needs ``armbench[pandas]``)."""
+        (:func:`armbench.evaluate.reporting.tables.to_pandas`; needs ``armbench[pandas]``)."""
         records: dict[str, Sequence[Any]] = {
             "results": self.rows,
             "leaderboard": self.leaderboard,
@@ -235,7 +241,7 @@ def evaluate(
         ``agents-v0``, ``agents-v2``, ``agents-all`` (:func:`armbench.agents.agent_groups`).
         Default: every classical baseline, every registered or plugin controller and the newest
         generation of every shipped agent, each where it applies. See
-        :mod:`armbench.evaluate.controllers` and the contract in
+        :mod:`armbench.evaluate.run.controllers` and the contract in
         :mod:`armbench.baselines.catalog`.
     seeds : int, optional
         Number of seeds per case, ``FIRST_SEED`` (1000) onwards (default: the suite's, 10 for
@@ -250,7 +256,7 @@ def evaluate(
         Address of a Dask ``distributed`` scheduler to run the units on (``armbench[dist]``).
     video : bool, optional
         Also write ``videos/<case>.mp4``: the first seed of each episode case, every controller
-        side by side, drawn from the stored traces (:mod:`armbench.evaluate.video`;
+        side by side, drawn from the stored traces (:mod:`armbench.evaluate.reporting.video`;
         ``armbench[render]``), linked from ``report.md``. Default False.
     figures : bool, optional
         Draw the report's PNG figures (default True). Without them the report says so;
@@ -288,7 +294,7 @@ def evaluate(
     )
     _check_unique(specs)
     if video:
-        from armbench.evaluate.video import require_video_dependencies
+        from armbench.evaluate.reporting.video import require_video_dependencies
 
         require_video_dependencies()
     seed_list = range(FIRST_SEED, FIRST_SEED + n_seeds)
@@ -310,7 +316,7 @@ def evaluate(
                 f"(e.g. {next(iter(rejected))}: {next(iter(rejected.values()))})"
             )
         if scheduler is not None:
-            from armbench.evaluate.distributed import dask_executor
+            from armbench.evaluate.run.distributed import dask_executor
 
             with dask_executor(scheduler) as remote:
                 results = run_units(units, out, n_jobs, progress, remote, stored)
@@ -334,7 +340,7 @@ def evaluate(
             "executor": scheduler or ("custom" if executor is not None else f"{n_jobs} processes"),
         }
         if video:
-            from armbench.evaluate.video import write_videos
+            from armbench.evaluate.reporting.video import write_videos
 
             meta["videos"] = [v.to_json() for v in write_videos(out, units, results, jobs=n_jobs)]
         write_atomic(out / "run.json", json.dumps(meta, indent=1) + "\n")
@@ -348,7 +354,7 @@ def evaluate(
 
 def _job_count(jobs: int | None, local: bool) -> int:
     """``jobs`` validated (None: the CPUs this process may use); ``local``: the units run in
-    this machine's pools, whose cap (:func:`~armbench.evaluate.runner.make_executor`) is
+    this machine's pools, whose cap (:func:`~armbench.evaluate.run.runner.make_executor`) is
     announced once here."""
     n_jobs = available_cpus() if jobs is None else jobs
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
@@ -388,7 +394,7 @@ def _write_outputs(
         finished,
         tables,
         residual_markdown(rows, meta.get("residual_pairs", ())),
-    ), tables
+    ).text, tables
 
 
 def _check_unique(specs: Sequence[ControllerSpec]) -> None:
@@ -422,15 +428,28 @@ def _planned_specs(specs: Sequence[ControllerSpec], units: Sequence[Unit]) -> li
 
 
 def report(out_dir: str | Path, command: str = "") -> str:
-    """Rebuild ``report.md`` and the figures of a finished run from its stored results,
-    holding the folder's lock (:class:`~armbench.evaluate.storage.ResultsLock`) throughout.
+    """Rebuild ``report.md`` and the figures of a finished run from its stored results and
+    return the report's markdown (:func:`report_document` gives it by sections).
 
     Raises
     ------
     ResultsBusyError
         Another armbench command (an ``evaluate`` or ``report``) writes into the folder.
     """
-    from armbench.evaluate.results import read_tables
+    return report_document(out_dir, command).text
+
+
+def report_document(out_dir: str | Path, command: str = "") -> ReportDocument:
+    """Rebuild ``report.md`` and the figures of a finished run from its stored results,
+    holding the folder's lock (:class:`~armbench.evaluate.run.storage.ResultsLock`) throughout,
+    and return the report by sections.
+
+    Raises
+    ------
+    ResultsBusyError
+        Another armbench command (an ``evaluate`` or ``report``) writes into the folder.
+    """
+    from armbench.evaluate.run.results import read_tables
 
     out = Path(out_dir)
     if not out.is_dir():
@@ -442,7 +461,7 @@ def report(out_dir: str | Path, command: str = "") -> str:
         units = unit_files(out, meta.get("unit_keys"))
         tables = TaskTables.build(rows)
         drawn = write_figures(out, rows, units=units, cells=tables.cells)
-        text = build_report(
+        document = build_report(
             out,
             rows,
             meta,
@@ -452,7 +471,14 @@ def report(out_dir: str | Path, command: str = "") -> str:
             residual_markdown(rows, meta.get("residual_pairs", ())),
         )
         write_summary_tables(out, tables, units)
-        return text
+        return document
 
 
-__all__ = ["Evaluation", "evaluate", "leaderboard_markdown", "plan", "report"]
+__all__ = [
+    "Evaluation",
+    "evaluate",
+    "leaderboard_markdown",
+    "plan",
+    "report",
+    "report_document",
+]

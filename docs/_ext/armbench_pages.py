@@ -4,7 +4,7 @@ Plain Python, no Sphinx: ``conf.py`` calls :func:`generate` before the build, an
 call it directly (``tests/test_docs.py``) to check that every registered env id, scenario and
 classical baseline has its page. Every fact on these pages is read from the registries
 (:mod:`armbench.envs.registration`, :mod:`armbench.envs.tasks`,
-:mod:`armbench.evaluate.scenarios`, :mod:`armbench.baselines`), so the pages cannot drift from
+:mod:`armbench.evaluate.spec.scenarios`, :mod:`armbench.baselines`), so the pages cannot drift from
 the code.
 """
 
@@ -378,7 +378,7 @@ def _case_overrides(overrides: dict[str, Any]) -> str:
 
 def scenario_page(name: str) -> str:
     """The page of one scenario: task, source, tags, overrides and every case."""
-    from armbench.evaluate.scenarios import SCENARIOS
+    from armbench.evaluate.spec.scenarios import SCENARIOS
 
     s = SCENARIOS[name]
     lines = [f"# {name}\n", f"({slug('scenario-' + name)})=\n", f"{s.description}.\n"]
@@ -418,13 +418,13 @@ def scenario_page(name: str) -> str:
 
 def scenario_pages(out: Path) -> list[Path]:
     """A page per scenario, the catalogue and the suites."""
-    from armbench.evaluate.scenarios import SCENARIOS, SUITES, select
+    from armbench.evaluate.spec.scenarios import SCENARIOS, SUITES, select
 
     for name in SCENARIOS:
         (out / "scenarios" / f"{name}.md").write_text(scenario_page(name))
     index = [
         "# Scenario catalogue\n",
-        "Generated from `armbench.evaluate.scenarios.SCENARIOS`: named, versioned "
+        "Generated from `armbench.evaluate.spec.scenarios.SCENARIOS`: named, versioned "
         "modifications of a registered task. A scenario's cases are reported as `name/case`; "
         "every case runs for every seed (seeds 1000, 1001, ...). Controllers never see a "
         "scenario's perturbation: they are designed (or were trained) on the task's nominal "
@@ -665,7 +665,7 @@ def agent_pages(out: Path) -> list[Path]:
 
 #: The table the "Reproducing the documents" pages are generated from, when it exists
 #: (``armbench reproduce``; issue 14, part 2).
-REPRODUCE_MODULE = "armbench.evaluate.reproduce"
+REPRODUCE_MODULE = "armbench.evaluate.papers.reproduce"
 #: page titles of the documents' short names
 DOCUMENT_TITLES = {
     "bhadra": "[Bhadra]",
@@ -677,11 +677,11 @@ DOCUMENT_TITLES = {
 
 
 def reproduce_pages(out: Path) -> list[Path]:
-    """A page per source document from :func:`armbench.evaluate.reproduce.write` (its table of
-    published against measured numbers, then its re-created figures next to a description of
-    the originals), and the toctree that lists them (``reproduce-toc.md``, included by
-    ``index.md``)."""
-    from armbench.evaluate import reproduce as repro
+    """A page per source document from :func:`armbench.evaluate.papers.reproduce.write` (its
+    table of published against measured numbers, then its re-created figures next to a
+    description of the originals), and the toctree that lists them (``reproduce-toc.md``,
+    included by ``index.md``)."""
+    from armbench.evaluate.papers import reproduce as repro
 
     base = out / "reproduce"
     base.mkdir(exist_ok=True)
@@ -712,7 +712,7 @@ def leaderboard_page(out: Path, bundle: Path, site: Path) -> list[Path]:
     """``out/leaderboard.md`` and, when ``bundle`` (the shipped controllers' bundle folder,
     ``scripts/make_shipped_bundle.py``) or ``bundle.zip`` exists, its static leaderboard site in
     ``site/leaderboard/`` (``docs/conf.py`` copies ``site`` into the HTML root)."""
-    from armbench.evaluate.site import build_site
+    from armbench.evaluate.bundles.site import build_site
 
     if site.exists():
         shutil.rmtree(site)

@@ -31,8 +31,8 @@ from hypothesis import strategies as st
 from armbench.agents import AgentFileError, load, pretrained_dir
 from armbench.agents.artifact import read_verified, sha256
 from armbench.agents.policy import LearnedPolicy, policy_from_file
-from armbench.evaluate.episodes import Episodes, design_env, simulate
-from armbench.evaluate.scenarios import get_scenario
+from armbench.evaluate.run.episodes import Episodes, design_env, simulate
+from armbench.evaluate.spec.scenarios import get_scenario
 
 SHIPPED = "ppo-khan-tracking-v2"  # rate agent, 16 inputs, u_max (200, 200)
 FUZZ_EXAMPLES = 15
@@ -116,7 +116,7 @@ def test_the_compiled_loop_raises_on_the_crafted_agent_as_env_step_does() -> Non
 
 
 def test_a_crafted_agent_is_an_error_unit_not_a_score() -> None:
-    from armbench.evaluate.episodes import run_case
+    from armbench.evaluate.run.episodes import run_case
 
     sc, case, _ = quintic_case()
     policy = crafted_policy(u_max=[1e300, 1e300])

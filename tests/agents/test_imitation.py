@@ -12,7 +12,7 @@ import armbench  # noqa: F401
 from armbench.agents import TrainConfig, load, train
 from armbench.agents.imitation import Imitation, discounted_returns, expert_labels
 from armbench.baselines import make
-from armbench.evaluate.verdicts import agent_verdicts
+from armbench.evaluate.shipping.verdicts import agent_verdicts
 
 
 def test_labels_are_the_normalised_input_or_the_rate_that_reaches_it() -> None:

@@ -131,8 +131,8 @@ def _hand_made_rate_agent(env: gym.Env) -> RatePolicy:
 
 
 def test_a_rate_agent_is_evaluated_and_linearised_with_its_input_as_a_state() -> None:
-    from armbench.evaluate.closedloop import linearize_loop
-    from armbench.evaluate.episodes import simulate
+    from armbench.evaluate.linear.closedloop import linearize_loop
+    from armbench.evaluate.run.episodes import simulate
 
     env = gym.make("armbench/KhanTracking-v0")
     agent = _hand_made_rate_agent(env)

@@ -10,7 +10,7 @@ import pytest
 
 import armbench  # noqa: F401
 from armbench.agents import is_residual_name, load, pretrained_dir, shipped_agents
-from armbench.evaluate.cards import evaluate_card
+from armbench.evaluate.shipping.cards import evaluate_card
 
 #: the shipped agents that act on their own (the residual agents' networks are corrections,
 #: tested with their bases in tests/evaluate/test_residual.py)
@@ -93,7 +93,7 @@ def _shipped_rows(card: str) -> dict[str, list[str]]:
 def test_v2_card_verdicts_are_what_the_agent_does(name: str) -> None:
     """The v2 card's per-case success, score and input variation, its ratios to LQR and its
     tangent-loop spectral radius are reproduced by re-measuring them (issue 11)."""
-    from armbench.evaluate.verdicts import agent_verdicts
+    from armbench.evaluate.shipping.verdicts import agent_verdicts
 
     card = (pretrained_dir() / name / "card.md").read_text()
     task = load(name).meta["task"]

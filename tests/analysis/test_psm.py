@@ -1,7 +1,7 @@
 """Tests of the ℓ2 parametric stability margin and the fragility check.
 
 Known answers and loops from [Marques] and Keel & Bhattacharyya (1997), read from the published
-table (:mod:`armbench.evaluate.published`, which ``armbench reproduce`` reads too).
+table (:mod:`armbench.evaluate.papers.published`, which ``armbench reproduce`` reads too).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from armbench.analysis.psm import (
     psm_sweep,
 )
 from armbench.errors import DesignError
-from armbench.evaluate.published import KEEL_EXAMPLE_1, MARQUES_PSM_LOOP, value
+from armbench.evaluate.papers.published import KEEL_EXAMPLE_1, MARQUES_PSM_LOOP, value
 
 # Keel & Bhattacharyya's example 1 (powers 6 … 0): ρ = 0.158139031 at ω ≈ 14.2717 rad/s.
 KB_PLANT = (list(KEEL_EXAMPLE_1.plant_num), list(KEEL_EXAMPLE_1.plant_den))

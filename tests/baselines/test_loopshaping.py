@@ -35,7 +35,7 @@ from armbench.baselines.loopshaping import (
 )
 from armbench.envs import make_model
 from armbench.errors import DesignError, SynthesisError
-from armbench.evaluate.published import value
+from armbench.evaluate.papers.published import value
 
 s = control.tf("s")
 # Random plants often have ε_max < 0.25; the flag is tested in test_failed_weights_are_flagged.

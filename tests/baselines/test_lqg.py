@@ -12,7 +12,7 @@ from armbench.analysis.loops import make_loop, singular_values, step_metrics
 from armbench.baselines import DesignError, make
 from armbench.baselines.lqg import design_lqg_ltr
 from armbench.envs import SensorNoise, Step, make_model
-from armbench.evaluate.published import published, value
+from armbench.evaluate.papers.published import published, value
 
 DEG = np.pi / 180.0
 

@@ -13,7 +13,7 @@ import armbench  # noqa: F401
 from armbench.baselines import ControllerDivergedError, make
 from armbench.baselines.marques import continuous_controller, marques_controller
 from armbench.envs import Step
-from armbench.evaluate.published import marques_table, value
+from armbench.evaluate.papers.published import marques_table, value
 
 A = 6.96 / (2 * np.pi)  # potentiometer V/rad ([Marques]: 0-360 deg to 0-6.96 V)
 PERTURBED = {"numerator_scale": [3, 3, 1, 1, 1, 1, 1], "denominator_scale": [4, 1, 1, 1, 1, 1, 1]}

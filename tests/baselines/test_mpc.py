@@ -24,8 +24,8 @@ from armbench.baselines.mpc import MPCOptions, design_mpc, discrete_servo_model,
 from armbench.baselines.policies import ServoLQRPolicy
 from armbench.envs.tasks import TASKS
 from armbench.envs.vector import ArmVectorEnv
-from armbench.evaluate.episodes import design_env, run_case
-from armbench.evaluate.scenarios import get_scenario
+from armbench.evaluate.run.episodes import design_env, run_case
+from armbench.evaluate.spec.scenarios import get_scenario
 
 
 def _discrete_lqr(mpc: Any, lqr: ServoLQRPolicy) -> ServoLQRPolicy:
@@ -261,8 +261,8 @@ def test_solver_failures_are_an_episode_row() -> None:
 def test_main_job_leaves_mpc_out_with_a_notice_without_osqp(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    from armbench.evaluate.controllers import default_controllers
-    from armbench.evaluate.notices import EvaluationNotice
+    from armbench.evaluate.run.controllers import default_controllers
+    from armbench.evaluate.run.notices import EvaluationNotice
 
     assert "mpc" in [c.name for c in default_controllers()]
     assert "nmpc" not in [c.name for c in default_controllers()]  # opt-in: slow

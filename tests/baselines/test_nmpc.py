@@ -9,8 +9,8 @@ from gymnasium.vector import AutoresetMode
 from armbench.baselines import DesignError, make
 from armbench.baselines.nmpc import NMPCOptions
 from armbench.envs.vector import ArmVectorEnv
-from armbench.evaluate.episodes import design_env, run_case
-from armbench.evaluate.scenarios import get_scenario
+from armbench.evaluate.run.episodes import design_env, run_case
+from armbench.evaluate.spec.scenarios import get_scenario
 
 pytest.importorskip("casadi")
 

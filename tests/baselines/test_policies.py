@@ -10,7 +10,7 @@ import pytest
 import armbench  # noqa: F401
 from armbench.baselines import ControllerPolicy, DesignError, Policy, available, make
 from armbench.envs import Disturbance, Hold, SensorNoise, Step
-from armbench.evaluate.published import value
+from armbench.evaluate.papers.published import value
 
 DEG = np.pi / 180.0
 HEADLINE = [

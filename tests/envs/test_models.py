@@ -1,6 +1,6 @@
 """Plant models against the published linearisations and finite differences.
 
-The published numbers come from :mod:`armbench.evaluate.published` (the table ``armbench
+The published numbers come from :mod:`armbench.evaluate.papers.published` (the table ``armbench
 reproduce`` reads too)."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 
 from armbench.envs import make_model
 from armbench.envs.params import MARQUES_POT_GAIN_V_PER_RAD
-from armbench.evaluate.published import value
+from armbench.evaluate.papers.published import value
 
 DEG = np.pi / 180.0
 

@@ -18,7 +18,7 @@ BUNDLE_ENTRIES = ["lqr", "pd", USER_ENTRY, AGENT]
 def small_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """lqr, pd, a code entry and an agent on one scenario and seed, with figures, a video and
     a zip."""
-    from armbench.evaluate.bundle import make_bundle
+    from armbench.evaluate.bundles.bundle import make_bundle
 
     out = tmp_path_factory.mktemp("bundle") / "b"
     make_bundle(
@@ -37,7 +37,7 @@ def small_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def site_dir(small_bundle: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The leaderboard site of :func:`small_bundle`."""
-    from armbench.evaluate.site import build_site
+    from armbench.evaluate.bundles.site import build_site
 
     site = tmp_path_factory.mktemp("site") / "site"
     build_site([small_bundle], site)

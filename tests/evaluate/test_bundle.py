@@ -13,22 +13,22 @@ from pathlib import Path
 import pytest
 
 from armbench.cli import main
-from armbench.evaluate.bundle import Bundle, make_bundle, open_bundle
-from armbench.evaluate.bundlefiles import (
+from armbench.evaluate.bundles.bundle import Bundle, make_bundle, open_bundle
+from armbench.evaluate.bundles.bundlefiles import (
     BundleError,
     BundleTamperedError,
     unpack_zip,
     write_manifest,
 )
-from armbench.evaluate.results import to_csv
-from armbench.evaluate.storage import decode_value, rows_digest
-from armbench.evaluate.verify import (
+from armbench.evaluate.bundles.verify import (
     EXACT_RULE,
     TOLERANCE_RULE,
     BundleTrustError,
     same,
     verify_bundle,
 )
+from armbench.evaluate.run.results import to_csv
+from armbench.evaluate.run.storage import decode_value, rows_digest
 
 AGENT = "sac-khan-tracking-v2"  # the agent of the shared bundle (conftest.py)
 

@@ -16,8 +16,8 @@ import pytest
 from armbench.baselines import ControllerPolicy, make
 from armbench.baselines.policies import DiscreteLTIPolicy, ServoLQRPolicy
 from armbench.baselines.protocol import ObservationMap
-from armbench.evaluate.episodes import Episodes, compiled_law, design_env, simulate
-from armbench.evaluate.scenarios import get_scenario
+from armbench.evaluate.run.episodes import Episodes, compiled_law, design_env, simulate
+from armbench.evaluate.spec.scenarios import get_scenario
 
 #: (scenario, case index, controller, options): each kind of case the compiled loop meets
 CASES = [
@@ -185,8 +185,8 @@ def test_each_compiled_law_is_its_controllers_python_law(
 def test_agents_in_the_compiled_loop_match_the_step_by_step_loop_bit_for_bit(
     scenario: str, index: int, agent: str
 ) -> None:
-    from armbench.evaluate.controllers import resolve
-    from armbench.evaluate.episodes import compiled_agent
+    from armbench.evaluate.run.controllers import resolve
+    from armbench.evaluate.run.episodes import compiled_agent
 
     sc = get_scenario(scenario)
     case = sc.cases[index]
@@ -213,7 +213,7 @@ def test_a_law_replaced_on_the_instance_runs_step_by_step() -> None:
 def test_a_compiled_case_times_its_controllers_predict() -> None:
     """Once per unit, after its episodes (two chunks and their twins here), on one observation
     per call: up to TIMED_DECISIONS calls or the time budget, at least MIN_TIMED_DECISIONS."""
-    from armbench.evaluate.episodes import MIN_TIMED_DECISIONS, TIMED_DECISIONS, run_case
+    from armbench.evaluate.run.episodes import MIN_TIMED_DECISIONS, TIMED_DECISIONS, run_case
 
     sc = get_scenario("khan-sine-disturbance")  # has a disturbance-free twin
     case = sc.cases[0]

@@ -14,10 +14,10 @@ from armbench.agents import (
     shipped_agents,
 )
 from armbench.evaluate.api import FIRST_SEED, plan
-from armbench.evaluate.controllers import default_controllers, expand_groups
-from armbench.evaluate.report import category
-from armbench.evaluate.scenarios import SUITES, suite
-from armbench.evaluate.stats import min_blocks
+from armbench.evaluate.reporting.report import category
+from armbench.evaluate.run.controllers import default_controllers, expand_groups
+from armbench.evaluate.spec.scenarios import SUITES, suite
+from armbench.evaluate.spec.stats import min_blocks
 
 
 def test_the_default_agents_are_the_newest_generation() -> None:

@@ -67,8 +67,8 @@ def test_a_cluster_whose_last_worker_died_times_out_naming_it(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # before: evaluate --scheduler waited silently forever once no worker was left
-    import armbench.evaluate.distributed as dist
-    import armbench.evaluate.runner as runner
+    import armbench.evaluate.run.distributed as dist
+    import armbench.evaluate.run.runner as runner
 
     monkeypatch.setattr(dist, "NO_WORKER_TIMEOUT_S", 1.0)
     monkeypatch.setattr(runner, "WATCH_PERIOD_S", 0.2)

@@ -2,7 +2,7 @@
 
 Each test runs a registered scenario through the evaluator's unit path (the numbers the
 leaderboard shows) and compares with the figure the source document reports, read from
-:mod:`armbench.evaluate.published` (the table ``armbench reproduce`` reads too).
+:mod:`armbench.evaluate.papers.published` (the table ``armbench reproduce`` reads too).
 """
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ import control as ct
 import numpy as np
 import pytest
 
-from armbench.evaluate.controllers import resolve
-from armbench.evaluate.episodes import design_env, simulate
-from armbench.evaluate.published import published, value
-from armbench.evaluate.runner import Unit, run_unit
-from armbench.evaluate.scenarios import get_scenario, select
+from armbench.evaluate.papers.published import published, value
+from armbench.evaluate.run.controllers import resolve
+from armbench.evaluate.run.episodes import design_env, simulate
+from armbench.evaluate.run.runner import Unit, run_unit
+from armbench.evaluate.spec.scenarios import get_scenario, select
 
 
 def metrics(controller: str, label: str, seeds: tuple[int, ...] = (0, 1)) -> dict:

@@ -9,14 +9,14 @@ from typing import Any
 
 import pytest
 
-import armbench.evaluate.figures as figures
+import armbench.evaluate.reporting.figures as figures
 from armbench.envs.params import PLANT_QUANTITIES
 from armbench.envs.tasks import TASKS
 from armbench.evaluate import evaluate
-from armbench.evaluate.figures import input_range, successful_front, write_figures
-from armbench.evaluate.report import unit_files
-from armbench.evaluate.results import read_tables
-from armbench.evaluate.styles import axis_labels, controller_styles
+from armbench.evaluate.reporting.figures import input_range, successful_front, write_figures
+from armbench.evaluate.reporting.report import unit_files
+from armbench.evaluate.reporting.styles import axis_labels, controller_styles
+from armbench.evaluate.run.results import read_tables
 
 #: a two-link arm (rad, N m), the Marques arm (V, V) and the CS223A block (m, N)
 SCENARIOS = ["khan-quintic", "marques-steps-stable/1V", "block-coulomb-disturbance"]

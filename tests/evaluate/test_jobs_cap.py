@@ -10,9 +10,10 @@ from typing import Any
 
 import pytest
 
-from armbench.evaluate import evaluate, runner
-from armbench.evaluate.notices import EvaluationNotice
-from armbench.evaluate.runner import available_cpus, worker_count
+from armbench.evaluate import evaluate
+from armbench.evaluate.run import runner
+from armbench.evaluate.run.notices import EvaluationNotice
+from armbench.evaluate.run.runner import available_cpus, worker_count
 
 
 class CountingPool(ProcessPoolExecutor):

@@ -1,4 +1,4 @@
-"""Tests of armbench.evaluate.linear / jacobian: the generic closed-loop linearisation.
+"""Tests of armbench.evaluate.linear.analysis / jacobian: the generic closed-loop linearisation.
 
 Oracles: the analytic loops of the classical controllers (``baselines.summary.linear_loop`` for
 the discrete LTI ones, independently built discrete loops for PD/PID/LQR/computed torque), torch
@@ -35,7 +35,6 @@ from armbench.baselines.policies import (
 )
 from armbench.baselines.summary import linear_loop
 from armbench.envs.signals import Hold, SensorNoise
-from armbench.evaluate.jacobian import controller_jacobian, policy_map, torch_actor
 from armbench.evaluate.linear import (
     EquilibriumError,
     find_equilibrium,
@@ -44,6 +43,7 @@ from armbench.evaluate.linear import (
     linear_rows,
     linearize_loop,
 )
+from armbench.evaluate.linear.jacobian import controller_jacobian, policy_map, torch_actor
 
 MARQUES_INV = "armbench/MarquesInverted-v0"
 MARQUES_STABLE = "armbench/MarquesStable-v0"
@@ -323,7 +323,7 @@ def test_the_linear_analysis_of_an_agent_does_not_import_torch() -> None:
         "import sys\n"
         "import gymnasium as gym, armbench\n"
         "from armbench.agents import load\n"
-        "from armbench.evaluate.linear import linear_analysis\n"
+        "from armbench.evaluate.linear.analysis import linear_analysis\n"
         "env = gym.make('armbench/KhanTracking-v0')\n"
         "result = linear_analysis(load('sac-khan-tracking', env), env)\n"
         "assert result.jacobian_method == 'analytic', result.jacobian_method\n"
@@ -655,10 +655,10 @@ def test_policy_without_equilibrium_raises() -> None:
 def test_khan_linear_scenario_reports_robust_stability_against_khans_weight() -> None:
     # [Khan]: W_delta = (3 s + 2.843) / (s + 28.43) input-multiplicative; the loop-shaping design
     # with [Khan]'s weights is robustly stable against it (mu < 1); SISO oracle: |W T| by hand
-    from armbench.evaluate.controllers import resolve
-    from armbench.evaluate.published import published, value
-    from armbench.evaluate.runner import Unit, run_unit
-    from armbench.evaluate.scenarios import get_scenario
+    from armbench.evaluate.papers.published import published, value
+    from armbench.evaluate.run.controllers import resolve
+    from armbench.evaluate.run.runner import Unit, run_unit
+    from armbench.evaluate.spec.scenarios import get_scenario
 
     sc = get_scenario("khan-tracking-linear")
     assert sc.input_uncertainty == (
@@ -671,7 +671,7 @@ def test_khan_linear_scenario_reports_robust_stability_against_khans_weight() ->
 
 
 def test_input_uncertainty_mu_equals_the_siso_peak_of_w_times_t() -> None:
-    from armbench.evaluate.linear import linear_analysis, linear_rows
+    from armbench.evaluate.linear.analysis import linear_analysis, linear_rows
 
     env = gym.make("armbench/MarquesStable-v0")
     pol = controller("lqr", "armbench/MarquesStable-v0")
@@ -694,7 +694,7 @@ def test_input_uncertainty_mu_equals_the_siso_peak_of_w_times_t() -> None:
 def test_the_state_matrix_alone_is_the_linearised_loop_s_bit_for_bit(
     name: str, env_id: str
 ) -> None:
-    from armbench.evaluate.closedloop import LiftedPlants, linearized_state_matrix
+    from armbench.evaluate.linear.closedloop import LiftedPlants, linearized_state_matrix
 
     env = agent_env(name) if name in shipped_agents() else env_of(env_id)
     policy = load(name, env) if name in shipped_agents() else controller(name, env_id)
@@ -706,7 +706,7 @@ def test_the_state_matrix_alone_is_the_linearised_loop_s_bit_for_bit(
 
 
 def test_lifted_plants_are_kept_per_equilibrium_and_env() -> None:
-    from armbench.evaluate.closedloop import LiftedPlants
+    from armbench.evaluate.linear.closedloop import LiftedPlants
 
     env = env_of(BHADRA)
     base = env.unwrapped

@@ -16,7 +16,7 @@ from armbench.agents.config import TrainConfig
 from armbench.agents.training import run_directory, train
 from armbench.evaluate import evaluate
 from armbench.evaluate.api import report
-from armbench.evaluate.storage import ResultsBusyError, ResultsLock
+from armbench.evaluate.run.storage import ResultsBusyError, ResultsLock
 from armbench.files import DirectoryBusyError, DirectoryLock
 
 KW = {"scenarios": ["khan-quintic"], "controllers": ["pd"], "seeds": 1, "jobs": 1}

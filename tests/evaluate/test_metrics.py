@@ -1,4 +1,5 @@
-"""Tests of armbench.evaluate.metrics against analytic signals, closed forms and python-control.
+"""Tests of armbench.evaluate.spec.metrics against analytic signals, closed forms and
+python-control.
 
 Integration rule under test: trapezoid on the recorded samples, so a window of M samples spans
 T = (M - 1) dt and constant / linear integrands are integrated exactly.
@@ -15,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armbench.evaluate.metrics import (
+from armbench.evaluate.spec.metrics import (
     METRIC_NAMES,
     STEP_METRICS,
     TRACKING_METRICS,
@@ -379,7 +380,55 @@ def test_metric_names():
 def test_the_steady_state_is_the_last_tenth_rounded_up() -> None:
     import math
 
-    from armbench.evaluate.metrics import steady_state_samples
+    from armbench.evaluate.spec.metrics import steady_state_samples
 
     for n in (1, 9, 10, 11, 99, 500, 6001):
         assert steady_state_samples(n) == math.ceil(n / 10)
+
+
+def test_every_row_an_evaluation_writes_is_in_the_metric_catalogue(tmp_path) -> None:
+    """The catalogue is the one list of episode metrics: a step, a disturbance and a tracking
+    case's rows name only catalogued metrics, per joint exactly where the catalogue says, and
+    every catalogued metric appears."""
+    from armbench.evaluate import evaluate
+    from armbench.evaluate.spec.metrics import METRIC_INFO, METRICS
+
+    result = evaluate(
+        scenarios=["bhadra-step-q1", "khan-sine-disturbance", "marques-push"],
+        controllers=["pd"],
+        seeds=1,
+        out_dir=tmp_path,
+        jobs=1,
+    )
+    seen = set()
+    for row in result.rows:
+        if row["seed"] is None:  # the linear analysis' rows
+            continue
+        info = METRIC_INFO[row["metric"]]
+        assert (row["joint"] is not None) == info.per_joint, row
+        seen.add(info.name)
+    assert seen == {m.name for m in METRICS}
+    assert len(METRIC_INFO) == len(METRICS)
+
+
+@pytest.mark.parametrize(
+    ("metric", "value", "problem"),
+    [
+        ("success", 0.5, "not a 0/1 flag"),
+        ("error", 2.0, "not a 0/1 flag"),
+        ("score", -1.0, "is negative"),
+        ("solver_failures", -3.0, "is negative"),
+        ("iae", -1e-9, "is negative"),
+        ("saturated_fraction", 1.5, "above 1"),
+    ],
+)
+def test_a_stored_value_is_checked_by_its_catalogued_kind(
+    metric: str, value: float, problem: str
+) -> None:
+    from armbench.evaluate.run.storage import validate_rows
+
+    row = {"controller": "c", "scenario": "s", "seed": 1, "metric": metric, "value": value}
+    assert problem in (validate_rows([{**row, "joint": None}], "c", "s", None) or "")
+    assert validate_rows([{**row, "value": 0.0, "joint": None}], "c", "s", None) is None
+    signed = {**row, "metric": "overshoot_pct", "value": -5.0, "joint": 1}
+    assert validate_rows([signed], "c", "s", None) is None

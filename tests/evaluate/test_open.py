@@ -16,10 +16,10 @@ import pytest
 from armbench.baselines import ControllerSpecError, make, register, unregister
 from armbench.evaluate import evaluate as draw_and_evaluate
 from armbench.evaluate import get_scenario
-from armbench.evaluate.controllers import resolve
-from armbench.evaluate.episodes import design_env
-from armbench.evaluate.notices import EvaluationNotice
-from armbench.evaluate.timing import DecisionTime, decision_time_markdown, decision_times
+from armbench.evaluate.reporting.timing import DecisionTime, decision_time_markdown, decision_times
+from armbench.evaluate.run.controllers import resolve
+from armbench.evaluate.run.episodes import design_env
+from armbench.evaluate.run.notices import EvaluationNotice
 
 #: these tests check results, not pictures (the report's figures: test_runner.py's report test)
 evaluate = functools.partial(draw_and_evaluate, figures=False)
@@ -242,16 +242,9 @@ def test_decision_time_is_recorded_and_a_slow_controller_is_flagged(tmp_path: Pa
     assert "| slow | marques-stable |" in result.report
     line = next(x for x in result.report.splitlines() if x.startswith("| slow | marques-stable"))
     (slow,) = [
-        t
-        for t in decision_times(
-            [
-                {"rows": u.rows, "timing": u.timing}
-                for u in result.units
-                if u.key.startswith("slow")
-            ],
-            lambda _: "marques-stable",
-        )
+        t for t in decision_times([u.as_dict() for u in result.units if u.key.startswith("slow")])
     ]
+    assert (slow.controller, slow.task) == ("slow", "marques-stable")  # as the unit names them
     # a loaded host (the sleeping thread waits for a CPU when it wakes) gives no verdict
     assert ("no verdict: host loaded" if slow.loaded else "**not real-time**") in line
     # results tables stay deterministic: timing is not a row
@@ -261,7 +254,8 @@ def test_decision_time_is_recorded_and_a_slow_controller_is_flagged(tmp_path: Pa
 def test_decision_time_aggregation_by_hand() -> None:
     units = [
         {
-            "rows": [{"controller": "c", "scenario": "khan-quintic"}],
+            "controller": "c",
+            "task": "khan-tracking",
             "timing": {
                 "decision_time_us_median": m,
                 "decision_time_us_p99": p,
@@ -270,7 +264,7 @@ def test_decision_time_aggregation_by_hand() -> None:
         }
         for m, p in ((10.0, 50.0), (30.0, 20000.0), (20.0, 40.0))
     ]
-    (t,) = decision_times(units, lambda label: "khan-tracking")
+    (t,) = decision_times(units)
     assert (t.median_us, t.p99_us, t.units, t.real_time) == (20.0, 20000.0, 3, False)
     assert "**not real-time**: p99 > period (2.0x)" in decision_time_markdown([t])[2]
     slow = dataclasses.replace(t, median_us=30000.0)
@@ -309,7 +303,7 @@ def test_a_batched_slow_controller_is_flagged(tmp_path: Path) -> None:
     )
     (unit,) = result.units
     assert unit.timing is not None and unit.timing["decision_time_us_median"] >= 3000.0
-    (t,) = decision_times([{"rows": unit.rows, "timing": unit.timing}], lambda _: "marques")
+    (t,) = decision_times([unit.as_dict()])
     assert not t.real_time
     assert t.verdict().startswith("no verdict" if t.loaded else "**not real-time**")
 
@@ -318,8 +312,8 @@ def test_the_verdict_uses_the_decision_period_and_the_host_load() -> None:
     """An agent deciding every 10th step of a 1 ms task has 10 ms: 3 ms fits. A p99 over the
     period while the process waited for a CPU half the time is no verdict."""
     from armbench.agents import load
-    from armbench.evaluate.episodes import time_decisions
-    from armbench.evaluate.scenarios import get_scenario
+    from armbench.evaluate.run.episodes import time_decisions
+    from armbench.evaluate.spec.scenarios import get_scenario
 
     agent = load("sac-marques-inverted")
     scenario = get_scenario("marques-steps-inverted")
@@ -339,7 +333,7 @@ def test_the_verdict_uses_the_decision_period_and_the_host_load() -> None:
 
 def test_default_controllers_include_registered_ones(registry: list[str]) -> None:
     from armbench.evaluate import plan, select
-    from armbench.evaluate.controllers import default_controllers
+    from armbench.evaluate.run.controllers import default_controllers
 
     register("only-khan", lambda env: make("pd", env), applies_to=("khan-tracking",))
     registry.append("only-khan")

@@ -12,8 +12,12 @@ import math
 
 import pytest
 
-from armbench.evaluate.report import leaderboard, task_leaderboard_markdown, task_statistics
-from armbench.evaluate.stats import min_blocks, pairwise_tests, rank_intervals
+from armbench.evaluate.reporting.report import (
+    leaderboard,
+    task_leaderboard_markdown,
+    task_statistics,
+)
+from armbench.evaluate.spec.stats import min_blocks, pairwise_tests, rank_intervals
 
 CASE = "khan-quintic"  # a khan-tracking case of the quick suite
 
@@ -150,7 +154,7 @@ def test_the_linear_table_prints_each_controllers_decision_period() -> None:
     """An agent deciding every 10th step of the 1 ms [Marques] task is analysed at 10 ms: the
     table says so per controller (it said the env's 1 ms for every loop), and a spectral
     radius of 0.9996 is not rounded to 1."""
-    from armbench.evaluate.report import _linear_tables
+    from armbench.evaluate.reporting.report import _linear_tables
 
     def lin(ctrl: str, period: float, rho: float) -> list[dict]:
         metrics = {"error": 0.0, "decision_period_s": period, "spectral_radius": rho}

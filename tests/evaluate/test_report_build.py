@@ -13,8 +13,8 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 from armbench.baselines import make
 from armbench.evaluate import evaluate
-from armbench.evaluate.figures import start_figures, write_figures
-from armbench.evaluate.report import (
+from armbench.evaluate.reporting.figures import start_figures, write_figures
+from armbench.evaluate.reporting.report import (
     TaskTables,
     build_report,
     leaderboard_markdown,
@@ -22,7 +22,7 @@ from armbench.evaluate.report import (
     task_of,
     unit_files,
 )
-from armbench.evaluate.results import read_tables
+from armbench.evaluate.run.results import read_tables
 
 #: a tracking case, a sweep (robustness figure) and a linear analysis (margins figure)
 SCENARIOS = ["marques-steps-stable/1V", "khan-friction-sweep", "khan-tracking-linear"]
@@ -76,7 +76,7 @@ def test_response_figure_keeps_every_label_inside_its_canvas(
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from armbench.evaluate import figures
+    from armbench.evaluate.reporting import figures
 
     t = np.linspace(0.0, 5.0, 200)
     y = 1.5708 + 2.5e-4 * np.sin(np.outer(t, np.arange(1, n_joints + 1)))  # long tick labels
@@ -121,7 +121,7 @@ def test_response_figures_on_kept_canvases_are_fresh_figures_byte_for_byte(
     """One canvas drawn on again and again (another joint count in between, a larger then a
     smaller data range, fewer controllers, an unlimited input) gives each figure's PNG as a
     figure of its own: no line, legend, colour or data limit carries over."""
-    from armbench.evaluate import figures
+    from armbench.evaluate.reporting import figures
 
     cases = [
         ("wide", {f"c{k}": _trace(2, 100.0, 400.0, 300) for k in range(5)}),
@@ -144,7 +144,7 @@ def test_pareto_figure_keeps_every_label_inside_its_canvas(
     places them)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from armbench.evaluate import figures
+    from armbench.evaluate.reporting import figures
 
     rows: list[dict[str, Any]] = []
     points = [(1e-3, 5.0), (1e3, 1e-4), (3.0, 0.2), (999.0, 80.0), (0.86, 1.0), (3.93, 2.0)]
@@ -183,7 +183,7 @@ def test_cost_heatmap_keeps_every_name_inside_its_canvas(
     lie inside the figure at the saved resolution, and the colour bar is clear of the map."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from armbench.evaluate import figures
+    from armbench.evaluate.reporting import figures
 
     rows: list[dict[str, Any]] = []
     cases = ["khan-quintic", "marques-interval-vertices/Km+J+B+-and-a-much-longer-case-name"]
@@ -211,9 +211,16 @@ def test_cost_heatmap_keeps_every_name_inside_its_canvas(
 
 def test_a_report_from_shared_tables_is_the_report_computed_alone(run: Path) -> None:
     rows, units, meta = _stored(run)
-    alone = build_report(run, rows, meta, None)
-    shared = build_report(run, rows, meta, None, units, TaskTables.build(rows))
+    alone = build_report(run, rows, meta, None).text
+    document = build_report(run, rows, meta, None, units, TaskTables.build(rows))
+    shared = document.text
     assert shared == alone
+    assert shared == (run / "report.md").read_text()
+    # the summary is the report's head, up to the pooled leaderboard, found by name
+    assert document.summary == shared.split("## All tasks pooled")[0].rstrip()
+    assert document.section("pooled").lines[0] == "## All tasks pooled"
+    with pytest.raises(KeyError, match="no section 'nope'"):
+        document.section("nope")
     # each task's table as computed from that task's rows only, without shared cells
     tasks = {task_of(r["scenario"]) for r in rows}
     assert {"khan-tracking", "marques-stable"} <= tasks
@@ -273,7 +280,7 @@ def test_error_bars_of_a_lost_controller_are_none_and_raise_no_warning() -> None
 
     import numpy as np
 
-    from armbench.evaluate import figures
+    from armbench.evaluate.reporting import figures
 
     values = np.array([2.0, np.inf, np.nan])
     ci = np.array([[1.0, 4.0], [np.inf, np.inf], [np.nan, np.nan]])
@@ -301,7 +308,7 @@ def test_leaderboard_and_decision_time_csv_agree_with_the_report(run: Path) -> N
     report.md is a row of leaderboard.csv / decision_time.csv, in the same order."""
     import csv
 
-    from armbench.evaluate.tables import to_pandas
+    from armbench.evaluate.reporting.tables import to_pandas
 
     report = (run / "report.md").read_text()
     board = list(csv.DictReader((run / "leaderboard.csv").open()))

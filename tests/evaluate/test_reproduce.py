@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from armbench.cli import main
-from armbench.evaluate.published import DOCUMENTS, PUBLISHED, Published, published
-from armbench.evaluate.reproduce import ROW_KEYS, row
+from armbench.evaluate.papers.published import DOCUMENTS, PUBLISHED, Published, published
+from armbench.evaluate.papers.reproduce import ROW_KEYS, row
 
 TESTS = Path(__file__).resolve().parents[1]
 #: how the document tests read the table: published("key") / value("key") / PUBLISHED["key"]

@@ -3,7 +3,7 @@
 The transcription (the documents' own results: [Bhadra]'s LQR gain, CARE solution and
 closed-loop poles, its LQG/LTR target loop, [Khan]'s gamma, [Marques]' parametric stability
 margins) is typed here once more, as the documents print it, so that these tests are oracles
-independent of :mod:`armbench.evaluate.published`: a transcription error there, or a
+independent of :mod:`armbench.evaluate.papers.published`: a transcription error there, or a
 measurement that drifts, fails here. Tolerances come from the printed digits (half a unit of
 the last one); where a number is known to differ, the test asserts the difference.
 """
@@ -15,8 +15,8 @@ import math
 import numpy as np
 import pytest
 
-from armbench.evaluate.published import PUBLISHED
-from armbench.evaluate.reproduce import ReproRow, reproduce, row
+from armbench.evaluate.papers.published import PUBLISHED
+from armbench.evaluate.papers.reproduce import ReproRow, reproduce, row
 
 STATUSES = {"match", "differs"}
 

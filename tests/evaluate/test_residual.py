@@ -14,12 +14,12 @@ import pytest
 from armbench.agents import load
 from armbench.agents.residual import ResidualPolicy
 from armbench.baselines import make
-from armbench.evaluate.closedloop import linearize_loop
-from armbench.evaluate.controllers import resolve
-from armbench.evaluate.episodes import compiled_residual, design_env, simulate
-from armbench.evaluate.jacobian import controller_jacobian, policy_map, torch_actor
-from armbench.evaluate.residual import training_ranges
-from armbench.evaluate.scenarios import get_scenario
+from armbench.evaluate.linear.closedloop import linearize_loop
+from armbench.evaluate.linear.jacobian import controller_jacobian, policy_map, torch_actor
+from armbench.evaluate.run.controllers import resolve
+from armbench.evaluate.run.episodes import compiled_residual, design_env, simulate
+from armbench.evaluate.run.residual import training_ranges
+from armbench.evaluate.spec.scenarios import get_scenario
 
 #: (task, base, scenario case): a model-based base, an affine one, a delay case
 CASES = [
@@ -249,8 +249,8 @@ def test_a_shipped_cards_cases_are_what_the_agent_does(name: str) -> None:
     the same success rates and median scores for the agent and its base."""
     from armbench.agents import pretrained_dir
     from armbench.evaluate.api import FIRST_SEED
-    from armbench.evaluate.episodes import run_case
-    from armbench.evaluate.residual_cards import _num, _pct
+    from armbench.evaluate.run.episodes import run_case
+    from armbench.evaluate.shipping.residual_cards import _num, _pct
 
     card = (pretrained_dir() / name / "card.md").read_text()
     cases = _card_cases(card)

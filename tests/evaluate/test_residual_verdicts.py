@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from armbench.evaluate.residual_verdicts import TV_BAR, residual_verdict
+from armbench.evaluate.shipping.residual_verdicts import TV_BAR, residual_verdict
 
 #: (case label, category): robustness and disturbance cases, and a nominal (tracking) one
 CASES = {

@@ -10,9 +10,8 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from armbench.evaluate.metrics import bootstrap_ci, cvar
-from armbench.evaluate.report import category, leaderboard, leaderboard_markdown
-from armbench.evaluate.results import (
+from armbench.evaluate.reporting.report import category, leaderboard, leaderboard_markdown
+from armbench.evaluate.run.results import (
     cell_stats,
     from_csv,
     from_json_list,
@@ -23,6 +22,7 @@ from armbench.evaluate.results import (
     to_json_list,
     wilson,
 )
+from armbench.evaluate.spec.metrics import bootstrap_ci, cvar
 
 
 def row(ctrl: str, scen: str, seed: int | None, metric: str, joint: int | None, v: float) -> dict:
@@ -191,7 +191,12 @@ def test_sweep_cvar_interval_matches_scipy_bootstrap_over_seeds() -> None:
 
 
 def test_pareto_front_and_figure(tmp_path: Path) -> None:
-    from armbench.evaluate.figures import is_learned, pareto_figure, pareto_front, pareto_points
+    from armbench.evaluate.reporting.figures import (
+        is_learned,
+        pareto_figure,
+        pareto_front,
+        pareto_points,
+    )
 
     # a dominates c (both lower); b trades tracking for rate; d is worse than b on both
     pts = {"a": (1.0, 10.0), "b": (5.0, 1.0), "c": (2.0, 20.0), "d": (6.0, 2.0)}
@@ -215,7 +220,7 @@ def test_sweep_interval_resamples_all_seeds_at_once_bit_for_bit() -> None:
     """The CVaR of every resample of seeds, computed at once, equals the CVaR of each
     resample's concatenated costs, exactly (lost episodes included); unequal seeds (a failed
     unit) take the per-resample path and give the same statistics."""
-    from armbench.evaluate.results import _cvar10, _resampled_cvar10
+    from armbench.evaluate.run.results import _cvar10, _resampled_cvar10
 
     rng = np.random.default_rng(3)
     by_seed = rng.lognormal(0.0, 3.0, (12, 23))

@@ -18,11 +18,11 @@ import pytest
 from armbench.baselines.policies import DiscreteLTIPolicy
 from armbench.baselines.protocol import ObservationMap
 from armbench.evaluate import evaluate as draw_and_evaluate
-from armbench.evaluate.controllers import ControllerSpec, resolve
-from armbench.evaluate.episodes import design_env, simulate
-from armbench.evaluate.results import from_csv, read_tables, to_csv
-from armbench.evaluate.runner import Unit, run_units
-from armbench.evaluate.scenarios import get_scenario
+from armbench.evaluate.run.controllers import ControllerSpec, resolve
+from armbench.evaluate.run.episodes import design_env, simulate
+from armbench.evaluate.run.results import from_csv, read_tables, to_csv
+from armbench.evaluate.run.runner import Unit, run_units
+from armbench.evaluate.spec.scenarios import get_scenario
 
 #: these tests check results, not pictures (the report's figures: test_runner.py's report test)
 evaluate = functools.partial(draw_and_evaluate, figures=False)
@@ -186,7 +186,7 @@ def test_lost_episodes_cost_infinity_and_error_units_keep_every_row(tmp_path: Pa
     env = design_env(sc2.design_config(sc2.cases[0]))
     obs_map = ObservationMap.from_env(env)
     kick = DiscreteLTIPolicy(obs_map, [[0.0]], [[0.0]], [[0.0]], [[0.0]], u_ff=np.array([10.0]))
-    from armbench.evaluate.episodes import score
+    from armbench.evaluate.run.episodes import score
 
     ep = simulate(kick, sc2.config(sc2.cases[0]), [0])
     rows = {(m, j): v for _, m, j, v in score(sc2, sc2.cases[0], ep, None)}

@@ -12,8 +12,8 @@ from armbench.baselines import make
 from armbench.envs import RandomWalk
 from armbench.envs.tasks import TASKS
 from armbench.envs.vector import ArmVectorEnv
-from armbench.evaluate.episodes import design_env, simulate
-from armbench.evaluate.scenarios import (
+from armbench.evaluate.run.episodes import design_env, simulate
+from armbench.evaluate.spec.scenarios import (
     QUICK_SEEDS,
     SCENARIOS,
     SUITES,
@@ -192,7 +192,7 @@ def test_random_walk_reference_moves_by_plus_minus_step_within_bounds() -> None:
 
 def test_step_and_push_times_must_match_the_signals() -> None:
     from armbench.envs.signals import Disturbance, Step
-    from armbench.evaluate.scenarios import Scenario
+    from armbench.evaluate.spec.scenarios import Scenario
 
     ok = {"reference": Step(final=1.0, time=0.5)}
     Scenario("s", "marques-stable", "d", "armbench", ok, step_time=0.5)

@@ -11,10 +11,10 @@ import pytest
 import armbench  # noqa: F401  (registers the ids)
 from armbench.envs.signals import InitialState, SensorNoise
 from armbench.envs.tasks import TASKS, ScoreScales, get_task
-from armbench.evaluate.episodes import score as score_rows
-from armbench.evaluate.episodes import simulate
-from armbench.evaluate.metrics import Trajectory, episode_score, tracking_metrics
-from armbench.evaluate.scenarios import NOMINAL, Scenario
+from armbench.evaluate.run.episodes import score as score_rows
+from armbench.evaluate.run.episodes import simulate
+from armbench.evaluate.spec.metrics import Trajectory, episode_score, tracking_metrics
+from armbench.evaluate.spec.scenarios import NOMINAL, Scenario
 
 HEADLINE_V1 = {
     "armbench/BhadraUpright-v1": "bhadra-upright",

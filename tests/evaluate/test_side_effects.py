@@ -16,7 +16,7 @@ def test_drawing_figures_keeps_the_callers_matplotlib_backend() -> None:
         "from pathlib import Path\n"
         "import tempfile\n"
         "import numpy as np\n"
-        "from armbench.evaluate.figures import response_figure\n"
+        "from armbench.evaluate.reporting.figures import response_figure\n"
         "from armbench.analysis.plots import save_standard_figures\n"
         "t = np.linspace(0, 1, 50)[:, None]\n"
         "tr = {'t': t[:, 0], 'y': t, 'u': t, 'r': t, 'u_max': np.array([1.0])}\n"
@@ -38,7 +38,7 @@ def test_reproducing_a_document_keeps_the_callers_matplotlib_backend() -> None:
     code = (
         "import matplotlib, tempfile\n"
         "matplotlib.use('svg')\n"
-        "from armbench.evaluate.reproduce import write\n"
+        "from armbench.evaluate.papers.reproduce import write\n"
         "write(tempfile.mkdtemp(), ['khan'])\n"
         "import matplotlib.pyplot as plt\n"
         "print(matplotlib.get_backend(), len(plt.get_fignums()))\n"
@@ -55,8 +55,8 @@ def test_a_scenario_registered_after_a_call_is_seen() -> None:
     registered is not stuck on the unknown answer."""
     import dataclasses
 
-    from armbench.evaluate.report import category, task_of
-    from armbench.evaluate.scenarios import SCENARIOS
+    from armbench.evaluate.reporting.report import category, task_of
+    from armbench.evaluate.spec.scenarios import SCENARIOS
 
     label = "my-noise-copy/10x"
     assert (task_of(label), category(label)) == ("?", "tracking")

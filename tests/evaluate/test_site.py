@@ -12,11 +12,11 @@ from typing import Any
 import pytest
 
 from armbench.cli import main
-from armbench.evaluate.bundle import Bundle
-from armbench.evaluate.bundlefiles import BundleError, write_manifest
-from armbench.evaluate.results import to_csv
-from armbench.evaluate.site import build_site
-from armbench.evaluate.storage import decode_value, rows_digest
+from armbench.evaluate.bundles.bundle import Bundle
+from armbench.evaluate.bundles.bundlefiles import BundleError, write_manifest
+from armbench.evaluate.bundles.site import build_site
+from armbench.evaluate.run.results import to_csv
+from armbench.evaluate.run.storage import decode_value, rows_digest
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -46,6 +46,7 @@ def _rename(bundle: Path, dest: Path, old: str, new: str) -> Path:
         doc = json.loads(path.read_text())
         for r in doc["rows"]:
             r["controller"] = new if r["controller"] == old else r["controller"]
+        doc["controller"] = new if doc["controller"] == old else doc["controller"]
         doc["rows_sha256"] = rows_digest(
             [{**r, "value": decode_value(r["value"])} for r in doc["rows"]]
         )

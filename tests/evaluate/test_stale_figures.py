@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from armbench.evaluate import evaluate
-from armbench.evaluate.figures import FIGURE_LIST, prune_stale_figures
+from armbench.evaluate.reporting.figures import FIGURE_LIST, prune_stale_figures
 
 KW = {"controllers": ["pd"], "seeds": 1, "jobs": 1}
 

@@ -4,16 +4,13 @@ task, however many sections, tables and figures read them."""
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from armbench.evaluate import evaluate
-
-# the module, not the ``armbench.evaluate.report`` function that shadows it as an attribute
-report = importlib.import_module("armbench.evaluate.report")
+from armbench.evaluate.reporting import report
 
 
 def test_statistics_are_computed_once_per_task(

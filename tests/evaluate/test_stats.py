@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from armbench.evaluate.stats import (
+from armbench.evaluate.spec.stats import (
     best_group,
     deduplicate,
     holm,
@@ -189,7 +189,7 @@ def test_iqm_ratio_interval_agrees_with_rliable() -> None:
     from rliable import library as rly
     from rliable import metrics
 
-    from armbench.evaluate.stats import iqm_ratio_interval
+    from armbench.evaluate.spec.stats import iqm_ratio_interval
 
     rng = np.random.default_rng(5)
     x, y = rng.gamma(2.0, 1.0, size=(20, 4)), rng.gamma(2.0, 1.5, size=(20, 4))
@@ -207,7 +207,7 @@ def test_iqm_ratio_interval_agrees_with_rliable() -> None:
 
 
 def test_iqm_ratio_interval_of_a_scaled_matrix_is_the_scale() -> None:
-    from armbench.evaluate.stats import iqm_ratio_interval
+    from armbench.evaluate.spec.stats import iqm_ratio_interval
 
     y = np.random.default_rng(1).gamma(2.0, 1.0, size=(12, 3))
     ratio, lo, hi = iqm_ratio_interval(0.5 * y, y)

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from armbench.evaluate import evaluate as draw_and_evaluate
-from armbench.evaluate.notices import EvaluationNotice
-from armbench.evaluate.storage import (
+from armbench.evaluate.run.notices import EvaluationNotice
+from armbench.evaluate.run.storage import (
     ResultsBusyError,
     ResultsLock,
     check_writable,
@@ -157,7 +157,7 @@ def test_a_report_leaves_out_a_malformed_trace_and_says_so(tmp_path: Path, trace
 
 
 def test_a_tampered_unit_with_a_forged_checksum_fails_the_schema(tmp_path: Path) -> None:
-    from armbench.evaluate.storage import rows_digest, rows_mac
+    from armbench.evaluate.run.storage import rows_digest, rows_mac
 
     evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
     path = pd_unit(tmp_path)
@@ -172,7 +172,7 @@ def test_a_tampered_unit_with_a_forged_checksum_fails_the_schema(tmp_path: Path)
 
 def test_an_edited_cost_with_a_recomputed_checksum_is_recomputed(tmp_path: Path) -> None:
     # before: rows_digest is public, so an edited cost re-checksummed with it was reused
-    from armbench.evaluate.storage import rows_digest
+    from armbench.evaluate.run.storage import rows_digest
 
     first = evaluate(out_dir=tmp_path, jobs=1, **KW)  # type: ignore[arg-type]
     path = pd_unit(tmp_path)
@@ -191,7 +191,7 @@ def test_an_edited_cost_with_a_recomputed_checksum_is_recomputed(tmp_path: Path)
 def test_the_results_key_is_made_once_private_and_shared(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from armbench.evaluate import storage
+    from armbench.evaluate.run import storage
 
     monkeypatch.setenv(storage.CONFIG_DIR_VAR, str(tmp_path / "cfg"))
     key = storage.results_key()
@@ -216,7 +216,7 @@ def test_a_second_run_into_a_locked_directory_fails_at_once(tmp_path: Path) -> N
         # another process sees the lock too (flock is per open file)
         code = (
             "import sys; from pathlib import Path\n"
-            "from armbench.evaluate.storage import ResultsLock, ResultsBusyError\n"
+            "from armbench.evaluate.run.storage import ResultsLock, ResultsBusyError\n"
             "try:\n"
             f"    ResultsLock(Path({str(tmp_path)!r})).__enter__()\n"
             "except ResultsBusyError as e:\n"
@@ -252,7 +252,7 @@ def test_seeds_and_jobs_are_bounded(tmp_path: Path) -> None:
         evaluate(out_dir=tmp_path / "a", scenarios=["khan-quintic"], seeds=1_000_000_000)
     with pytest.raises(ValueError, match="seeds must be"):
         evaluate(out_dir=tmp_path / "a", scenarios=["khan-quintic"], seeds=True)  # type: ignore[arg-type]
-    from armbench.evaluate.runner import available_cpus, worker_count
+    from armbench.evaluate.run.runner import available_cpus, worker_count
 
     assert worker_count(10_000, 3) == min(3, available_cpus())  # the notice: test_jobs_cap.py
     assert worker_count(2, 1) == 1  # never more workers than units
@@ -365,9 +365,9 @@ def test_a_unit_simulates_its_seeds_in_chunks_with_identical_rows(
 ) -> None:
     """Memory of a unit does not grow with its seeds: at most ``chunk`` episodes (and their
     disturbance-free twins) are simulated at once, and the rows do not depend on the chunk."""
-    from armbench.evaluate import episodes
-    from armbench.evaluate.controllers import resolve
-    from armbench.evaluate.scenarios import get_scenario
+    from armbench.evaluate.run import episodes
+    from armbench.evaluate.run.controllers import resolve
+    from armbench.evaluate.spec.scenarios import get_scenario
 
     sc = get_scenario("khan-sine-disturbance")  # has a twin
     case = sc.cases[0]

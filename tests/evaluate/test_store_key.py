@@ -7,7 +7,7 @@ import shutil
 from pathlib import Path
 
 import armbench
-from armbench.evaluate.runner import code_digest, source_digest
+from armbench.evaluate.run.runner import code_digest, source_digest
 
 MODULE = '''"""A module."""
 

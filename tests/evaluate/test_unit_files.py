@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from armbench.evaluate import evaluate
-from armbench.evaluate.notices import EvaluationNotice
+from armbench.evaluate.run.notices import EvaluationNotice
 
 KW = {"scenarios": ["khan-quintic"], "controllers": ["pd"], "seeds": 1, "jobs": 1, "figures": False}
 
@@ -41,7 +41,7 @@ def test_a_unit_that_is_a_directory_fails_before_any_work(
     path = unit_path(tmp_path)
     path.unlink()
     path.mkdir()
-    import armbench.evaluate.runner as runner
+    import armbench.evaluate.run.runner as runner
 
     def never(unit: Any) -> Any:
         raise AssertionError("a unit ran before the unwritable path was reported")

@@ -12,15 +12,15 @@ import pytest
 
 from armbench.envs.tasks import TASKS
 from armbench.evaluate import evaluate
-from armbench.evaluate.controllers import (
+from armbench.evaluate.run.controllers import (
     ControllerSpecError,
     predict_action,
     probe,
     probe_observations,
     resolve,
 )
-from armbench.evaluate.episodes import design_env
-from armbench.evaluate.scenarios import get_scenario
+from armbench.evaluate.run.episodes import design_env
+from armbench.evaluate.spec.scenarios import get_scenario
 
 PI_SOURCE = """import numpy as np
 import gains3

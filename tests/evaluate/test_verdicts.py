@@ -1,4 +1,5 @@
-"""The v2 agents' shipping bars (armbench.evaluate.verdicts) and the seed choice of their cards."""
+"""The v2 agents' shipping bars (armbench.evaluate.shipping.verdicts) and the seed choice of
+their cards."""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ import pytest
 
 import armbench  # noqa: F401
 from armbench.baselines import make
-from armbench.evaluate.cards import SeedResult, median_seed
-from armbench.evaluate.verdicts import AgentVerdicts, CaseVerdict, agent_verdicts
+from armbench.evaluate.shipping.cards import SeedResult, median_seed
+from armbench.evaluate.shipping.verdicts import AgentVerdicts, CaseVerdict, agent_verdicts
 
 SEEDS = (1000, 1001, 1002)
 
@@ -84,7 +85,7 @@ def test_a_nan_ratio_fails_the_bar() -> None:
 
 
 def test_a_cloned_rate_agents_card_says_how_it_was_trained() -> None:
-    from armbench.evaluate.cards import model_card_v2
+    from armbench.evaluate.shipping.cards import model_card_v2
 
     imitation = {
         "expert": "lqr", "samples": 200_000, "noise": 0.1, "epochs": 30,
@@ -136,7 +137,7 @@ def test_a_cloned_rate_agents_card_says_how_it_was_trained() -> None:
 def test_the_card_takes_the_iqm_over_training_seeds_and_episodes_relative_to_lqr() -> None:
     from scipy import stats
 
-    from armbench.evaluate.cards import model_card_v2, relative_scores
+    from armbench.evaluate.shipping.cards import model_card_v2, relative_scores
 
     def seed(n: int, task: tuple[float, ...], move: tuple[float, ...]) -> SeedResult:
         cases = (

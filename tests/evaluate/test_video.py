@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 
 from armbench.cli import main
-from armbench.evaluate.controllers import resolve
-from armbench.evaluate.runner import Unit, UnitResult
-from armbench.evaluate.scenarios import get_scenario
-from armbench.evaluate.video import (
+from armbench.evaluate.reporting.video import (
     VideoOptions,
     file_name,
     videos_markdown,
     write_case_video,
     write_videos,
 )
+from armbench.evaluate.run.controllers import resolve
+from armbench.evaluate.run.runner import Unit, UnitResult
+from armbench.evaluate.spec.scenarios import get_scenario
 
 pytest.importorskip("pygame")
 pytest.importorskip("moviepy")

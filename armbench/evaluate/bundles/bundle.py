@@ -16,7 +16,7 @@ entries costs nothing more) and writes ``BUNDLE/``::
 
 A bundle is data: :func:`open_bundle` checks every checksum, then the bundle's consistency
 (each unit's rows belong to its controller, scenario and the bundle's seeds; ``results.csv`` is
-the units' rows), and never unpickles or imports anything. :mod:`armbench.evaluate.verify`
+the units' rows), and never unpickles or imports anything. :mod:`armbench.evaluate.bundles.verify`
 re-executes the units.
 """
 
@@ -33,7 +33,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from armbench.evaluate.bundlefiles import (
+from armbench.evaluate.bundles.bundlefiles import (
     SCHEMA,
     BundleError,
     BundleTamperedError,
@@ -44,10 +44,10 @@ from armbench.evaluate.bundlefiles import (
     write_manifest,
     write_zip,
 )
-from armbench.evaluate.controllers import ALIASES, ControllerSpec, default_controllers, resolve
-from armbench.evaluate.results import from_csv, sort_rows, to_csv
-from armbench.evaluate.scenarios import SCENARIOS, Scenario
-from armbench.evaluate.storage import decode_value, rows_digest
+from armbench.evaluate.run.controllers import ALIASES, ControllerSpec, default_controllers, resolve
+from armbench.evaluate.run.results import from_csv, sort_rows, to_csv
+from armbench.evaluate.run.storage import decode_value, rows_digest
+from armbench.evaluate.spec.scenarios import SCENARIOS, Scenario
 from armbench.files import unique_slug
 
 #: The files of an agent directory a bundle carries (never SB3's pickles).
@@ -234,9 +234,8 @@ def write_bundle(
     traces: bool = True,
 ) -> None:
     """Write the bundle of the finished evaluation in ``work`` into the empty ``bundle``."""
-    from armbench.evaluate.provenance import provenance
-    from armbench.evaluate.report import task_of
-    from armbench.evaluate.timing import decision_times
+    from armbench.evaluate.bundles.provenance import provenance
+    from armbench.evaluate.reporting.timing import decision_times
 
     run = json.loads((work / "run.json").read_text())
     keys: list[str] = run["unit_keys"]
@@ -247,12 +246,11 @@ def write_bundle(
         if not traces:
             doc["trace"] = None
         (bundle / "units" / f"{key}.json").write_text(json.dumps(doc))
-        first = doc["rows"][0] if doc["rows"] else {}
         units.append(
             {
                 "key": key,
-                "controller": first.get("controller"),
-                "scenario": first.get("scenario"),
+                "controller": doc["controller"],
+                "scenario": doc["scenario"],
                 "status": doc["status"],
             }
         )
@@ -287,7 +285,7 @@ def write_bundle(
     for folder in ("figures", "videos"):
         if (work / folder).is_dir():
             shutil.copytree(work / folder, bundle / folder)
-    times = decision_times(docs, task_of)
+    times = decision_times(docs)
     lines = ["controller,task,median_us,p99_us,period_us,real_time"]
     lines += [
         f"{t.controller},{t.task},{t.median_us!r},{t.p99_us!r},{t.period_us!r},{int(t.real_time)}"
@@ -394,6 +392,12 @@ def _checked_units(root: Path, meta: dict[str, Any]) -> dict[str, dict[str, Any]
             raise BundleTamperedError(rel, "its rows do not match their checksum")
         if controller not in entries:
             raise BundleTamperedError(rel, f"controller {controller!r} is not an entry")
+        if (doc.get("controller"), doc.get("scenario")) != (controller, scenario):
+            raise BundleTamperedError(
+                rel,
+                f"names {doc.get('controller')!r} on {doc.get('scenario')!r}, listed as "
+                f"{controller!r} on {scenario!r} (a unit moved between controllers?)",
+            )
         for r in rows:
             if r.get("controller") != controller or r.get("scenario") != scenario:
                 raise BundleTamperedError(

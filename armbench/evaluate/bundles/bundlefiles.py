@@ -17,7 +17,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any
 
 #: Schema of a bundle (``bundle.json`` and ``manifest.json``).
-SCHEMA = "armbench-bundle-1"
+SCHEMA = "armbench-bundle-2"  # 2: unit files name their controller, scenario and task
 MANIFEST = "manifest.json"
 #: Limits checked before reading: one file, the whole bundle, the number of files [bytes].
 MAX_FILE_BYTES = 256 << 20
@@ -171,9 +171,18 @@ def check_manifest(root: Path) -> dict[str, str]:
     return dict(files)
 
 
-def write_zip(root: Path, archive: Path) -> Path:
-    """Pack the bundle folder ``root`` into ``archive`` (stored paths relative, sorted)."""
-    with zipfile.ZipFile(archive, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+#: Compression methods of :func:`write_zip`: ``deflate`` (every unzip tool reads it) and
+#: ``lzma`` (about a fifth smaller on a bundle's rows; Python's :mod:`zipfile` and 7-Zip read
+#: it, Info-ZIP's ``unzip`` 6 does not).
+ZIP_METHODS = {"deflate": zipfile.ZIP_DEFLATED, "lzma": zipfile.ZIP_LZMA}
+
+
+def write_zip(root: Path, archive: Path, method: str = "deflate") -> Path:
+    """Pack the bundle folder ``root`` into ``archive`` (stored paths relative, sorted;
+    ``method``: one of :data:`ZIP_METHODS`)."""
+    if method not in ZIP_METHODS:
+        raise BundleError(f"zip method {method!r} is none of {sorted(ZIP_METHODS)}")
+    with zipfile.ZipFile(archive, "w", compression=ZIP_METHODS[method]) as zf:
         for rel in sorted(list_files(root)):
             zf.write(root / rel, rel)
     return archive

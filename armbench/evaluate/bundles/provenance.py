@@ -1,7 +1,7 @@
 """Where a set of results was computed: armbench, its dependencies, the machine.
 
-A submission bundle (:mod:`armbench.evaluate.bundle`) carries :func:`provenance`;
-:mod:`armbench.evaluate.verify` compares it with the verifying machine's
+A submission bundle (:mod:`armbench.evaluate.bundles.bundle`) carries :func:`provenance`;
+:mod:`armbench.evaluate.bundles.verify` compares it with the verifying machine's
 (:func:`differences`) to decide whether rows must agree bit for bit or within tolerances.
 """
 
@@ -76,7 +76,7 @@ def git_commit() -> str | None:
 def provenance() -> dict[str, Any]:
     """This process's armbench (version, source digest, git commit), the versions of
     :data:`PACKAGES` (None: not installed), Python, the platform, CPU model and core count."""
-    from armbench.evaluate.runner import source_digest
+    from armbench.evaluate.run.runner import source_digest
 
     return {
         "armbench_version": armbench.__version__,

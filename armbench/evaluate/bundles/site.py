@@ -1,4 +1,5 @@
-"""``armbench leaderboard BUNDLE... --html SITE/``: merge bundles into a static leaderboard site.
+"""The static leaderboard site: ``armbench leaderboard BUNDLE [BUNDLE ...] --html SITE`` merges
+bundles into it.
 
 The site opens from ``file://`` with no server and no network: every asset is copied into
 ``SITE/assets`` (the vendored `tablesort <https://github.com/tristen/tablesort>`_ 5.7.1, MIT,
@@ -8,8 +9,8 @@ the leaderboard and the Pareto plot), one page per entry (its card, response fig
 decision time, provenance and verify status) and one per scenario. All text from a bundle is
 HTML-escaped.
 
-The leaderboard numbers come from :mod:`armbench.evaluate.report`'s :class:`TaskTables` and
-:func:`leaderboard` (the same statistics as ``report.md``).
+The leaderboard numbers come from :mod:`armbench.evaluate.reporting.report`'s
+:class:`TaskTables` and :func:`leaderboard` (the same statistics as ``report.md``).
 """
 
 from __future__ import annotations
@@ -25,12 +26,13 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from armbench.evaluate.bundle import Bundle, open_bundle
-from armbench.evaluate.bundlefiles import BundleError, safe_relpath
-from armbench.evaluate.figures import pareto_front, pareto_points
-from armbench.evaluate.report import CATEGORIES, TaskTables, leaderboard, task_of
-from armbench.evaluate.results import wilson
-from armbench.evaluate.timing import DecisionTime, decision_times
+from armbench.evaluate.bundles.bundle import Bundle, open_bundle
+from armbench.evaluate.bundles.bundlefiles import BundleError, safe_relpath
+from armbench.evaluate.reporting.figures import pareto_front, pareto_points
+from armbench.evaluate.reporting.report import TaskTables, leaderboard
+from armbench.evaluate.reporting.timing import DecisionTime, decision_times
+from armbench.evaluate.run.results import wilson
+from armbench.evaluate.spec.scenarios import CATEGORIES
 from armbench.files import unique_slug
 
 ASSETS = ("tablesort.min.js", "tablesort.number.min.js", "tablesort-LICENCE.txt", "site.css")
@@ -391,7 +393,7 @@ def _scenario_page(
 def _write_assets(site: Path, plotly: bool) -> None:
     assets = site / "assets"
     assets.mkdir(parents=True, exist_ok=True)
-    src = resources.files("armbench.evaluate") / "site_assets"
+    src = resources.files("armbench.evaluate.bundles") / "site_assets"
     for name in (*ASSETS, "sort.js"):
         (assets / name).write_bytes((src / name).read_bytes())
     if plotly:
@@ -453,7 +455,7 @@ def build_site(
                     entries[rec["name"]] = _Entry(
                         rec["name"], _slug(rec["name"], used), rec, bundle, verdicts.get(digest)
                     )
-        times = decision_times([u for b in bundles for u in b.units.values()], task_of)
+        times = decision_times([u for b in bundles for u in b.units.values()])
         by_key = {(t.controller, t.task): t for t in times}
         body, plotly = [], False
         for task in tables.tasks:

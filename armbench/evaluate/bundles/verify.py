@@ -1,6 +1,6 @@
 """``armbench verify BUNDLE``: re-execute a submission bundle's units and compare the rows.
 
-The checksums (:func:`armbench.evaluate.bundle.open_bundle`) only catch tampering early; the
+The checksums (:func:`armbench.evaluate.bundles.bundle.open_bundle`) only catch tampering early; the
 verdict rests on re-execution. Every unit (or a seeded random sample of ``K``) is run again in
 a fresh folder with the bundle's entries and seeds, and its rows are compared with the stored
 ones:
@@ -29,11 +29,11 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from armbench.evaluate.bundle import Bundle, open_bundle
-from armbench.evaluate.bundlefiles import BundleError
-from armbench.evaluate.controllers import ControllerSpec, resolve
-from armbench.evaluate.scenarios import SCENARIOS, select
-from armbench.evaluate.storage import FLAG_METRICS
+from armbench.evaluate.bundles.bundle import Bundle, open_bundle
+from armbench.evaluate.bundles.bundlefiles import BundleError
+from armbench.evaluate.run.controllers import ControllerSpec, resolve
+from armbench.evaluate.spec.metrics import FLAG_METRICS
+from armbench.evaluate.spec.scenarios import SCENARIOS, select
 
 RTOL = 1e-6
 ATOL = 1e-9
@@ -164,7 +164,7 @@ def bundle_specs(bundle: Bundle, names: set[str], trust: bool) -> list[Controlle
 
 
 def _check_scenarios(bundle: Bundle) -> None:
-    from armbench.evaluate.bundle import scenario_definition
+    from armbench.evaluate.bundles.bundle import scenario_definition
 
     for s in bundle.meta["suite"]["scenarios"]:
         here = SCENARIOS.get(s["name"])
@@ -184,7 +184,7 @@ def _executor(scheduler: str | None) -> Iterator[Any]:
     if scheduler is None:
         yield None
         return
-    from armbench.evaluate.distributed import dask_executor
+    from armbench.evaluate.run.distributed import dask_executor
 
     with dask_executor(scheduler) as remote:
         yield remote
@@ -225,8 +225,8 @@ def verify_bundle(
         A scenario definition differs from this armbench's.
     """
     from armbench.evaluate.api import plan
-    from armbench.evaluate.provenance import differences, provenance
-    from armbench.evaluate.runner import available_cpus, run_units
+    from armbench.evaluate.bundles.provenance import differences, provenance
+    from armbench.evaluate.run.runner import available_cpus, run_units
 
     if sample is not None and (isinstance(sample, bool) or sample < 1):
         raise ValueError(f"--sample must be an integer >= 1, got {sample!r}")

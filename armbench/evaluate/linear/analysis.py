@@ -2,13 +2,12 @@
 
 :func:`linear_analysis` linearises the closed loop that ``predict`` runs on the env about its
 equilibrium at the task's operating point (:func:`linearize_loop`, method and limits in
-:mod:`armbench.evaluate.closedloop`), breaks it at the plant input and reports gain, phase and
-disk margins (all channels and loop-at-a-time), the peaks of ``|S|`` and ``|T|`` and the
-closed-loop poles. :func:`fragility` (:mod:`armbench.evaluate.fragility`) perturbs the
+:mod:`armbench.evaluate.linear.closedloop`), breaks it at the plant input and reports gain, phase
+and disk margins (all channels and loop-at-a-time), the peaks of ``|S|`` and ``|T|`` and the
+closed-loop poles. :func:`fragility` (:mod:`armbench.evaluate.linear.fragility`) perturbs the
 controller's coefficients; :func:`linear_rows` is both as rows of the results table.
 
-This module re-exports the public names of :mod:`armbench.evaluate.closedloop`,
-:mod:`armbench.evaluate.equilibrium` and :mod:`armbench.evaluate.fragility`.
+The room's public names are gathered in :mod:`armbench.evaluate.linear`.
 """
 
 from __future__ import annotations
@@ -28,10 +27,13 @@ from armbench.analysis.loops import (
     robust_stability_input_multiplicative,
     sensitivity_peaks,
 )
-from armbench.evaluate.closedloop import EVALUATOR_LOOP, ClosedLoopLinearization, linearize_loop
-from armbench.evaluate.equilibrium import Equilibrium, EquilibriumError, find_equilibrium
-from armbench.evaluate.fragility import SampledFragility, fragility
-from armbench.evaluate.jacobian import JacobianMethod, env_base
+from armbench.evaluate.linear.closedloop import (
+    EVALUATOR_LOOP,
+    ClosedLoopLinearization,
+    linearize_loop,
+)
+from armbench.evaluate.linear.fragility import fragility
+from armbench.evaluate.linear.jacobian import JacobianMethod, env_base
 
 
 # ----------------------------------------------------------------------------- analysis
@@ -94,7 +96,7 @@ class LinearAnalysis:
     Margins are for all input channels perturbed together (``channels`` holds the
     loop-at-a-time ones); NaN when the linearised loop is unstable (undefined), ``inf`` when no
     finite perturbation destabilises. The method and its limits:
-    :mod:`armbench.evaluate.closedloop`.
+    :mod:`armbench.evaluate.linear.closedloop`.
 
     Attributes
     ----------
@@ -286,16 +288,4 @@ def _input_uncertainty_mu(
     return robust_stability_input_multiplicative(loop, w_block, "diagonal").mu_upper_bound
 
 
-__all__ = [
-    "ChannelMargins",
-    "ClosedLoopLinearization",
-    "Equilibrium",
-    "EquilibriumError",
-    "LinearAnalysis",
-    "SampledFragility",
-    "find_equilibrium",
-    "fragility",
-    "linear_analysis",
-    "linear_rows",
-    "linearize_loop",
-]
+__all__ = ["ChannelMargins", "LinearAnalysis", "linear_analysis", "linear_rows"]

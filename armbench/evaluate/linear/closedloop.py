@@ -1,7 +1,7 @@
 """The linearised closed loop of any policy, learned or classical, on an armbench env.
 
-:func:`linearize_loop` builds it; :mod:`armbench.evaluate.linear` computes its margins,
-sensitivity peaks and poles, :mod:`armbench.evaluate.fragility` its coefficient fragility.
+:func:`linearize_loop` builds it; :mod:`armbench.evaluate.linear.analysis` computes its margins,
+sensitivity peaks and poles, :mod:`armbench.evaluate.linear.fragility` its coefficient fragility.
 
 Method
 ------
@@ -22,7 +22,7 @@ q_op``, derivatives zero), no sensor noise, no disturbance and the nominal plant
 * *observation map*: each named entry (``q``/``y``, ``sin_``/``cos_``, ``qd``/``yd``, ``r``,
   ``rd``, ``rdd``, ``e``, ``ie``) as the env computes it (wrapping has slope 1 away from ±π), a
   linear map of ``(x, z)``; the reference entries are constant;
-* *controller*: the policy's map ``(o, c) -> (u, c+)`` (:mod:`armbench.evaluate.jacobian`),
+* *controller*: the policy's map ``(o, c) -> (u, c+)`` (:mod:`armbench.evaluate.linear.jacobian`),
   differentiated by the chain rule through the network (learned agents; torch autograd on
   request) or central finite differences (any policy).
   The *unsaturated* map is linearised: actuator limit, PPO output clip, observation-
@@ -61,7 +61,7 @@ has different small-signal gain than reported). Margins and sensitivity peaks of
 linearised loop are undefined and reported as NaN; margins that no finite perturbation exhausts
 are ``math.inf`` (``-math.inf`` dB for a lower gain margin that reaches zero gain).
 
-The fragility test is described in :mod:`armbench.evaluate.fragility`.
+The fragility test is described in :mod:`armbench.evaluate.linear.fragility`.
 """
 
 from __future__ import annotations
@@ -75,13 +75,13 @@ import numpy.typing as npt
 import scipy.linalg
 
 from armbench.analysis.loops import Loop, make_loop
-from armbench.evaluate.equilibrium import (
+from armbench.evaluate.linear.equilibrium import (
     Equilibrium,
     EquilibriumError,
     ObservationEntries,
     find_equilibrium,
 )
-from armbench.evaluate.jacobian import (
+from armbench.evaluate.linear.jacobian import (
     ControllerJacobian,
     JacobianMethod,
     controller_jacobian,
@@ -94,7 +94,7 @@ FloatArray = npt.NDArray[np.float64]
 #: The loop :func:`linearize_loop` builds, as reports name it (with its sample time)
 EVALUATOR_LOOP = (
     "the evaluator's loop: ZOH plant and the controller as it runs, linearised about the "
-    "closed loop's equilibrium (armbench.evaluate.closedloop.linearize_loop)"
+    "closed loop's equilibrium (armbench.evaluate.linear.closedloop.linearize_loop)"
 )
 
 

@@ -2,7 +2,7 @@
 
 :func:`find_equilibrium` solves the fixed-point equations of the noise-free loop at the task's
 operating point (plant at rest, env integral constant, policy state constant); the method and the
-meaning of ``equilibrium_error`` are described in :mod:`armbench.evaluate.closedloop` ("The
+meaning of ``equilibrium_error`` are described in :mod:`armbench.evaluate.linear.closedloop` ("The
 equilibrium"). :class:`ObservationEntries` is the env's observation map as a function of the plant
 state and the env's integral state, with its Jacobian.
 """
@@ -19,7 +19,7 @@ import numpy.typing as npt
 from armbench.envs.core import ArmSimulator
 from armbench.envs.layout import ObservationLayout
 from armbench.envs.signals import Disturbance, Hold, SensorNoise
-from armbench.evaluate.jacobian import PolicyMap, env_base
+from armbench.evaluate.linear.jacobian import PolicyMap, env_base
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -228,7 +228,7 @@ def find_equilibrium(
     Gauss-Newton on the fixed-point equations from ``guess`` (default: the operating point with
     zero integral and the policy's initial state); if that fails, from the state the noise-free
     nonlinear loop reaches after ``simulate_s`` seconds at the held reference (the method:
-    :mod:`armbench.evaluate.closedloop`).
+    :mod:`armbench.evaluate.linear.closedloop`).
 
     Raises
     ------

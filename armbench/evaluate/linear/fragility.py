@@ -11,7 +11,7 @@ any other policy the non-zero entries of its linearised controller matrices are 
 result is the fraction of ``n_samples`` perturbed loops that stay stable and the worst spectral
 radius; a perturbed agent without an equilibrium near the nominal one counts as unstable.
 
-The loop and its equilibrium are those of :mod:`armbench.evaluate.closedloop`.
+The loop and its equilibrium are those of :mod:`armbench.evaluate.linear.closedloop`.
 """
 
 from __future__ import annotations
@@ -35,14 +35,14 @@ from armbench.baselines.policies import (
     PIDPolicy,
     ServoLQRPolicy,
 )
-from armbench.evaluate.closedloop import (
+from armbench.evaluate.linear.closedloop import (
     LiftedPlants,
     closed_loop_matrix,
     linearize_loop,
     linearized_state_matrix,
 )
-from armbench.evaluate.equilibrium import EquilibriumError
-from armbench.evaluate.jacobian import JacobianMethod
+from armbench.evaluate.linear.equilibrium import EquilibriumError
+from armbench.evaluate.linear.jacobian import JacobianMethod
 
 FloatArray = npt.NDArray[np.float64]
 _NAN = math.nan

@@ -7,7 +7,7 @@ adapters build it (:func:`policy_map`):
 
 * :class:`~armbench.agents.policy.LearnedPolicy`: the actor network at its decision instants
   (stateless: the ``action_repeat`` hold is lifted into the plant by
-  :mod:`armbench.evaluate.linear`). The map is the *unsaturated* network: observation
+  :mod:`armbench.evaluate.linear.analysis`). The map is the *unsaturated* network: observation
   normalisation without its clip, the hidden layers as they are, the ``tanh`` output squash kept
   (it is smooth, its slope is the small-signal gain) and the PPO output clip removed.
 * :class:`~armbench.baselines.protocol.ControllerPolicy`: its ``control`` law on the decoded

@@ -3,7 +3,7 @@
 Each :class:`Published` entry is one number as a document prints it, with the precision it is
 printed to (as an absolute tolerance in the quantity's unit), where it is printed and, if
 armbench is known not to reproduce it, the documented reason. The document tests and
-:func:`armbench.evaluate.reproduce.reproduce` read the values from here; nothing else in the
+:func:`armbench.evaluate.papers.reproduce.reproduce` read the values from here; nothing else in the
 tests types a published number again.
 
 The controller coefficients that the baselines are *built from* ([Marques]' design-2

@@ -1,6 +1,6 @@
 """``armbench reproduce``: each source document's published numbers next to armbench's.
 
-:func:`reproduce` measures every entry of :mod:`armbench.evaluate.published` (plant
+:func:`reproduce` measures every entry of :mod:`armbench.evaluate.papers.published` (plant
 linearisations, design gains and coefficients, step responses, margins, simulated outcomes)
 and returns one :class:`ReproRow` per published number: ``match`` when the measurement is
 within the printed precision (or on the stated side of a bound), ``differs`` with the
@@ -50,9 +50,9 @@ from armbench.baselines.marques import (
     marques_controller,
 )
 from armbench.envs import Disturbance, SensorNoise, Step, make_model
-from armbench.envs.params import MARQUES_POT_GAIN_V_PER_RAD
+from armbench.envs.params import MARQUES_INTERVAL, MARQUES_POT_GAIN_V_PER_RAD
 from armbench.envs.tasks import TASKS
-from armbench.evaluate.published import (
+from armbench.evaluate.papers.published import (
     DOCUMENTS,
     KEEL_EXAMPLE_1,
     MARQUES_PSM_LOOP,
@@ -62,7 +62,7 @@ from armbench.evaluate.published import (
     PublishedLoop,
     of_document,
 )
-from armbench.evaluate.scenarios import get_scenario
+from armbench.evaluate.spec.scenarios import get_scenario
 
 Status = Literal["match", "differs"]
 DEG = math.pi / 180.0
@@ -104,7 +104,7 @@ class ReproRow:
     reason : str or None
         For ``differs``: the documented reason.
     key : str
-        The entry's key in :data:`armbench.evaluate.published.PUBLISHED`.
+        The entry's key in :data:`armbench.evaluate.papers.published.PUBLISHED`.
     """
 
     document: str
@@ -525,13 +525,20 @@ def _stable_below(
     return True
 
 
+def _marques_tf(sign: float) -> control.TransferFunction:
+    """[Marques]'s nominal model ``Km / (J s² + B s + sign)`` in V/V (``sign`` +1 hanging, -1
+    inverted), from :data:`~armbench.envs.params.MARQUES_INTERVAL`."""
+    (km, _), (j, _), (b, _) = (MARQUES_INTERVAL[n] for n in ("Km", "J", "B"))
+    return control.tf([km], [j, b, sign])
+
+
 def _marques_psm() -> dict[str, float]:
     """[Marques]' parametric stability margins: the design-2 controller on the inverted and
     the hanging models, and the second test loop (both of its printed controller tables)."""
     m: dict[str, float] = {}
     ctrl = continuous_controller()
     for sign, suffix in ((-1.0, ""), (1.0, "_hanging")):
-        plant = control.tf([0.4127], [0.0138, 0.0402, sign])
+        plant = _marques_tf(sign)
         first = _document_sweep(plant, ctrl, PSM_GRID_STEP["arm"], PSM_SWEEP_TO["first"])
         full = _document_sweep(plant, ctrl, PSM_GRID_STEP["arm"], PSM_SWEEP_TO["full"])
         m[f"marques/psm_rho_20{suffix}"], m[f"marques/psm_rho{suffix}"] = first.rho, full.rho
@@ -591,7 +598,7 @@ def _marques(out: Path | None) -> tuple[dict[str, float], list[Figure]]:
     m["marques/perturbed_holds"] = float(all(perturbed))
     stable = []
     for sign in (1.0, -1.0):
-        plant = control.tf([0.4127], [0.0138, 0.0402, sign])
+        plant = _marques_tf(sign)
         ctrl = continuous_controller()
         rho = parametric_stability_margin(plant, ctrl).rho
         frag = fragility_check(plant, ctrl, [2, 2, 0, 0, 0, 0, 0], [3, 0, 0, 0, 0, 0, 0],

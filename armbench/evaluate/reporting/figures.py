@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 
 from armbench.analysis.plotting import new_figure, subplots
-from armbench.evaluate.results import CellStats, cell_table, index, wilson
-from armbench.evaluate.runner import Row, die_with_parent, make_executor
-from armbench.evaluate.scenarios import SCENARIOS
-from armbench.evaluate.styles import Style, axis_labels, controller_styles
+from armbench.evaluate.reporting.styles import Style, axis_labels, controller_styles
+from armbench.evaluate.run.results import CellStats, cell_table, index, wilson
+from armbench.evaluate.run.runner import Row, die_with_parent, make_executor
+from armbench.evaluate.spec.scenarios import SCENARIOS
 from armbench.files import write_atomic
 
 MAX_RESPONSE_FIGURES = 120
@@ -69,9 +69,10 @@ def leaderboard_figure(
     path: Path, rows: Sequence[Row], cells: Mapping[tuple[str, str], CellStats] | None = None
 ) -> Path:
     """Success rate per controller and category (horizontal grouped bars, ordered by overall
-    success rate; ``cells``: a :func:`~armbench.evaluate.results.cell_table` of ``rows``, to
+    success rate; ``cells``: a :func:`~armbench.evaluate.run.results.cell_table` of ``rows``, to
     reuse)."""
-    from armbench.evaluate.report import CATEGORIES, category_counts
+    from armbench.evaluate.reporting.report import category_counts
+    from armbench.evaluate.spec.scenarios import CATEGORIES
 
     # ordered by success rate over every episode (not by the pooled rank: controllers that
     # apply to several tasks ran other cases than the agents, so their ranks do not compare;
@@ -205,12 +206,13 @@ def response_figure(
     """Outputs vs reference (one row per joint) and inputs of every controller on one case,
     the legend in a column right of the outputs, clear of the curves (``canvases``: kept
     canvases to draw on; None: a figure of its own; ``styles``: the run's
-    :func:`~armbench.evaluate.styles.controller_styles`, default: of these curves).
+    :func:`~armbench.evaluate.reporting.styles.controller_styles`, default: of these curves).
 
-    Axes carry the plant's joints and units (:func:`~armbench.evaluate.styles.axis_labels`).
+    Axes carry the plant's joints and units
+    (:func:`~armbench.evaluate.reporting.styles.axis_labels`).
     An input panel where a few controllers' inputs are far larger than the others' is scaled
     to the others (:func:`input_range`); the clipped ones are named in the panel."""
-    from armbench.evaluate.report import task_of
+    from armbench.evaluate.reporting.report import task_of
 
     if canvases is None:
         with ResponseCanvases() as own:
@@ -374,7 +376,7 @@ def cost_heatmap(
     """Mean cost of every controller on every case relative to the case's best (log colour),
     with the success fraction written in each cell (``cells``: as
     :func:`leaderboard_figure`'s)."""
-    from armbench.evaluate.report import category
+    from armbench.evaluate.reporting.report import category
 
     groups = index(rows)
     cells = cell_table(rows) if cells is None else cells
@@ -455,7 +457,7 @@ def is_learned(controller: str) -> bool:
 def pareto_points(rows: Sequence[Row]) -> dict[str, tuple[float, float, float]]:
     """Per controller: mean tracking and rate terms of the score over its finished episodes,
     and its success rate over all its episodes of these rows (``nan`` if it has none)."""
-    from armbench.evaluate.report import category
+    from armbench.evaluate.reporting.report import category
 
     vals: dict[str, dict[str, list[float]]] = {}
     for r in rows:
@@ -567,7 +569,7 @@ def pareto_figure(
 
 def margins_figure(path: Path, label: str, rows: Sequence[Row]) -> Path | None:
     """Disk margin and peak ``|S|`` of every controller on one linear-analysis scenario."""
-    from armbench.evaluate.results import linear_values
+    from armbench.evaluate.run.results import linear_values
 
     groups = index(rows)
     vals = {c: linear_values(g) for (c, lb), g in groups.items() if lb == label}
@@ -629,7 +631,7 @@ def _draw_in_worker(kind: str, key: str) -> Path | None:
 
 def figure_list(inputs: FigureInputs) -> list[tuple[str, str]]:
     """The ``(kind, key)`` of every figure of a report, in the report's order."""
-    from armbench.evaluate.report import task_of
+    from armbench.evaluate.reporting.report import task_of
 
     rows = inputs.rows
     out: list[tuple[str, str]] = []
@@ -650,7 +652,7 @@ def draw_figure(
 ) -> Path | None:
     """Draw one figure of :func:`figure_list` (None: it has nothing to show; ``canvases``:
     kept response canvases, see :func:`response_figure`)."""
-    from armbench.evaluate.report import task_of
+    from armbench.evaluate.reporting.report import task_of
 
     d, rows, cells = inputs.fig_dir, inputs.rows, inputs.cells
     if kind == "leaderboard":
@@ -765,7 +767,7 @@ def start_figures(
     """Start drawing every figure of the report into ``out_dir/figures`` (see
     :func:`write_figures`; with ``jobs > 1`` in that many worker processes, which draw while
     the caller goes on)."""
-    from armbench.evaluate.report import traces, unit_files
+    from armbench.evaluate.reporting.report import traces, unit_files
 
     if units is None:
         units = unit_files(out_dir, unit_keys)
@@ -791,9 +793,9 @@ def write_figures(
     """Every figure of the report into ``out_dir/figures``; returns their paths.
 
     The response figures are drawn from the traces of ``units`` (as
-    :func:`armbench.evaluate.report.unit_files` reads them; None: the units stored in
+    :func:`armbench.evaluate.reporting.report.unit_files` reads them; None: the units stored in
     ``out_dir``, those of ``unit_keys`` only when given: the run's own units). With
     ``jobs > 1`` the figures are drawn by that many worker processes (the same PNG bytes).
-    ``cells``: a :func:`~armbench.evaluate.results.cell_table` of ``rows``, to reuse."""
+    ``cells``: a :func:`~armbench.evaluate.run.results.cell_table` of ``rows``, to reuse."""
     with start_figures(out_dir, rows, unit_keys, units=units, cells=cells, jobs=jobs) as drawing:
         return drawing.result()

@@ -6,7 +6,6 @@ Built only from stored results (``results.json`` and the unit files' traces), so
 
 from __future__ import annotations
 
-import json
 import math
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
@@ -16,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from armbench.envs.signals import Disturbance
-from armbench.evaluate.notices import notify
-from armbench.evaluate.results import (
+from armbench.evaluate.reporting.timing import decision_time_markdown, decision_times
+from armbench.evaluate.run.notices import notify
+from armbench.evaluate.run.results import (
     CellStats,
     cell_table,
     index,
@@ -26,9 +25,10 @@ from armbench.evaluate.results import (
     sweep_stats,
     wilson,
 )
-from armbench.evaluate.runner import Row
-from armbench.evaluate.scenarios import SCENARIOS, Scenario
-from armbench.evaluate.stats import (
+from armbench.evaluate.run.runner import Row
+from armbench.evaluate.run.storage import decode_trace, read_unit_file
+from armbench.evaluate.spec.scenarios import CATEGORIES, SCENARIOS, Scenario
+from armbench.evaluate.spec.stats import (
     MIN_SEEDS_FOR_INTERVALS,
     PairwiseTest,
     best_group,
@@ -39,13 +39,9 @@ from armbench.evaluate.stats import (
     rank_intervals,
     untestable,
 )
-from armbench.evaluate.storage import decode_trace
-from armbench.evaluate.timing import decision_time_markdown, decision_times
 from armbench.files import write_atomic
 
 ALPHA = 0.05  # family-wise error rate of the paired tests (Holm)
-CATEGORIES = ("tracking", "disturbance", "robustness")
-_ROBUST_TAGS = {"noise", "delay", "saturation", "sweep", "held-out"}
 LINEAR_COLUMNS = (
     ("gain_margin_db", "GM [dB]"),
     ("phase_margin_deg", "PM [deg]"),
@@ -81,14 +77,8 @@ def _scenario_category(scenario: Scenario, case_label: str) -> str:
     hit = _CATEGORIES.get(key)
     if hit is not None and hit[0] is scenario:
         return hit[1]
-    if scenario.kind == "linear":
-        cat = "linear"
-    elif _ROBUST_TAGS & set(scenario.tags):
-        cat = "robustness"
-    else:
-        case = next((c for c in scenario.cases if c.label == case_label), scenario.cases[0])
-        cfg = scenario.config(case)
-        cat = "disturbance" if cfg.disturbance != Disturbance() else "tracking"
+    case = next((c for c in scenario.cases if c.label == case_label), scenario.cases[0])
+    cat = scenario.category(case)
     _CATEGORIES[key] = (scenario, cat)
     return cat
 
@@ -126,7 +116,7 @@ def _pct(successes: int, n: int) -> str:
 
 def score_blocks(rows: Sequence[Row]) -> dict[str, dict[tuple[str, int], float]]:
     """``{controller: {(case label, seed): score}}`` of the episode rows (linear ones left out;
-    a failed unit's ``nan`` stays, :mod:`armbench.evaluate.stats` counts it as lost)."""
+    a failed unit's ``nan`` stays, :mod:`armbench.evaluate.spec.stats` counts it as lost)."""
     out: dict[str, dict[tuple[str, int], float]] = defaultdict(dict)
     for r in rows:
         if r["metric"] == "score" and r["seed"] is not None and category(r["scenario"]) != "linear":
@@ -179,8 +169,8 @@ def leaderboard(rows: Sequence[Row], cells: Cells | None = None) -> list[Leader]
     case is by its missed episodes first (fewer is better) and then by its mean score (the
     benchmark score, lower is better; a lost episode makes a case's mean ``inf``): a controller
     that misses the success band never outranks one that meets it on the same episodes
-    (:mod:`armbench.evaluate.stats`). With a stratified-bootstrap interval of each position
-    (:func:`armbench.evaluate.stats.rank_intervals`). Ties: higher success rate first, then
+    (:mod:`armbench.evaluate.spec.stats`). With a stratified-bootstrap interval of each position
+    (:func:`armbench.evaluate.spec.stats.rank_intervals`). Ties: higher success rate first, then
     name. ``cells``: a :func:`cell_table` of ``rows`` (or of rows that include them), to
     reuse. The bootstrap makes this the report's costliest statistic: a report computes it
     once per task and once pooled (:class:`TaskTables`) and passes the lines on."""
@@ -247,7 +237,7 @@ class TaskTables:
         cls, rows: Sequence[Row], alpha: float = ALPHA, *, cells: Cells | None = None
     ) -> TaskTables:
         """The cells of ``rows`` and the paired statistics of each of its tasks (``cells``:
-        :func:`~armbench.evaluate.results.cell_table` of ``rows``, to reuse)."""
+        :func:`~armbench.evaluate.run.results.cell_table` of ``rows``, to reuse)."""
         cells = cell_table(rows) if cells is None else cells
         tasks = rows_by_task(rows)
         stats = {t: task_statistics(sel, alpha, cells) for t, sel in tasks.items()}
@@ -312,7 +302,7 @@ def _position(ld: Leader) -> str:
 class TaskStatistics:
     """The paired comparison of one task's controllers (``untestable``: the controllers whose
     test against the best cannot reject with this many matched episodes; ``blocks``: matched
-    episodes per pair; ``needed``: the fewest that can reject, :func:`~armbench.evaluate.stats.
+    episodes per pair; ``needed``: the fewest that can reject, :func:`~armbench.evaluate.spec.stats.
     min_blocks`)."""
 
     tests: list[PairwiseTest]
@@ -502,7 +492,7 @@ def _scenario_tables(rows: Sequence[Row], cells: Cells) -> list[str]:
 def _linear_loop_name(label: str) -> str:
     """The loop a ``*-linear`` scenario's rows are of (discrete at each controller's decision
     period)."""
-    from armbench.evaluate.closedloop import EVALUATOR_LOOP
+    from armbench.evaluate.linear.closedloop import EVALUATOR_LOOP
 
     return f"discrete-time at each controller's decision period T, {EVALUATOR_LOOP}"
 
@@ -545,7 +535,7 @@ def _sweep_tables(rows: Sequence[Row], table: Cells) -> list[str]:
     groups = index(rows)
     out = []
     for name, scenario in SCENARIOS.items():
-        if "sweep" not in scenario.tags and "held-out" not in scenario.tags:
+        if not scenario.perturbs_plant:
             continue
         labels = scenario.case_names()
         ctrls = sorted({c for c, lb in groups if lb in labels})
@@ -599,6 +589,45 @@ def _sweep_tables(rows: Sequence[Row], table: Cells) -> list[str]:
     return out
 
 
+@dataclass(frozen=True)
+class ReportSection:
+    """One section of ``report.md``: a name to find it by and its markdown lines (its heading
+    included; the ``preamble`` has none)."""
+
+    name: str
+    lines: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class ReportDocument:
+    """``report.md`` as its sections, in order."""
+
+    sections: tuple[ReportSection, ...]
+
+    @property
+    def text(self) -> str:
+        """The whole report, as written to ``report.md``."""
+        return "\n".join(line for section in self.sections for line in section.lines)
+
+    @property
+    def summary(self) -> str:
+        """The preamble and the leaderboards by task (what ``armbench report`` prints without
+        ``--full``)."""
+        head = [s for s in self.sections if s.name in SUMMARY_SECTIONS]
+        return "\n".join(line for s in head for line in s.lines).rstrip()
+
+    def section(self, name: str) -> ReportSection:
+        """The section ``name`` (``KeyError`` naming the sections there are)."""
+        for s in self.sections:
+            if s.name == name:
+                return s
+        raise KeyError(f"report has no section {name!r}; it has {[s.name for s in self.sections]}")
+
+
+#: The sections :attr:`ReportDocument.summary` shows.
+SUMMARY_SECTIONS = ("preamble", "leaderboard")
+
+
 def build_report(
     out_dir: Path,
     rows: Sequence[Row],
@@ -607,26 +636,51 @@ def build_report(
     units: Sequence[dict[str, Any]] | None = None,
     tables: TaskTables | None = None,
     sections: Sequence[str] = (),
-) -> str:
-    """Write ``report.md`` into ``out_dir`` and return the markdown; ``figures`` are the PNGs
-    drawn for it (:func:`armbench.evaluate.figures.write_figures`), None when not drawn.
+) -> ReportDocument:
+    """Write ``report.md`` into ``out_dir`` and return it by sections; ``figures`` are the PNGs
+    drawn for it (:func:`armbench.evaluate.reporting.figures.write_figures`), None when not drawn.
     ``units``: the run's units as :func:`unit_files` reads them (None: read them);
     ``tables``: :meth:`TaskTables.build` of ``rows`` (None: built here); ``sections``: markdown
     lines inserted before the robustness tables (the residual agents' verdicts,
-    :func:`armbench.evaluate.residual_cards.residual_markdown`)."""
-    from armbench.evaluate.video import videos_markdown
+    :func:`armbench.evaluate.shipping.residual_cards.residual_markdown`)."""
+    from armbench.evaluate.reporting.video import videos_markdown
 
     drawn = list(figures or ())
     units = unit_files(out_dir, meta.get("unit_keys")) if units is None else units
     tables = TaskTables.build(rows) if tables is None else tables
     errors = [(u["key"], u["message"].splitlines()[0]) for u in units if u.get("status") == "error"]
-    lines = [
+    parts = [
+        ("preamble", _preamble(meta, len(errors))),
+        ("leaderboard", _by_task_section(rows, tables)),
+        ("pooled", _pooled_section(rows, tables, drawn)),
+        ("scenarios", _scenarios_section(rows, tables)),
+        ("residual", list(sections)),
+        ("robustness", _robustness_section(rows, tables)),
+        ("decision-time", _decision_time_section(units)),
+        ("unversioned", _unversioned_section(meta)),
+        ("paired-tests", _paired_section(rows, tables)),
+        ("linear", _linear_section(rows)),
+        (
+            "errors",
+            ["## Errors", ""] + [f"- `{k}`: {m}" for k, m in errors] + [""] if errors else [],
+        ),
+        ("videos", videos_markdown(meta.get("videos") or [])),
+        ("figures", _figures_section(drawn, figures is not None)),
+        ("share", _SHARE),
+    ]
+    document = ReportDocument(tuple(ReportSection(n, tuple(lines)) for n, lines in parts if lines))
+    write_atomic(out_dir / "report.md", document.text)
+    return document
+
+
+def _preamble(meta: dict[str, Any], n_errors: int) -> list[str]:
+    return [
         "# armbench evaluation report",
         "",
         f"- command: `{meta.get('command', '')}`",
         f"- armbench {meta.get('armbench_version', '')}; suite/scenarios: "
         f"{meta.get('selection', '')}; seeds: {meta.get('seeds', '')}",
-        f"- units: {meta.get('units', '')} ({len(errors)} with an error)",
+        f"- units: {meta.get('units', '')} ({n_errors} with an error)",
         *(
             [
                 f"- {len(meta['recomputed_invalid'])} stored unit(s) failed their checksum or "
@@ -653,6 +707,11 @@ def build_report(
         "stratified bootstrap (seeds resampled within each case; none with fewer than "
         f"{MIN_SEEDS_FOR_INTERVALS} seeds per case, where a bootstrap cannot give one).",
         "",
+    ]
+
+
+def _by_task_section(rows: Sequence[Row], tables: TaskTables) -> list[str]:
+    return [
         "## Leaderboard by task",
         "",
         "Within a task every controller listed ran the same cases and seeds, so its episodes "
@@ -673,6 +732,11 @@ def build_report(
         "",
         leaderboards_by_task(rows, tables),
         "",
+    ]
+
+
+def _pooled_section(rows: Sequence[Row], tables: TaskTables, drawn: Sequence[Path]) -> list[str]:
+    return [
         "## All tasks pooled",
         "",
         "Controllers that apply to several tasks ran more (and different) cases than the agents, "
@@ -686,6 +750,11 @@ def build_report(
             if p.stem in ("leaderboard", "cost_heatmap") or p.stem.startswith("pareto_")
         ],
         "",
+    ]
+
+
+def _scenarios_section(rows: Sequence[Row], tables: TaskTables) -> list[str]:
+    return [
         "## Scenarios",
         "",
         "Per-joint metrics: mean over the episodes that were not lost of the worst joint "
@@ -695,85 +764,101 @@ def build_report(
         "",
         *_scenario_tables(rows, tables.cells),
     ]
-    lines += list(sections)
+
+
+def _robustness_section(rows: Sequence[Row], tables: TaskTables) -> list[str]:
     sweeps = _sweep_tables(rows, tables.cells)
-    if sweeps:
-        lines += [
-            "## Robustness",
-            "",
-            "Per case: successes/episodes and the mean cost (relative to the nominal case where "
-            "the sweep has one). Worst case and CVaR 10 % of the cost over every case and seed; "
-            "the CVaR's 95 % interval is a bootstrap over seeds (a seed brings its episode of "
-            "every case).",
-            "",
-            *sweeps,
-        ]
-    timing = decision_time_markdown(decision_times(units, task_of))
-    if timing:
-        lines += [
-            "## Decision time",
-            "",
-            "Wall time of the controller's `predict` on one observation, as a real controller "
-            "decides for one plant, on this machine (up to 1,000 calls or 0.5 s per unit; also "
-            "in `decision_time.csv`). The period is the controller's decision period: the "
-            "env's period times its `action_repeat`. A controller whose p99 exceeds it is not "
-            "real-time at that period (the simulation holds the plant while it decides); "
-            "where the timing process waited for a CPU more than a fifth of the time, the host "
-            "was too loaded for that verdict and the table says so.",
-            "",
-            *timing,
-            "",
-        ]
-    if meta.get("unversioned"):
-        lines += [
-            f"Recomputed on every run (neither a version nor a source file): "
-            f"{', '.join(meta['unversioned'])}.",
-            "",
-        ]
+    if not sweeps:
+        return []
+    return [
+        "## Robustness",
+        "",
+        "Per case: successes/episodes and the mean cost (relative to the nominal case where "
+        "the sweep has one). Worst case and CVaR 10 % of the cost over every case and seed; "
+        "the CVaR's 95 % interval is a bootstrap over seeds (a seed brings its episode of "
+        "every case).",
+        "",
+        *sweeps,
+    ]
+
+
+def _decision_time_section(units: Sequence[dict[str, Any]]) -> list[str]:
+    timing = decision_time_markdown(decision_times(units))
+    if not timing:
+        return []
+    return [
+        "## Decision time",
+        "",
+        "Wall time of the controller's `predict` on one observation, as a real controller "
+        "decides for one plant, on this machine (up to 1,000 calls or 0.5 s per unit; also "
+        "in `decision_time.csv`). The period is the controller's decision period: the "
+        "env's period times its `action_repeat`. A controller whose p99 exceeds it is not "
+        "real-time at that period (the simulation holds the plant while it decides); "
+        "where the timing process waited for a CPU more than a fifth of the time, the host "
+        "was too loaded for that verdict and the table says so.",
+        "",
+        *timing,
+        "",
+    ]
+
+
+def _unversioned_section(meta: dict[str, Any]) -> list[str]:
+    if not meta.get("unversioned"):
+        return []
+    return [
+        f"Recomputed on every run (neither a version nor a source file): "
+        f"{', '.join(meta['unversioned'])}.",
+        "",
+    ]
+
+
+def _paired_section(rows: Sequence[Row], tables: TaskTables) -> list[str]:
     pairwise = pairwise_markdown(rows, tables)
-    if pairwise:
-        lines += [
-            "## Paired tests",
-            "",
-            "Holm-adjusted p-values of two-sided Wilcoxon signed-rank tests of the per-episode "
-            "score differences on matched episodes (same case and seed; a lost episode is worse "
-            "than any finished one; cases whose seeds repeat one episode count once).",
-            "",
-            pairwise,
-            "",
-        ]
+    if not pairwise:
+        return []
+    return [
+        "## Paired tests",
+        "",
+        "Holm-adjusted p-values of two-sided Wilcoxon signed-rank tests of the per-episode "
+        "score differences on matched episodes (same case and seed; a lost episode is worse "
+        "than any finished one; cases whose seeds repeat one episode count once).",
+        "",
+        pairwise,
+        "",
+    ]
+
+
+def _linear_section(rows: Sequence[Row]) -> list[str]:
     linear = _linear_tables(rows)
-    if linear:
-        lines += ["## Linearised closed loops", "", *linear]
-    if errors:
-        lines += ["## Errors", ""] + [f"- `{k}`: {m}" for k, m in errors] + [""]
-    lines += videos_markdown(meta.get("videos") or [])
-    lines += ["## Figures", ""]
-    lines += (
+    return ["## Linearised closed loops", "", *linear] if linear else []
+
+
+def _figures_section(drawn: Sequence[Path], were_drawn: bool) -> list[str]:
+    listed = (
         [f"- [{p.name}](figures/{p.name})" for p in drawn]
-        if figures is not None
+        if were_drawn
         else [
             "Not drawn (`--no-figures`): `armbench report DIR` draws them from the stored results."
         ]
-    ) + [""]
-    lines += [
-        "## Share and verify these results",
-        "",
-        "`armbench submit --results OUT --out BUNDLE` with this run's options packs it into a "
-        "self-contained submission bundle (entries, seeds, scenario definitions, results, "
-        "provenance, checksums); `armbench verify BUNDLE` re-executes it and compares the rows; "
-        "`armbench leaderboard BUNDLE... --html SITE` merges bundles into a static site "
-        "(docs/guide/bundles.md).",
-        "",
-    ]
-    text = "\n".join(lines)
-    write_atomic(out_dir / "report.md", text)
-    return text
+    )
+    return ["## Figures", "", *listed, ""]
+
+
+_SHARE = [
+    "## Share and verify these results",
+    "",
+    "`armbench submit --results OUT --out BUNDLE` with this run's options packs it into a "
+    "self-contained submission bundle (entries, seeds, scenario definitions, results, "
+    "provenance, checksums); `armbench verify BUNDLE` re-executes it and compares the rows; "
+    "`armbench leaderboard BUNDLE... --html SITE` merges bundles into a static site "
+    "(docs/guide/bundles.md).",
+    "",
+]
 
 
 def unit_files(out_dir: Path, keys: Sequence[str] | None) -> list[dict[str, Any]]:
     """The stored units of a run (``keys`` from its ``run.json``; None: every stored unit),
-    each trace decoded and checked (:func:`~armbench.evaluate.storage.decode_trace`; a damaged
+    each trace decoded and checked (:func:`~armbench.evaluate.run.storage.decode_trace`; a damaged
     one is dropped, with one notice for all)."""
     units = []
     paths = (
@@ -781,30 +866,32 @@ def unit_files(out_dir: Path, keys: Sequence[str] | None) -> list[dict[str, Any]
         if keys is None
         else [out_dir / "units" / f"{k}.json" for k in keys]
     )
-    damaged = []
+    damaged: list[str] = []
+    older: list[str] = []
     for path in paths:
         if not path.is_file():
             continue
         try:
-            unit = json.loads(path.read_text())
-        except json.JSONDecodeError:
-            continue
-        if not isinstance(unit, dict):
+            unit = read_unit_file(path)
+        except (ValueError, RecursionError, OSError):
+            continue  # a damaged file: the runner recomputes it, the report skips it
+        if not all(isinstance(unit.get(k), str) for k in ("controller", "scenario", "task")):
+            older.append(path.name)  # written before units named what they hold
             continue
         if unit.get("trace") is not None:  # decoded and checked here: arrays from now on
             try:
                 unit["trace"] = decode_trace(unit["trace"])
             except ValueError as exc:
-                rows = unit.get("rows")
-                first = rows[0] if isinstance(rows, list) and rows else None
-                where = (
-                    f"{first.get('controller')} on {first.get('scenario')}"
-                    if isinstance(first, dict)
-                    else path.name
-                )
+                where = f"{unit.get('controller')} on {unit.get('scenario')}"
                 damaged.append(f"{where}: {exc}")
                 unit["trace"] = None
         units.append(unit)
+    if older:
+        notify(
+            f"{len(older)} stored unit(s) were written by an older armbench and are left out of "
+            f"the figures and decision times (e.g. {older[0]}); rerun `armbench evaluate` into "
+            "the directory to recompute them"
+        )
     if damaged:
         notify(
             f"{len(damaged)} stored trace(s) are damaged and left out of the response figures "
@@ -819,8 +906,6 @@ def traces(units: Sequence[dict[str, Any]]) -> dict[tuple[str, str], dict[str, A
     out = {}
     for unit in units:
         trace = unit.get("trace")
-        if trace is None or not unit.get("rows"):
-            continue
-        first = unit["rows"][0]
-        out[(first["controller"], first["scenario"])] = trace
+        if trace is not None:
+            out[(str(unit["controller"]), str(unit["scenario"]))] = trace
     return out

@@ -2,14 +2,15 @@
 
 Both are tidy like ``results.csv`` (one row per observation, one column per variable) and hold
 what the report's "Leaderboard by task" and "Decision time" sections print, computed from the
-same :class:`~armbench.evaluate.report.TaskTables` and unit files:
+same :class:`~armbench.evaluate.reporting.report.TaskTables` and unit files:
 
 - :class:`LeaderboardRow`: one controller on one task: its position (with its bootstrap
   interval), the paired-test verdict against the best (``best``, ``yes``, ``no``,
   ``not testable``), its mean rank, its score IQM relative to the best with the interval, and
   its success counts overall and per category.
-- :class:`~armbench.evaluate.timing.DecisionTime` rows (:meth:`~armbench.evaluate.timing.
-  DecisionTime.as_row`): one controller on one task.
+- :class:`~armbench.evaluate.reporting.timing.DecisionTime` rows
+  (:meth:`~armbench.evaluate.reporting.timing.DecisionTime.as_row`): one controller on one
+  task.
 
 :func:`to_pandas` turns any of these lists (or ``results.csv``'s rows) into a
 ``pandas.DataFrame`` (``pip install "armbench[pandas]"``; pandas is optional).
@@ -25,8 +26,9 @@ from dataclasses import asdict, dataclass, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
-from armbench.evaluate.report import CATEGORIES, TaskTables, task_of
-from armbench.evaluate.timing import DecisionTime, decision_times
+from armbench.evaluate.reporting.report import TaskTables
+from armbench.evaluate.reporting.timing import DecisionTime, decision_times
+from armbench.evaluate.spec.scenarios import CATEGORIES
 from armbench.files import write_atomic
 
 LEADERBOARD_FILE = "leaderboard.csv"
@@ -105,7 +107,7 @@ def leaderboard_rows(tables: TaskTables) -> list[LeaderboardRow]:
 
 def run_decision_times(units: Iterable[dict[str, Any]]) -> list[DecisionTime]:
     """The decision time of every controller on every task of a run's unit files."""
-    return decision_times(units, task_of)
+    return decision_times(units)
 
 
 def _csv(records: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
@@ -138,7 +140,7 @@ def write_summary_tables(
 
 def to_pandas(records: Sequence[Any]) -> Any:
     """A ``pandas.DataFrame`` of tidy records: :class:`LeaderboardRow` or
-    :class:`~armbench.evaluate.timing.DecisionTime` objects, or result rows (dicts).
+    :class:`~armbench.evaluate.reporting.timing.DecisionTime` objects, or result rows (dicts).
 
     Raises
     ------

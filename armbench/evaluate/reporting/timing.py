@@ -1,7 +1,7 @@
 """Decision time of the controllers: how long ``predict`` takes per decision, against the
 decision period.
 
-After a unit's episodes, :func:`armbench.evaluate.episodes.time_decisions` calls the
+After a unit's episodes, :func:`armbench.evaluate.run.episodes.time_decisions` calls the
 controller's ``predict`` on one observation at a time, as a real controller decides for one
 plant (a batched call's time divided by its rows would make a slow controller that accepts
 batches look fast), up to 1,000 times or 0.5 s. The unit stores the median and 99th percentile
@@ -20,7 +20,7 @@ decides, so its tracking is reported as if it could keep up either way.
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -89,17 +89,14 @@ def _period_us(timing: dict[str, float]) -> float:
     return float(timing.get("decision_period_us", timing.get("control_period_us", 0.0)))
 
 
-def decision_times(
-    units: Iterable[dict[str, Any]], task_of: Callable[[str], str]
-) -> list[DecisionTime]:
-    """Aggregate the stored units' timings by (controller, task), in a stable order."""
+def decision_times(units: Iterable[dict[str, Any]]) -> list[DecisionTime]:
+    """Aggregate the stored units' timings by the controller and task each unit file names,
+    in a stable order."""
     groups: dict[tuple[str, str], list[dict[str, float]]] = defaultdict(list)
     for unit in units:
-        timing, rows = unit.get("timing"), unit.get("rows")
-        if not timing or not rows:
-            continue
-        first = rows[0]
-        groups[(first["controller"], task_of(first["scenario"]))].append(timing)
+        timing = unit.get("timing")
+        if timing:
+            groups[(str(unit["controller"]), str(unit["task"]))].append(timing)
     out = []
     for (ctrl, task), timings in sorted(groups.items()):
         medians = sorted(t["decision_time_us_median"] for t in timings)

@@ -3,7 +3,7 @@
 ``armbench evaluate --video`` writes one MP4 per episode case to ``OUT/videos/``, linked from
 ``report.md``. The videos are drawn from the first-seed ``trace`` every finished unit already
 stores (time, true output, reference, applied input, input limit; see
-:mod:`armbench.evaluate.runner`), with the env's own renderer
+:mod:`armbench.evaluate.run.runner`), with the env's own renderer
 (:func:`armbench.envs.rendering.plant_renderer`) fed the stored states: nothing is simulated
 again, so a video shows exactly the scored episode, and the units, their fingerprints and the
 numbers are the same with or without ``--video``.
@@ -31,7 +31,7 @@ from gymnasium.error import DependencyNotInstalled
 
 from armbench.envs.models import make_model
 from armbench.envs.rendering import ArmRenderer, plant_renderer
-from armbench.evaluate.runner import Unit, UnitResult, make_executor
+from armbench.evaluate.run.runner import Unit, UnitResult, make_executor
 
 VIDEO_DIR = "videos"
 _BORDER = (160, 160, 160)
@@ -230,7 +230,7 @@ def write_videos(
         The results directory.
     units, results : sequence
         The run's units and their results, in the same order (what
-        :func:`armbench.evaluate.runner.run_units` returns).
+        :func:`armbench.evaluate.run.runner.run_units` returns).
     options : VideoOptions, optional
         Frame rate and panel layout.
     jobs : int, optional

@@ -50,8 +50,8 @@ from armbench.baselines.marques import PERTURBED_SCALES
 from armbench.baselines.mpc import NEEDS_EXTRA, solver_installed
 from armbench.baselines.registry import OPT_IN
 from armbench.baselines.targets import ControllerSpecError, code_digest, is_target, load_target
-from armbench.evaluate.notices import notify
-from armbench.evaluate.residual import residual_policy
+from armbench.evaluate.run.notices import notify
+from armbench.evaluate.run.residual import residual_policy
 
 #: Classical variants worth comparing by name: registry name and design options.
 ALIASES: dict[str, tuple[str, dict[str, Any]]] = {

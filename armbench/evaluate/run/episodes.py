@@ -7,7 +7,7 @@ seed, so that only the seeds where it diverged are marked, with identical number
 
 Scoring uses the *true* output and the exact reference (float64, noise-free: the controller
 sees the noisy, quantised, possibly delayed measurement). Definitions of the metrics:
-:mod:`armbench.evaluate.metrics`.
+:mod:`armbench.evaluate.spec.metrics`.
 """
 
 from __future__ import annotations
@@ -31,15 +31,14 @@ from armbench.envs.arm_env import design_env as design_env  # the evaluator's na
 from armbench.envs.loop import (
     empty_affine_law,
     empty_model_law,
-    run_affine_episodes,
+    empty_network,
+    run_law_episodes,
     run_mlp_episodes,
-    run_model_episodes,
-    run_residual_episodes,
 )
 from armbench.envs.signals import Disturbance
 from armbench.envs.tasks import TASKS, TaskConfig
 from armbench.envs.vector import ArmVectorEnv
-from armbench.evaluate.metrics import (
+from armbench.evaluate.spec.metrics import (
     SCORE_METRICS,
     Trajectory,
     disturbance_attenuation,
@@ -50,22 +49,9 @@ from armbench.evaluate.metrics import (
     tracking_metrics,
     trajectory_step_metrics,
 )
-from armbench.evaluate.scenarios import Case, Scenario
+from armbench.evaluate.spec.scenarios import Case, Scenario
 
 FloatArray = npt.NDArray[np.float64]
-
-#: Whole-loop metrics of an episode (``joint`` empty): 1/0 flags, the task cost, the
-#: benchmark score with its terms (:func:`armbench.evaluate.metrics.episode_score`) and the
-#: controller's solver failures (steps whose optimisation failed; 0 for controllers without
-#: an ``episode_diagnostics`` method, see :mod:`armbench.baselines.catalog`).
-EPISODE_METRICS = (
-    "success",
-    "diverged",
-    "controller_diverged",
-    "cost",
-    *SCORE_METRICS,
-    "solver_failures",
-)
 
 
 @dataclass(frozen=True)
@@ -172,7 +158,7 @@ def compiled_agent(policy: Any) -> bool:
 def compiled_residual(policy: Any) -> bool:
     """True for a residual agent (:class:`~armbench.agents.residual.ResidualPolicy`) whose
     base has a compiled law and whose correction is armbench's own network: its episodes run
-    in :func:`armbench.envs.loop.run_residual_episodes`."""
+    in :func:`armbench.envs.loop.run_law_episodes`."""
     return (
         type(policy) is ResidualPolicy
         and type(policy.agent) is LearnedPolicy
@@ -379,18 +365,10 @@ def _simulate_compiled(
     scale = np.asarray(venv.action_scale, dtype=np.float64)
     law = compiled_law(policy)
     if compiled_residual(policy):
-        steps = _run_residual(policy, arrays, config, scale, delay_steps, records, ctrl_div, cost)
-    elif isinstance(law, ModelLaw):
-        steps = run_model_episodes(
-            arrays, float(dt), int(config.substeps), scale, law.arrays(), law.action_divisor,
-            law.n_states, delay_steps, horizon, *records, ctrl_div, cost,
-        )  # fmt: skip
+        steps = _run_law(policy.base, arrays, config, scale, delay_steps, records, ctrl_div, cost,
+                         policy.agent.network, policy.fraction, policy.limit)  # fmt: skip
     elif law is not None:
-        freeze = np.ascontiguousarray(law.freeze, dtype=np.bool_)
-        steps = run_affine_episodes(
-            arrays, float(dt), int(config.substeps), scale, law.arrays(), freeze, delay_steps,
-            horizon, *records, ctrl_div, cost,
-        )  # fmt: skip
+        steps = _run_law(policy, arrays, config, scale, delay_steps, records, ctrl_div, cost)
     else:
         out_scale = np.ones(n) if policy.normalized_actions else policy.u_max
         rate_step = policy.rate.step if isinstance(policy, RatePolicy) else np.zeros(0)
@@ -403,8 +381,8 @@ def _simulate_compiled(
     return Episodes(seeds, trajectories, cost, ctrl_div, int(steps), np.zeros(b))
 
 
-def _run_residual(
-    policy: ResidualPolicy,
+def _run_law(
+    policy: Any,
     arrays: tuple[Any, ...],
     config: TaskConfig,
     scale: FloatArray,
@@ -412,13 +390,17 @@ def _run_residual(
     records: tuple[Any, ...],
     ctrl_div: npt.NDArray[np.bool_],
     cost: FloatArray,
+    network: tuple[Any, ...] | None = None,
+    fraction: float = 0.0,
+    limit: Any = None,
 ) -> int:
-    """A residual agent's episodes in :func:`~armbench.envs.loop.run_residual_episodes`."""
-    law = compiled_law(policy.base)
+    """The episodes of ``policy``'s compiled law in :func:`~armbench.envs.loop.run_law_episodes`,
+    with a residual agent's correction ``network`` scaled by ``fraction`` of ``limit`` [action
+    units] when given."""
+    law = compiled_law(policy)
     if law is None:
-        raise TypeError(f"{policy.name}: its base {policy.base_name!r} has no compiled law")
+        raise TypeError(f"{getattr(policy, 'name', policy)!r} has no compiled law")
     divisor = np.asarray(law.action_divisor, dtype=np.float64)
-    limit = np.asarray(policy.limit, dtype=np.float64)
     is_model = isinstance(law, ModelLaw)
     affine = empty_affine_law() if isinstance(law, ModelLaw) else law.arrays()
     model = law.arrays() if isinstance(law, ModelLaw) else empty_model_law()
@@ -426,11 +408,12 @@ def _run_residual(
     freeze = np.ascontiguousarray(
         law.freeze if isinstance(law, AffineLaw) else np.zeros(0), dtype=np.bool_
     )
+    limit = divisor if limit is None else np.asarray(limit, dtype=np.float64)
     ys, rs, us, length, lost = records
-    steps = run_residual_episodes(
+    steps = run_law_episodes(
         arrays, float(config.dt), int(config.substeps), scale, is_model, affine, freeze, model,
-        nx, divisor, limit, policy.agent.network, policy.fraction, delay_steps,
-        config.max_episode_steps, ys, rs, us, length, lost, ctrl_div, cost,
+        nx, divisor, limit, empty_network() if network is None else network, float(fraction),
+        delay_steps, config.max_episode_steps, ys, rs, us, length, lost, ctrl_div, cost,
     )  # fmt: skip
     return int(steps)
 
@@ -530,7 +513,7 @@ def score(
 
 def joint_metric_names(scenario: Scenario, disturbed: bool) -> list[str]:
     """The per-joint metrics reported for ``scenario``."""
-    from armbench.evaluate.metrics import STEP_METRICS, TRACKING_METRICS
+    from armbench.evaluate.spec.metrics import STEP_METRICS, TRACKING_METRICS
 
     names = list(TRACKING_METRICS)
     names += STEP_METRICS if scenario.step_time is not None else ["steady_state_error"]

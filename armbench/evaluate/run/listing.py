@@ -9,8 +9,8 @@ from typing import Any
 from armbench.agents import load, shipped_agents
 from armbench.baselines.catalog import catalog
 from armbench.baselines.registry import OPTIONS
-from armbench.evaluate.controllers import ALIASES, task_name
-from armbench.evaluate.episodes import design_env
+from armbench.evaluate.run.controllers import ALIASES, task_name
+from armbench.evaluate.run.episodes import design_env
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ from armbench.baselines.catalog import lookup
 from armbench.envs.params import get_params
 from armbench.envs.signals import Randomization
 from armbench.envs.tasks import RANDOMIZATION_PRESETS, TASKS
-from armbench.evaluate.scenarios import SCENARIOS
+from armbench.evaluate.spec.scenarios import SCENARIOS
 
 
 def base_version(name: str) -> str:

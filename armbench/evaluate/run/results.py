@@ -8,7 +8,7 @@ as null, infinities as the strings ``"inf"``/``"-inf"``). Rows are sorted, so th
 gives byte-identical files.
 
 Statistics: success rates with Wilson score intervals (95 %) over episodes; means of costs and
-scores with percentile-bootstrap intervals (:func:`armbench.evaluate.metrics.bootstrap_ci`,
+scores with percentile-bootstrap intervals (:func:`armbench.evaluate.spec.metrics.bootstrap_ci`,
 fixed seed); worst case and CVaR (10 %) over a sweep's perturbation set.
 """
 
@@ -26,9 +26,16 @@ from typing import Any
 
 import numpy as np
 
-from armbench.evaluate.metrics import SCORE_METRICS, bootstrap_ci, cvar, cvar_count, worst_case
-from armbench.evaluate.runner import COLUMNS, Row
-from armbench.evaluate.storage import decode_value, encode_value
+from armbench.evaluate.run.runner import COLUMNS, Row
+from armbench.evaluate.run.storage import decode_value, encode_value
+from armbench.evaluate.spec.metrics import (
+    SCORE_METRICS,
+    SUMMARY_METRICS,
+    bootstrap_ci,
+    cvar,
+    cvar_count,
+    worst_case,
+)
 
 Z95 = 1.959963984540054
 
@@ -152,23 +159,6 @@ class CellStats:
     def success_rate(self) -> float:
         """Fraction of successful episodes."""
         return self.successes / self.episodes if self.episodes else math.nan
-
-
-#: Per-joint metrics where the worst joint is the largest value (all reported ones are).
-SUMMARY_METRICS = (
-    "iae",
-    "rms_error",
-    "max_error",
-    "overshoot_pct",
-    "settling_time_s",
-    "steady_state_error",
-    "peak_input",
-    "saturated_fraction",
-    "input_variation_per_s",
-    "disturbance_attenuation",
-    "disturbance_error_rms",
-    "recovery_time_s",
-)
 
 
 def index(rows: Iterable[Row]) -> dict[tuple[str, str], list[Row]]:
@@ -302,7 +292,7 @@ def _resampled_cvar10(by_seed: np.ndarray) -> Callable[..., np.ndarray]:
 
     ``stat(idx, axis=-1)`` takes seed indices ``(R, S)`` into the rows of ``by_seed`` (S
     seeds x the same number of costs; integers, or floats holding them as
-    :func:`~armbench.evaluate.metrics.bootstrap_ci` passes them) and returns ``(R,)``, each
+    :func:`~armbench.evaluate.spec.metrics.bootstrap_ci` passes them) and returns ``(R,)``, each
     equal to :func:`_cvar10` of its seeds' costs bit for bit (the same descending top ``k``,
     summed in the same order)."""
 

@@ -37,34 +37,35 @@ import numpy as np
 
 import armbench
 from armbench.envs.signals import Disturbance
-from armbench.evaluate.controllers import ControllerSpec
-from armbench.evaluate.episodes import (
-    EPISODE_METRICS,
+from armbench.evaluate.run.controllers import ControllerSpec
+from armbench.evaluate.run.episodes import (
     DecisionTiming,
     design_env,
     joint_metric_names,
     run_case,
     task_band,
 )
-from armbench.evaluate.metrics import Trajectory
-from armbench.evaluate.notices import notify
-from armbench.evaluate.scenarios import Case, Scenario
-from armbench.evaluate.storage import (
+from armbench.evaluate.run.notices import notify
+from armbench.evaluate.run.storage import (
     TRACE_ARRAYS,
     decode_trace,
     decode_value,
     encode_trace,
     encode_value,
+    read_unit_file,
     rows_digest,
     rows_mac,
     validate_rows,
 )
+from armbench.evaluate.spec.metrics import EPISODE_METRICS, Trajectory
+from armbench.evaluate.spec.scenarios import Case, Scenario
 from armbench.files import write_atomic
 
 Row = dict[str, Any]
 COLUMNS = ("controller", "scenario", "seed", "metric", "joint", "value")
 TRACE_SEEDS = 1  # time responses of the first seed are kept for the report's figures
-SCHEMA = "units-v5"  # bumped when what a unit stores changes (v5: solver_failures rows)
+SCHEMA = "units-v6"  # bumped when what a unit stores changes (v6: it names its controller,
+# scenario and task; v5: solver_failures rows)
 
 
 @functools.cache
@@ -151,6 +152,32 @@ class Unit:
         )
         return hashlib.sha256(text.encode()).hexdigest()
 
+    def result(
+        self,
+        status: str,
+        message: str,
+        rows: list[Row],
+        wall_time_s: float,
+        controller_steps: int,
+        trace: dict[str, np.ndarray] | None,
+        timing: dict[str, float] | None = None,
+    ) -> UnitResult:
+        """This unit's :class:`UnitResult` (its key, fingerprint and names filled in)."""
+        return UnitResult(
+            self.key,
+            self.fingerprint(),
+            status,
+            message,
+            rows,
+            wall_time_s,
+            controller_steps,
+            trace,
+            timing,
+            self.controller.name,
+            self.label,
+            self.scenario.task,
+        )
+
     @property
     def key(self) -> str:
         """File-name-safe unique key."""
@@ -172,12 +199,18 @@ class UnitResult:
     controller_steps: int
     trace: dict[str, np.ndarray] | None  # the first seed's t, y, r, u and u_max
     timing: dict[str, float] | None = None
+    controller: str = ""  # the unit's controller, scenario label and task, named in its file
+    scenario: str = ""
+    task: str = ""
 
     def to_json(self) -> dict[str, Any]:
         """JSON-ready dict (non-finite values as strings, see :func:`encode_value`)."""
         return {
             "key": self.key,
             "fingerprint": self.fingerprint,
+            "controller": self.controller,
+            "scenario": self.scenario,
+            "task": self.task,
             "status": self.status,
             "message": self.message,
             "wall_time_s": self.wall_time_s,
@@ -208,6 +241,9 @@ class UnitResult:
             int(data["controller_steps"]),
             None if data.get("trace") is None else decode_trace(data["trace"]),
             data.get("timing"),
+            str(data["controller"]),
+            str(data["scenario"]),
+            str(data["task"]),
         )
 
 
@@ -226,7 +262,7 @@ def _rows(unit: Unit, raw: Iterable[tuple[int | None, str, int | None, float]]) 
 
 
 def _trace(traj: Trajectory) -> dict[str, np.ndarray]:
-    """The arrays :data:`~armbench.evaluate.storage.TRACE_ARRAYS` of a first-seed episode."""
+    """The arrays :data:`~armbench.evaluate.run.storage.TRACE_ARRAYS` of a first-seed episode."""
     step = max(1, traj.t.size // 1000)  # at most ~1000 points per figure
     arrays = (np.round(traj.t[::step], 6), traj.y[::step], traj.r[::step], traj.u[::step])
     values = (*arrays, traj.u_max)
@@ -264,7 +300,7 @@ def _run_unit(unit: Unit) -> UnitResult:
     start = time.perf_counter()
     try:
         if unit.scenario.kind == "linear":
-            from armbench.evaluate.linear import linear_rows
+            from armbench.evaluate.linear.analysis import linear_rows
 
             env = design_env(unit.scenario.design_config(unit.case))
             lin: list[tuple[int | None, str, int | None, float]] = [
@@ -274,15 +310,11 @@ def _run_unit(unit: Unit) -> UnitResult:
                 )
             ]
             rows = _rows(unit, [*lin, (None, "error", None, 0.0)])
-            return UnitResult(
-                unit.key, unit.fingerprint(), "ok", "", rows, time.perf_counter() - start, 0, None
-            )
+            return unit.result("ok", "", rows, time.perf_counter() - start, 0, None)
         policy = unit.controller.build(design_env(unit.scenario.design_config(unit.case)))
         raw_rows, episodes = run_case(policy, unit.scenario, unit.case, unit.seeds)
         raw_rows += [(s, "error", None, 0.0) for s in unit.seeds]
-        return UnitResult(
-            unit.key,
-            unit.fingerprint(),
+        return unit.result(
             "ok",
             "",
             _rows(unit, raw_rows),
@@ -332,14 +364,12 @@ def error_result(unit: Unit, message: str, wall_time_s: float = 0.0) -> UnitResu
     else:
         flags = {"error": 1.0, "success": 0.0}
         raw = [(s, m, j, flags.get(m, math.nan)) for s, m, j in row_keys(unit)]
-    return UnitResult(
-        unit.key, unit.fingerprint(), "error", message, _rows(unit, raw), wall_time_s, 0, None
-    )
+    return unit.result("error", message, _rows(unit, raw), wall_time_s, 0, None)
 
 
 def validate_unit(unit: Unit, data: dict[str, Any], result: UnitResult) -> str | None:
     """Why a stored unit cannot be reused (None: it can): checksum, this user's HMAC
-    (:func:`~armbench.evaluate.storage.rows_mac`), then schema."""
+    (:func:`~armbench.evaluate.run.storage.rows_mac`), then schema."""
     if data.get("rows_sha256") != rows_digest(result.rows):
         return "its rows do not match their checksum"
     if not hmac.compare_digest(str(data.get("rows_hmac")), rows_mac(result.rows)):
@@ -347,6 +377,9 @@ def validate_unit(unit: Unit, data: dict[str, Any], result: UnitResult) -> str |
             "its rows are not signed with this user's results key (edited, or written by "
             "another user)"
         )
+    names = (result.controller, result.scenario, result.task)
+    if names != (unit.controller.name, unit.label, unit.scenario.task):
+        return f"it names {names}, not this unit's controller, scenario and task"
     expected = None if unit.scenario.kind == "linear" else set(row_keys(unit))
     return validate_rows(result.rows, unit.controller.name, unit.label, expected)
 
@@ -371,11 +404,7 @@ def stored_results(
             continue
         fingerprint = unit.fingerprint()  # outside the try: its errors are not the file's
         try:
-            with open(path, "rb") as f:  # bounded: a unit file is far below the limit
-                raw = f.read(MAX_UNIT_BYTES + 1)
-            if len(raw) > MAX_UNIT_BYTES:
-                raise ValueError(f"above {MAX_UNIT_BYTES} bytes")
-            data = json.loads(raw)
+            data = read_unit_file(path)
             if data["fingerprint"] != fingerprint or data["status"] != "ok":
                 continue  # stale (another definition or armbench) or an error to retry
             result = UnitResult.from_json(data)
@@ -395,10 +424,6 @@ def stored_results(
     return done, rejected
 
 
-#: Size limit of a unit file read back [bytes] (a unit of 10,000 seeds is a few MB).
-MAX_UNIT_BYTES = 256 << 20
-
-
 def check_unit_paths(units_dir: Path, units: Sequence[Unit]) -> None:
     """Before any work: ``units_dir`` is writable and every unit to compute can be written
     (its path is free or a regular file, which the atomic rename replaces whatever its mode).
@@ -408,7 +433,7 @@ def check_unit_paths(units_dir: Path, units: Sequence[Unit]) -> None:
     ValueError
         The folder is not writable, or a unit's path is a directory or another non-file.
     """
-    from armbench.evaluate.storage import check_writable
+    from armbench.evaluate.run.storage import check_writable
 
     check_writable(units_dir)
     for unit in units:

@@ -37,32 +37,9 @@ from typing import Any
 
 import numpy as np
 
+from armbench.evaluate.spec.metrics import FLAG_METRICS, FRACTION_METRICS, NONNEGATIVE_METRICS
 from armbench.files import DirectoryBusyError, DirectoryLock
 
-#: Whole-loop flags: 1.0 or 0.0.
-FLAG_METRICS = frozenset({"success", "diverged", "controller_diverged", "error"})
-#: Quantities that are never negative (``nan`` where undefined, ``inf`` where documented).
-NONNEGATIVE_METRICS = frozenset(
-    {
-        "cost",
-        "iae",
-        "ise",
-        "itae",
-        "rms_error",
-        "max_error",
-        "control_energy",
-        "peak_input",
-        "saturated_fraction",
-        "input_variation_per_s",
-        "rise_time_s",
-        "settling_time_s",
-        "recovery_time_s",
-        "disturbance_attenuation",
-        "disturbance_error_rms",
-    }
-)
-#: Fractions in [0, 1].
-FRACTION_METRICS = frozenset({"saturated_fraction"})
 RowKey = tuple[int | None, str, int | None]
 
 
@@ -198,6 +175,33 @@ def validate_rows(
             missing, extra = len(expected - set(keys)), len(set(keys) - expected)
             return f"{missing} rows missing and {extra} unexpected"
     return None
+
+
+#: Size limit of a unit file read back [bytes] (a unit of 10,000 seeds is a few MB).
+MAX_UNIT_BYTES = 256 << 20
+
+
+def read_unit_file(path: Path) -> dict[str, Any]:
+    """The JSON object of the unit file ``path``, read with a size bound: the one reader of
+    unit files (the runner checks what it reuses, the report what it draws).
+
+    Raises
+    ------
+    ValueError
+        Above :data:`MAX_UNIT_BYTES`, not JSON (also ``UnicodeDecodeError``) or not an object.
+    RecursionError
+        JSON nested deeper than Python's recursion limit.
+    OSError
+        The file cannot be read.
+    """
+    with open(path, "rb") as f:  # bounded: a unit file is far below the limit
+        raw = f.read(MAX_UNIT_BYTES + 1)
+    if len(raw) > MAX_UNIT_BYTES:
+        raise ValueError(f"{path.name} is above {MAX_UNIT_BYTES} bytes")
+    data = json.loads(raw)
+    if not isinstance(data, dict):
+        raise ValueError(f"{path.name} holds a JSON {type(data).__name__}, not a unit object")
+    return data
 
 
 def check_writable(directory: Path) -> None:

@@ -23,13 +23,13 @@ import numpy.typing as npt
 
 from armbench.envs.registration import env_entries
 from armbench.envs.tasks import TASKS
-from armbench.evaluate.stats import iqm_interval
-from armbench.evaluate.verdicts import (
+from armbench.evaluate.shipping.verdicts import (
     DOCUMENT_MOVES,
     INPUT_VARIATION_BAR,
     SUCCESS_BAR,
     AgentVerdicts,
 )
+from armbench.evaluate.spec.stats import iqm_interval
 
 #: the tasks with shipped agents (``TaskConfig.agent``)
 _HEADLINE_TASKS = tuple(name for name, cfg in TASKS.items() if cfg.agent is not None)
@@ -72,12 +72,12 @@ def evaluate_card(
 ) -> CardEvaluation:
     """Run ``policy`` on ``seeds`` episodes of ``env_id`` and apply the task's criterion.
 
-    The episodes are the evaluator's (:func:`armbench.evaluate.episodes.simulate`, every seed
+    The episodes are the evaluator's (:func:`armbench.evaluate.run.episodes.simulate`, every seed
     in one batch, true noise-free errors), on the env as registered.
     """
     from armbench.envs.registration import env_entries
     from armbench.envs.tasks import get_task
-    from armbench.evaluate.episodes import design_env, episode_success, simulate
+    from armbench.evaluate.run.episodes import design_env, episode_success, simulate
 
     crit = SUCCESS[env_id]
     task = next(e.task for e in env_entries() if e.id == env_id)

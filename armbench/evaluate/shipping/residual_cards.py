@@ -1,5 +1,5 @@
 """The model card of a shipped residual agent: every training seed's verdicts against its base
-(:mod:`armbench.evaluate.residual_verdicts`) and the shipped seed's cases, good or bad."""
+(:mod:`armbench.evaluate.shipping.residual_verdicts`) and the shipped seed's cases, good or bad."""
 
 from __future__ import annotations
 
@@ -10,15 +10,15 @@ from typing import Any
 
 import numpy as np
 
-from armbench.evaluate.residual_verdicts import (
+from armbench.evaluate.run.results import index, linear_values
+from armbench.evaluate.run.runner import Row
+from armbench.evaluate.shipping.residual_verdicts import (
     ALPHA,
     TV_BAR,
     ResidualVerdict,
     residual_verdict,
     verdict_category,
 )
-from armbench.evaluate.results import index, linear_values
-from armbench.evaluate.runner import Row
 
 CITATIONS = (
     "Residual policy learning: T. Silver, K. Allen, J. Tenenbaum, L. Kaelbling, "
@@ -230,7 +230,7 @@ def residual_markdown(rows: Sequence[Row], pairs: Sequence[Sequence[str]]) -> li
         "",
         "Each residual agent against the classical controller it corrects, on this run's "
         "matched episodes of its task (the verdicts of "
-        "`armbench.evaluate.residual_verdicts`; significance: two-sided Wilcoxon, success "
+        "`armbench.evaluate.shipping.residual_verdicts`; significance: two-sided Wilcoxon, success "
         f"first, Holm over the agent's three tests, alpha {ALPHA:g}; IQM ratio below 1: the "
         "agent is better). A category this run has no cases of says `no cases`.",
         "",

@@ -25,11 +25,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from armbench.evaluate.episodes import design_env
-from armbench.evaluate.report import category, score_blocks, success_blocks, task_of
-from armbench.evaluate.runner import Row
-from armbench.evaluate.scenarios import SCENARIOS
-from armbench.evaluate.stats import (
+from armbench.evaluate.reporting.report import category, score_blocks, success_blocks, task_of
+from armbench.evaluate.run.episodes import design_env
+from armbench.evaluate.run.runner import Row
+from armbench.evaluate.spec.scenarios import SCENARIOS
+from armbench.evaluate.spec.stats import (
     holm,
     iqm_ratio_interval,
     min_blocks,
@@ -61,7 +61,7 @@ class CategoryVerdict:
         Cases and matched episodes (case, seed) the comparison is over.
     iqm_ratio, ci : float, (float, float)
         IQM of the agent's scores over the base's (below 1: the agent is better) and its 95 %
-        stratified-bootstrap interval (:func:`armbench.evaluate.stats.iqm_ratio_interval`).
+        stratified-bootstrap interval (:func:`armbench.evaluate.spec.stats.iqm_ratio_interval`).
     median_difference : float
         Median of the paired differences agent - base (success first: ``-inf`` where only the
         agent met the band).
@@ -151,7 +151,7 @@ class ResidualVerdict:
 
 
 def verdict_category(label: str) -> str:
-    """The report's category of a case label (:func:`armbench.evaluate.report.category`),
+    """The report's category of a case label (:func:`armbench.evaluate.reporting.report.category`),
     with its tracking cases on the nominal plant (no parameter override) as ``nominal``."""
     cat = category(label)
     if cat != "tracking":
@@ -208,7 +208,7 @@ def residual_verdict(
     ``rows`` hold both controllers on the same cases and seeds of ``task`` (e.g. its standard
     suite cases: ``armbench evaluate --suite standard``); the matched episodes are the
     ``(case, seed)`` both have. The spectral radii come from
-    :func:`armbench.evaluate.linear.linear_analysis` on ``<task>-linear``.
+    :func:`armbench.evaluate.linear.analysis.linear_analysis` on ``<task>-linear``.
     """
     mine = [r for r in rows if task_of(r["scenario"]) == task]
     blocks, met = score_blocks(mine), success_blocks(mine)
@@ -252,8 +252,8 @@ def residual_verdict(
 def tangent_radius(build: Any, task: str) -> float:
     """Spectral radius of the tangent loop of ``build(design_env)`` on ``<task>-linear``
     (``nan`` without an equilibrium)."""
-    from armbench.evaluate.equilibrium import EquilibriumError
-    from armbench.evaluate.linear import linear_analysis
+    from armbench.evaluate.linear.analysis import linear_analysis
+    from armbench.evaluate.linear.equilibrium import EquilibriumError
 
     linear = SCENARIOS[f"{task}-linear"]
     env = design_env(linear.design_config())

@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from armbench.envs.tasks import TASKS
-from armbench.evaluate.episodes import design_env, run_case
-from armbench.evaluate.scenarios import Scenario, get_scenario
+from armbench.evaluate.run.episodes import design_env, run_case
+from armbench.evaluate.spec.scenarios import Scenario, get_scenario
 
 #: success rate an agent must reach on each case (fraction of episodes)
 SUCCESS_BAR = 0.9
@@ -179,8 +179,8 @@ def agent_verdicts(
     AgentVerdicts
     """
     from armbench.baselines import make
-    from armbench.evaluate.equilibrium import EquilibriumError
-    from armbench.evaluate.linear import linear_analysis
+    from armbench.evaluate.linear.analysis import linear_analysis
+    from armbench.evaluate.linear.equilibrium import EquilibriumError
 
     if task not in DOCUMENT_MOVES:
         raise ValueError(f"no shipping bars for task {task!r}; tasks: {', '.join(DOCUMENT_MOVES)}")

@@ -26,20 +26,103 @@ BoolArray = npt.NDArray[np.bool_]
 Worst = Literal["high", "low"]
 QuantileMethod = Literal["linear", "inverted_cdf"]
 
-_ERROR_METRICS = ("iae", "ise", "itae", "rms_error", "max_error")
-TRACKING_METRICS = (
-    *_ERROR_METRICS,
-    "control_energy",
-    "peak_input",
-    "saturated_fraction",
-    "input_variation_per_s",
+MetricGroup = Literal["tracking", "step", "disturbance", "whole-loop", "score"]
+#: what a stored value may be: ``flag`` 0 or 1, ``nonnegative`` >= 0 (``nan`` where undefined,
+#: ``inf`` where documented), ``fraction`` in [0, 1], ``signed`` any real number
+MetricKind = Literal["flag", "nonnegative", "fraction", "signed"]
+
+
+@dataclass(frozen=True)
+class MetricInfo:
+    """One metric of the results table: the one place its name, unit and checks are kept.
+
+    Attributes
+    ----------
+    name : str
+        The ``metric`` column of a row.
+    group : {"tracking", "step", "disturbance", "whole-loop", "score"}
+        ``tracking``, ``step`` and ``disturbance`` metrics are per joint (``joint`` 1, 2, ...);
+        the others are whole-loop (``joint`` empty).
+    kind : {"flag", "nonnegative", "fraction", "signed"}
+        The values a stored row may hold (checked when a unit file is read).
+    unit : str
+        ``y`` is the plant's output unit (rad, V or m), ``u`` its input unit (N m, V or N);
+        ``1`` dimensionless.
+    summary : bool
+        Shown per table cell as the mean over seeds of the worst (largest) joint.
+    episode : bool
+        In every episode's rows (the whole-loop ones; ``error`` is the runner's).
+    """
+
+    name: str
+    group: MetricGroup
+    kind: MetricKind
+    unit: str
+    summary: bool = False
+    episode: bool = False
+
+    @property
+    def per_joint(self) -> bool:
+        """A value per joint (``joint`` 1, 2, ...), else one per episode."""
+        return self.group in ("tracking", "step", "disturbance")
+
+
+_N: MetricKind = "nonnegative"
+_F: MetricKind = "fraction"
+_S: MetricKind = "signed"
+_B: MetricKind = "flag"
+#: Every episode metric of the results table, in the order rows are written (the linear
+#: analysis' rows are :mod:`armbench.evaluate.linear.analysis`'s).
+METRICS: tuple[MetricInfo, ...] = (
+    MetricInfo("iae", "tracking", _N, "y s", summary=True),
+    MetricInfo("ise", "tracking", _N, "y^2 s"),
+    MetricInfo("itae", "tracking", _N, "y s^2"),
+    MetricInfo("rms_error", "tracking", _N, "y", summary=True),
+    MetricInfo("max_error", "tracking", _N, "y", summary=True),
+    MetricInfo("control_energy", "tracking", _N, "u^2 s"),
+    MetricInfo("peak_input", "tracking", _N, "u", summary=True),
+    MetricInfo("saturated_fraction", "tracking", _F, "1", summary=True),
+    MetricInfo("input_variation_per_s", "tracking", _N, "u/s", summary=True),
+    MetricInfo("overshoot_pct", "step", _S, "%", summary=True),
+    MetricInfo("rise_time_s", "step", _N, "s"),
+    MetricInfo("settling_time_s", "step", _N, "s", summary=True),
+    MetricInfo("steady_state_error", "step", _S, "y", summary=True),
+    MetricInfo("disturbance_attenuation", "disturbance", _N, "1", summary=True),
+    MetricInfo("disturbance_error_rms", "disturbance", _N, "y", summary=True),
+    MetricInfo("recovery_time_s", "disturbance", _N, "s", summary=True),
+    MetricInfo("success", "whole-loop", _B, "1", episode=True),
+    MetricInfo("diverged", "whole-loop", _B, "1", episode=True),
+    MetricInfo("controller_diverged", "whole-loop", _B, "1", episode=True),
+    MetricInfo("cost", "whole-loop", _N, "1", episode=True),
+    MetricInfo("score", "score", _N, "1", episode=True),
+    MetricInfo("score_tracking", "score", _N, "1", episode=True),
+    MetricInfo("score_effort", "score", _N, "1", episode=True),
+    MetricInfo("score_rate", "score", _N, "1", episode=True),
+    MetricInfo("solver_failures", "whole-loop", _N, "1", episode=True),
+    MetricInfo("error", "whole-loop", _B, "1"),
 )
-STEP_METRICS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error")
-DISTURBANCE_METRICS = ("disturbance_attenuation", "disturbance_error_rms", "recovery_time_s")
+METRIC_INFO: dict[str, MetricInfo] = {m.name: m for m in METRICS}
+
+
+def _names(group: MetricGroup) -> tuple[str, ...]:
+    return tuple(m.name for m in METRICS if m.group == group)
+
+
+TRACKING_METRICS = _names("tracking")
+STEP_METRICS = _names("step")
+DISTURBANCE_METRICS = _names("disturbance")
+#: the per-joint metrics
 METRIC_NAMES: tuple[str, ...] = TRACKING_METRICS + STEP_METRICS + DISTURBANCE_METRICS
 WHOLE_LOOP_METRICS = ("success", "diverged")
 #: The benchmark score and its three terms (whole loop, summed over joints; lower is better).
-SCORE_METRICS = ("score", "score_tracking", "score_effort", "score_rate")
+SCORE_METRICS = _names("score")
+#: Whole-loop metrics of every episode (``joint`` empty), in row order.
+EPISODE_METRICS = tuple(m.name for m in METRICS if m.episode)
+#: Per-joint metrics a table cell summarises as the mean over seeds of the worst joint.
+SUMMARY_METRICS = tuple(m.name for m in METRICS if m.summary)
+FLAG_METRICS = frozenset(m.name for m in METRICS if m.kind == "flag")
+NONNEGATIVE_METRICS = frozenset(m.name for m in METRICS if m.kind in ("nonnegative", "fraction"))
+FRACTION_METRICS = frozenset(m.name for m in METRICS if m.kind == "fraction")
 SATURATION_RTOL = 1e-9  # |u| >= (1 - SATURATION_RTOL) u_max counts as saturated
 
 

@@ -9,7 +9,7 @@ band, a measurement delay). Given a seed, an episode of a scenario is determinis
 A scenario may have several **cases** (the document's several step sizes, the points of a
 parameter sweep): case ``c`` of scenario ``s`` is reported as ``s/c``. Every case is run for every
 seed. ``kind="linear"`` scenarios are no episodes: they linearise each controller's closed loop
-at the task's operating point (:mod:`armbench.evaluate.linear`) and report margins, peak
+at the task's operating point (:mod:`armbench.evaluate.linear.analysis`) and report margins, peak
 sensitivity, closed-loop poles and fragility (seed-independent).
 
 The controllers never see a scenario's perturbation: classical designs and the agents' training
@@ -29,7 +29,11 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from armbench._names import unknown_name
-from armbench.envs.params import MARQUES_POT_GAIN_V_PER_RAD, get_params
+from armbench.envs.params import (
+    MARQUES_POT_GAIN_V_PER_RAD,
+    get_params,
+    marques_interval_fractions,
+)
 from armbench.envs.signals import (
     Disturbance,
     Hold,
@@ -47,6 +51,16 @@ _A = MARQUES_POT_GAIN_V_PER_RAD  # V/rad of the [Marques] potentiometer
 Y_INVERTED = _A * math.pi  # potentiometer output of the inverted pose [V]
 
 ScenarioKind = Literal["episode", "linear"]
+
+
+#: The report's categories of an episode scenario case (:meth:`Scenario.category`).
+CATEGORIES = ("tracking", "disturbance", "robustness")
+#: Tags of the scenarios that perturb the plant itself: parameter sweeps and held-out plants
+#: (:attr:`Scenario.perturbs_plant`; the ``robustness`` suite).
+PLANT_TAGS = frozenset({"sweep", "held-out"})
+#: Tags of the ``robustness`` category: the plant's perturbations and the loop's imperfections
+#: (sensor noise, observation delays, tighter actuator limits).
+ROBUSTNESS_TAGS = PLANT_TAGS | {"noise", "delay", "saturation"}
 
 
 @dataclass(frozen=True)
@@ -98,7 +112,7 @@ class Scenario:
     success_band : float, optional
         Success: no divergence and ``|r - y| <= success_band`` (output units) for every joint
         during the last ``success_window_s`` of the episode. Default: the task's band (2 % of
-        its reference range, :data:`armbench.evaluate.cards.SUCCESS`).
+        its reference range, :data:`armbench.evaluate.shipping.cards.SUCCESS`).
     success_window_s : float
         Length of that final window [s].
     tags : tuple of str
@@ -217,6 +231,23 @@ class Scenario:
     def band(self, case: Case) -> float | None:
         """The success band of ``case`` (output units); None: the task's default."""
         return case.success_band if case.success_band is not None else self.success_band
+
+    @property
+    def perturbs_plant(self) -> bool:
+        """A scenario of the plant's own perturbations (a parameter sweep or a held-out plant:
+        :data:`PLANT_TAGS`), as in the ``robustness`` suite."""
+        return bool(PLANT_TAGS & set(self.tags))
+
+    def category(self, case: Case) -> str:
+        """The report's category of ``case``: ``linear`` for the linear analysis, else one of
+        :data:`CATEGORIES`: ``robustness`` for the plant's perturbations and the loop's
+        imperfections (:data:`ROBUSTNESS_TAGS`), ``disturbance`` where the case adds one,
+        else ``tracking``."""
+        if self.kind == "linear":
+            return "linear"
+        if ROBUSTNESS_TAGS & set(self.tags):
+            return "robustness"
+        return "disturbance" if self.config(case).disturbance != Disturbance() else "tracking"
 
     def fingerprint(self) -> str:
         """A stable text identifying this scenario's definition (for resumable results)."""
@@ -573,12 +604,8 @@ def _marques_1v_inverted() -> dict[str, Any]:
 def _sweeps(
     bhadra_step: dict[str, Any], marques_2v: dict[str, Any], marques_1v_inverted: dict[str, Any]
 ) -> list[Scenario]:
-    # [Marques] interval model (docs/reference/plants.md): Km +-9.0 %, J +-54.3 %, B +-68.7 %
-    interval = {
-        "Km": 0.0373 / 0.4127,
-        "J": 0.0075 / 0.0138,
-        "B": 0.0276 / 0.0402,
-    }
+    # the vertices of [Marques]'s interval model: Km +-9.0 %, J +-54.3 %, B +-68.7 %
+    interval = marques_interval_fractions()
     vertices = []
     for sk in (-1, 1):
         for sj in (-1, 1):
@@ -695,7 +722,7 @@ def _linear() -> list[Scenario]:
             task,
             f"linearised closed loop at the {task} operating point: margins, |S|, poles, fragility"
             + (", robust stability against [Khan]'s W_delta" if task == "khan-tracking" else ""),
-            "armbench (closed-loop Jacobian; armbench.evaluate.linear)"
+            "armbench (closed-loop Jacobian; armbench.evaluate.linear.analysis)"
             + (
                 "; [Khan] input-multiplicative uncertainty weight"
                 if task == "khan-tracking"
@@ -742,7 +769,7 @@ SUITES: dict[str, tuple[tuple[str, ...], int]] = {
     ),
     "standard": (tuple(SCENARIOS), 10),
     "robustness": (
-        tuple(n for n, s in SCENARIOS.items() if {"sweep", "held-out"} & set(s.tags)),
+        tuple(n for n, s in SCENARIOS.items() if s.perturbs_plant),
         10,
     ),
 }
