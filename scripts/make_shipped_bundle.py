@@ -25,19 +25,11 @@ import shutil
 import time
 from pathlib import Path
 
-from armbench.agents import agent_groups
 from armbench.evaluate.bundles.bundle import make_bundle, slim_bundle
 from armbench.evaluate.bundles.bundlefiles import write_zip
-from armbench.evaluate.run.controllers import default_controllers
+from armbench.evaluate.run.controllers import shipped_controllers
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def shipped_controllers() -> list[str]:
-    """Every default controller (the baselines and the newest agents), then the older
-    generations of the shipped agents."""
-    names = [spec.name for spec in default_controllers()]
-    return names + [n for n in agent_groups()["agents-all"] if n not in names]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -315,21 +315,7 @@ def _train_in(
     identity = run_identity(
         {**dataclasses.asdict(config), "n_envs": n_envs}, dataclasses.asdict(hp)
     )
-    resumed = None
-    if config.resume:
-        check_resumable(run, identity)
-        resumed = next(complete_checkpoints(run / "checkpoints", off_policy), None)
-        if resumed is None:
-            raise FileNotFoundError(
-                f"cannot resume {run}: no complete checkpoint in {run / 'checkpoints'} (one is "
-                "written every --eval-freq env steps); train it afresh without --resume "
-                "(after deleting its checkpoints/ directory, if it has one)"
-            )
-    elif holds_a_run(run):  # its checkpoints would mix with this run's and be resumed
-        raise FileExistsError(
-            f"{run} holds the checkpoints of an earlier run; pass --resume to continue it, "
-            "choose another --out or --seed, or delete the directory"
-        )
+    resumed = _checkpoint_to_resume(run, config, identity, off_policy)
     start_steps = resumed.steps if resumed else 0
     # a resumed run's envs and torch: fresh streams, seeded by (seed, steps)
     seed = _segment_seed(config.seed, start_steps)
@@ -401,6 +387,45 @@ def _train_in(
             progress_bar=config.progress_bar,
             reset_num_timesteps=resumed is None,
         )
+    _save_run(run, model, venv, config, hp, n_envs, timesteps, start_steps, start)
+    return run
+
+
+def _checkpoint_to_resume(
+    run: Path, config: TrainConfig, identity: Any, off_policy: bool
+) -> Checkpoint | None:
+    """The checkpoint ``--resume`` continues (None for a fresh run), after checking that the
+    run is the same; a fresh run into a folder that holds one is refused."""
+    if config.resume:
+        check_resumable(run, identity)
+        resumed = next(complete_checkpoints(run / "checkpoints", off_policy), None)
+        if resumed is None:
+            raise FileNotFoundError(
+                f"cannot resume {run}: no complete checkpoint in {run / 'checkpoints'} (one is "
+                "written every --eval-freq env steps); train it afresh without --resume "
+                "(after deleting its checkpoints/ directory, if it has one)"
+            )
+        return resumed
+    if holds_a_run(run):  # its checkpoints would mix with this run's and be resumed
+        raise FileExistsError(
+            f"{run} holds the checkpoints of an earlier run; pass --resume to continue it, "
+            "choose another --out or --seed, or delete the directory"
+        )
+    return None
+
+
+def _save_run(
+    run: Path,
+    model: Any,
+    venv: Any,
+    config: TrainConfig,
+    hp: Any,
+    n_envs: int,
+    timesteps: int,
+    start_steps: int,
+    start: float,
+) -> None:
+    """The trained model, its normalisation, the resolved config and the exported agent."""
     wall = time.perf_counter() - start
     model.save(run / "model.zip")
     venv.save(str(run / "vecnormalize.pkl"))
@@ -427,7 +452,6 @@ def _train_in(
             "hyperparameters": dataclasses.asdict(hp),
         },
     )
-    return run
 
 
 def _mask_residual_inputs(model: Any, venv: Any, config: TrainConfig) -> None:

@@ -263,42 +263,15 @@ def evaluate(
         :func:`report` (``armbench report OUT``) draws them later from the stored results.
     """
     start = time.perf_counter()
-    if scenarios and suite_name is not None:
-        raise ValueError("give either a suite or a list of scenarios, not both")
-    if scenarios:
-        cases = select(list(scenarios))
-        default_seeds = 10
-        selection = ",".join(scenarios)
-    else:
-        cases, default_seeds = suite(suite_name or "quick")
-        selection = f"suite {suite_name or 'quick'}"
-    n_seeds = default_seeds if seeds is None else seeds
-    if isinstance(n_seeds, bool) or not isinstance(n_seeds, int) or n_seeds < 1:
-        raise ValueError(f"seeds must be an integer >= 1, got {seeds!r}")
-    if n_seeds > MAX_SEEDS:
-        raise ValueError(
-            f"seeds={n_seeds} is above the limit of {MAX_SEEDS} per case (each seed is an episode "
-            "of every case and controller); run several --out directories for more"
-        )
+    cases, n_seeds, selection = _selection(suite_name, scenarios, seeds)
     n_jobs = _job_count(jobs, local=executor is None and scheduler is None)
-    controllers = expand_groups(controllers) if controllers else controllers
-    texts = [c for c in controllers or () if isinstance(c, str)]
-    if len(set(texts)) != len(texts):
-        twice = sorted({c for c in texts if texts.count(c) > 1})
-        raise ValueError(f"controller(s) {twice} named more than once; name each once")
     out = Path(out_dir)
-    specs = (
-        [resolve(c, out / "imported") for c in controllers]
-        if controllers
-        else default_controllers()
-    )
-    _check_unique(specs)
+    specs = _controller_specs(controllers, out)
     if video:
         from armbench.evaluate.reporting.video import require_video_dependencies
 
         require_video_dependencies()
-    seed_list = range(FIRST_SEED, FIRST_SEED + n_seeds)
-    units = plan(cases, specs, seed_list, explicit=bool(controllers))
+    units = plan(cases, specs, range(FIRST_SEED, FIRST_SEED + n_seeds), explicit=bool(controllers))
     check_writable(out)
     specs = _planned_specs(specs, units)
     unversioned = sorted({c.name for c in specs if not c.reusable})
@@ -308,20 +281,7 @@ def evaluate(
             "results are recomputed on every run (give them a version attribute to reuse them)"
         )
     with ResultsLock(out, command):
-        stored, rejected = stored_results(out / "units", units)
-        reused = len(stored)
-        if rejected:
-            notify(
-                f"{len(rejected)} stored unit(s) failed their integrity check and are recomputed "
-                f"(e.g. {next(iter(rejected))}: {next(iter(rejected.values()))})"
-            )
-        if scheduler is not None:
-            from armbench.evaluate.run.distributed import dask_executor
-
-            with dask_executor(scheduler) as remote:
-                results = run_units(units, out, n_jobs, progress, remote, stored)
-        else:
-            results = run_units(units, out, n_jobs, progress, executor, stored)
+        results, rejected, reused = _run(units, out, n_jobs, progress, executor, scheduler)
         rows = sort_rows(r for res in results for r in res.rows)
         meta = {
             "command": command,
@@ -350,6 +310,66 @@ def evaluate(
     return Evaluation(
         out, rows, results, text, time.perf_counter() - start, reused, board, times, tables
     )
+
+
+def _selection(
+    suite_name: str | None, scenarios: Sequence[str] | None, seeds: int | None
+) -> tuple[list[tuple[Scenario, Case]], int, str]:
+    """The cases to run, the seeds per case and how the run names its selection."""
+    if scenarios and suite_name is not None:
+        raise ValueError("give either a suite or a list of scenarios, not both")
+    if scenarios:
+        cases, default_seeds, selection = select(list(scenarios)), 10, ",".join(scenarios)
+    else:
+        cases, default_seeds = suite(suite_name or "quick")
+        selection = f"suite {suite_name or 'quick'}"
+    n_seeds = default_seeds if seeds is None else seeds
+    if isinstance(n_seeds, bool) or not isinstance(n_seeds, int) or n_seeds < 1:
+        raise ValueError(f"seeds must be an integer >= 1, got {seeds!r}")
+    if n_seeds > MAX_SEEDS:
+        raise ValueError(
+            f"seeds={n_seeds} is above the limit of {MAX_SEEDS} per case (each seed is an episode "
+            "of every case and controller); run several --out directories for more"
+        )
+    return cases, n_seeds, selection
+
+
+def _controller_specs(controllers: Sequence[Any] | None, out: Path) -> list[ControllerSpec]:
+    """The entries resolved (groups expanded; each named once), or the default controllers."""
+    entries = expand_groups(controllers) if controllers else controllers
+    texts = [c for c in entries or () if isinstance(c, str)]
+    if len(set(texts)) != len(texts):
+        twice = sorted({c for c in texts if texts.count(c) > 1})
+        raise ValueError(f"controller(s) {twice} named more than once; name each once")
+    specs = [resolve(c, out / "imported") for c in entries] if entries else default_controllers()
+    _check_unique(specs)
+    return specs
+
+
+def _run(
+    units: Sequence[Unit],
+    out: Path,
+    n_jobs: int,
+    progress: Callable[[int, int, UnitResult], None] | None,
+    executor: Executor | None,
+    scheduler: str | None,
+) -> tuple[list[UnitResult], dict[str, str], int]:
+    """Every unit's result (the stored ones reused), the stored ones that failed their check
+    (key -> why) and how many were reused."""
+    stored, rejected = stored_results(out / "units", units)
+    if rejected:
+        notify(
+            f"{len(rejected)} stored unit(s) failed their integrity check and are recomputed "
+            f"(e.g. {next(iter(rejected))}: {next(iter(rejected.values()))})"
+        )
+    if scheduler is not None:
+        from armbench.evaluate.run.distributed import dask_executor
+
+        with dask_executor(scheduler) as remote:
+            results = run_units(units, out, n_jobs, progress, remote, stored)
+    else:
+        results = run_units(units, out, n_jobs, progress, executor, stored)
+    return list(results), rejected, len(stored)
 
 
 def _job_count(jobs: int | None, local: bool) -> int:

@@ -13,7 +13,7 @@ from armbench.agents import is_residual_name, load, pretrained_dir, shipped_agen
 from armbench.evaluate.shipping.cards import evaluate_card
 
 #: the shipped agents that act on their own (the residual agents' networks are corrections,
-#: tested with their bases in tests/evaluate/test_residual.py)
+#: tested with their bases in tests/evaluate/run/test_residual.py)
 SHIPPED = [n for n in shipped_agents() if not is_residual_name(n)]
 #: the v0 agents (trained on the -v0 task cost, nominal plant); the v2 ones end in -v2
 V0 = [name for name in SHIPPED if not name.endswith("-v2")]

@@ -588,6 +588,14 @@ def default_controllers() -> list[ControllerSpec]:
     )
 
 
+def shipped_controllers() -> list[str]:
+    """Every controller armbench ships: the default ones (:func:`default_controllers`: the
+    baselines and the newest agents), then the older generations of the shipped agents
+    (``agents-all``). What ``scripts/make_shipped_bundle.py`` bundles for the docs."""
+    names = [spec.name for spec in default_controllers()]
+    return names + [n for n in agent_groups()["agents-all"] if n not in names]
+
+
 def expand_groups(entries: Sequence[Any]) -> list[Any]:
     """``entries`` with every agent group name (``agents``, ``agents-v0``, ...; see
     :func:`armbench.agents.agent_groups`) replaced by its agents, in order. A group's member

@@ -198,7 +198,7 @@ def test_site_in_a_browser(site_dir: Path, page: Any) -> None:
 def test_docs_leaderboard_page(small_bundle: Path, tmp_path: Path) -> None:
     import importlib.util
 
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[3]
     spec = importlib.util.spec_from_file_location(
         "armbench_pages", root / "docs" / "_ext" / "armbench_pages.py"
     )

@@ -212,7 +212,7 @@ def test_multivariable_margins_and_peaks_equal_analytic() -> None:
 #: state: its map is the generic one, finite differences only; its loop is checked by the
 #: v2 cards' tests)
 #: (a residual agent's network is a correction: its map with its base is tested in
-#: tests/evaluate/test_residual.py)
+#: tests/evaluate/run/test_residual.py)
 NETWORK_AGENTS = [
     n
     for n in shipped_agents()

@@ -14,7 +14,7 @@ from armbench.cli import main
 from armbench.evaluate.papers.published import DOCUMENTS, PUBLISHED, Published, published
 from armbench.evaluate.papers.reproduce import ROW_KEYS, row
 
-TESTS = Path(__file__).resolve().parents[1]
+TESTS = Path(__file__).resolve().parents[2]
 #: how the document tests read the table: published("key") / value("key") / PUBLISHED["key"]
 USE = re.compile(r"""(?:\bpublished|\bvalue|PUBLISHED\[)\(?\s*["']([a-z0-9]+/[^"']+)["']""")
 #: ... and a whole printed [Marques] controller: marques_table("1ms")

@@ -47,7 +47,7 @@ def test_user_code_runs_on_dask_workers_by_import_path(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A ``module:attr`` entry is imported by the Dask workers and gives the local numbers."""
-    monkeypatch.chdir(Path(__file__).resolve().parents[2])  # user modules import from here
+    monkeypatch.chdir(Path(__file__).resolve().parents[3])  # user modules import from here
     kw = {"scenarios": ["khan-quintic"], "controllers": ["tests.evaluate.user_code:make_lqr"]}
     local = evaluate(out_dir=tmp_path / "local", jobs=1, seeds=1, **kw)  # type: ignore[arg-type]
     with distributed.LocalCluster(

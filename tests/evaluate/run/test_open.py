@@ -24,7 +24,7 @@ from armbench.evaluate.run.notices import EvaluationNotice
 #: these tests check results, not pictures (the report's figures: test_runner.py's report test)
 evaluate = functools.partial(draw_and_evaluate, figures=False)
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SCEN = ["khan-quintic"]
 TARGET = "tests.evaluate.user_code:make_lqr"
 

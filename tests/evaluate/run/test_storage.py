@@ -29,7 +29,7 @@ from armbench.evaluate.run.storage import (
 #: these tests check results, not pictures (the report's figures: test_runner.py's report test)
 evaluate = functools.partial(draw_and_evaluate, figures=False)
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 KW = {"scenarios": ["khan-quintic"], "controllers": ["pd", "computed-torque"], "seeds": 2}
 
 
