@@ -8,8 +8,9 @@ Usage (from the repository root)::
 Every classical baseline (``nmpc`` only when named, as ``armbench evaluate`` does) and every
 shipped agent, all generations (``agents-all``: the v0 agents stay next to their successors),
 on the ``standard`` suite at its seeds. The bundle is kept small: the units without their
-first-seed traces and the report's figures without the per-case response figures (the docs'
-leaderboard shows the Pareto plots); ``--traces`` keeps both. It is written as
+first-seed traces and the report's figures without the per-case response figures and the cost
+heatmap (the docs' leaderboard shows the tables and the Pareto plots); ``--traces`` keeps
+them. It is written as
 ``OUT.zip`` with LZMA compression (the file the repository holds); ``--folder`` keeps the
 folder instead. ``--results`` evaluates into a results folder whose finished units are reused
 (an interrupted run resumes). The documentation build (``docs/conf.py``) turns the bundle
@@ -30,6 +31,9 @@ from armbench.evaluate.bundles.bundlefiles import write_zip
 from armbench.evaluate.run.controllers import shipped_controllers
 
 ROOT = Path(__file__).resolve().parents[1]
+#: what the shipped bundle leaves out: the per-case response and robustness figures and the
+#: cost heatmap (1 MB at 29 controllers x 80 cases); the site shows tables and Pareto plots
+SLIM_DROP = ("figures/response_*.png", "figures/robustness_*.png", "figures/cost_heatmap.png")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -58,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         command=shlex.join(["python", "scripts/make_shipped_bundle.py", *(argv or [])]),
     )
     if not args.traces:
-        slim_bundle(args.out, drop=("figures/response_*.png", "figures/robustness_*.png"))
+        slim_bundle(args.out, drop=SLIM_DROP)
     size = sum(p.stat().st_size for p in args.out.rglob("*") if p.is_file())
     where = args.out
     if not args.folder:

@@ -191,7 +191,7 @@ class RatePolicy(LearnedPolicy):
     the env's observation and its previous input ``u_(k-1) / u_max``, and its action moves the
     input by at most ``rate.step`` (normalised) per period. ``predict``'s state is the
     normalised previous input (B, n), zero at an episode's start. The evaluator's compiled
-    loop runs the same law (:func:`armbench.envs.loop.run_mlp_episodes`)."""
+    loop runs the same law (:func:`armbench.envs.loop.run_law_episodes`)."""
 
     def __init__(self, meta: dict[str, Any], layers: list[Layer]) -> None:
         super().__init__(meta, layers)

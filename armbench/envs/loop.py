@@ -22,10 +22,11 @@ non-finite action (a controller output that is finite but overflows the float32 
 scale) an error (``ValueError``), as ``env.step`` raises on one. The plant step is
 :func:`armbench.envs.stepper.step_batch`, the same compiled kernel the envs run.
 
-:func:`run_mlp_episodes` does the same for a feed-forward policy network (the learned
-agents): observation normalisation, the layers, the squashing and the action hold of an
-action repeat, all in :func:`mlp_actions`, which the agents' ``predict`` calls too, so both
-loops compute the very same actions.
+The same loop runs a feed-forward policy network (the learned agents) alone: observation
+normalisation, the layers, the squashing, the action hold of an action repeat and the rate
+action, all in :func:`mlp_actions`, which the agents' ``predict`` calls too, so both loops
+compute the very same actions. It is the one compiled episode loop; the Python loop of
+:mod:`armbench.evaluate.run.episodes` runs every other controller and is its reference.
 """
 
 from __future__ import annotations
@@ -121,45 +122,23 @@ def _advance(k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length,
         x,
         u_cmd,
         u_applied,
-        d_applied,
+        _d_applied,
         params,
-        umax,
+        _umax,
         steps,
         keys,
         ref_kind,
         ref_par,
-        dist_par,
-        dist_state,
-        integ,
-        cfg_f,
-        cfg_i,
+        _dist_par,
+        _dist_state,
+        _integ,
+        _cfg_f,
+        _cfg_i,
         obs,
         reward,
         status,
     ) = sim_arrays
-    step_batch(
-        kind,
-        x,
-        u_cmd,
-        u_applied,
-        d_applied,
-        params,
-        umax,
-        dt,
-        substeps,
-        steps,
-        keys,
-        ref_kind,
-        ref_par,
-        dist_par,
-        dist_state,
-        integ,
-        cfg_f,
-        cfg_i,
-        obs,
-        reward,
-        status,
-    )
+    step_batch(*sim_arrays[:7], dt, substeps, *sim_arrays[7:])  # step_batch's argument order
     rows, n = u_cmd.shape
     true_tracking(kind, x, params, steps, dt, keys, ref_kind, ref_par, rs[k], ys[k])
     live = 0
@@ -184,91 +163,6 @@ def _history(obs, delay):
     for s in range(delay + 1):
         hist[s] = obs
     return hist
-
-
-@jit_inline
-def _send_actions(a, decide, rate_step, out_scale, act_scale, alive, seen, held, u_cmd):
-    """The inputs ``u_cmd`` of one step of :func:`run_mlp_episodes` from the actor's output
-    ``a`` (rate action: every row's input moves, as ``RatePolicy.predict``'s state does; else
-    ``a`` is held from decision to decision); updates ``held`` and the rate input in ``seen``."""
-    rows, n = u_cmd.shape
-    d = seen.shape[1] - rate_step.size
-    for i in range(rows):
-        for q in range(n):
-            if rate_step.size > 0:
-                move = min(max(a[i, q], -1.0), 1.0) * rate_step[q]
-                held[i, q] = min(max(seen[i, d + q] + move, -1.0), 1.0)
-                seen[i, d + q] = held[i, q]
-            elif decide:
-                held[i, q] = a[i, q]
-            act = np.float32(held[i, q] * out_scale[q])
-            u_cmd[i, q] = np.float64(act) * act_scale[q] if alive[i] else 0.0
-
-
-@jit_kernel
-def run_mlp_episodes(
-    sim_arrays,
-    dt,
-    substeps,
-    act_scale,
-    net,
-    out_scale,
-    repeat,
-    rate_step,
-    delay,
-    horizon,
-    ys,
-    rs,
-    us,
-    length,
-    lost,
-    cost,
-):
-    """:func:`run_law_episodes` for a packed actor (:func:`mlp_actions`) alone.
-
-    Every ``repeat``-th step the actor runs on the whole batch of last seen observations (rows
-    whose episode ended keep their last one, as in the Python loop) and its action is held
-    until the next decision (no forward pass in between); the action sent is
-    ``float32(a * out_scale)`` (``out_scale``: ones for an env with normalised actions, else
-    ``u_max``).
-
-    With a non-empty ``rate_step`` (n,) the actor has the rate action
-    (:class:`armbench.agents.rate.RateAction`, ``repeat`` 1): it reads the observation followed
-    by its previous normalised input ``u`` (zero at the start), and ``a`` becomes the input
-    ``clip(u + clip(a, -1, 1) * rate_step, -1, 1)``, as ``RatePolicy.predict`` computes it.
-    """
-    u_cmd = sim_arrays[2]
-    obs = sim_arrays[16]
-    rows, n = u_cmd.shape
-    d = obs.shape[1]
-    rate = rate_step.size > 0
-    hist = _history(obs, delay)
-    seen = np.zeros((rows, d + n if rate else d))
-    for i in range(rows):
-        for j in range(d):
-            seen[i, j] = np.float64(obs[i, j])
-    held = np.zeros((rows, n))
-    a = np.zeros((rows, n))
-    alive = np.ones(rows, dtype=np.bool_)
-    total = 0
-    for k in range(horizon):
-        slot = k % (delay + 1)
-        for i in range(rows):
-            if alive[i]:
-                for j in range(d):
-                    seen[i, j] = np.float64(hist[slot, i, j])
-        decide = k % repeat == 0
-        if rate or decide:  # between decisions the held action is sent: no forward pass
-            a = mlp_actions(seen, net)
-        _send_actions(a, decide, rate_step, out_scale, act_scale, alive, seen, held, u_cmd)
-        _require_finite_actions(u_cmd, k)
-        live = _advance(
-            k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
-        )
-        total += live
-        if not alive.any():
-            break
-    return total
 
 
 @jit_inline
@@ -448,6 +342,7 @@ def run_law_episodes(  # noqa: C901 (one compiled loop)
     dt,
     substeps,
     act_scale,
+    has_law,
     is_model,
     affine,
     freeze,
@@ -457,6 +352,8 @@ def run_law_episodes(  # noqa: C901 (one compiled loop)
     limit,
     net,
     fraction,
+    repeat,
+    rate_step,
     delay,
     horizon,
     ys,
@@ -467,19 +364,29 @@ def run_law_episodes(  # noqa: C901 (one compiled loop)
     ctrl_div,
     cost,
 ):
-    """Run every row for up to ``horizon`` steps under a compiled control law, alone or with
-    a residual agent's correction; returns the controller steps of live rows.
+    """Run every row for up to ``horizon`` steps under a compiled control law, a packed policy
+    network, or both (a residual agent); returns the controller steps of live rows.
 
-    The law is ``affine`` with ``freeze`` (``is_model`` False; :func:`affine_step`) or the
-    model-based ``model`` with ``nx`` states (``is_model`` True; :func:`model_step`); the
-    unused one is :func:`empty_affine_law` or :func:`empty_model_law`. The law's action is
-    ``b = float32(sat(u) / divisor)``. With ``fraction`` 0 the input sent is
-    ``b * act_scale``. Otherwise the packed correction network ``net``
-    (:func:`mlp_actions`; :func:`empty_network` with ``fraction`` 0) runs every step on the
-    whole batch of last seen observations and the input sent is
-    ``float32(clip(b + fraction * limit * a, -limit, limit)) * act_scale``, with
-    ``limit = u_max / divisor`` the actuator limit in action units: with ``a = 0`` exactly the
-    law's input.
+    The law (``has_law``) is ``affine`` with ``freeze`` (``is_model`` False;
+    :func:`affine_step`) or the model-based ``model`` with ``nx`` states (``is_model`` True;
+    :func:`model_step`); the unused one is :func:`empty_affine_law` or
+    :func:`empty_model_law`. Its action is ``b = float32(sat(u) / divisor)``. The network
+    ``net`` (:func:`mlp_actions`; :func:`empty_network` when ``fraction`` is 0: none) runs on
+    the whole batch of last seen observations (rows whose episode ended keep their last one,
+    as in the Python loop) every ``repeat``-th step, its action ``a`` held until the next
+    decision (no forward pass in between). The input sent, times ``act_scale``, is
+
+    - a law alone (``fraction`` 0): ``b``;
+    - a network alone (``has_law`` False): ``float32(a * limit)``, ``limit`` the network's
+      output scale (ones for an env with normalised actions, else ``u_max``);
+    - a residual agent: ``float32(clip(b + fraction * limit * a, -limit, limit))`` with
+      ``limit = u_max / divisor`` the actuator limit in action units (``repeat`` 1): with
+      ``a = 0`` exactly the law's input.
+
+    With a non-empty ``rate_step`` (n,) the network has the rate action
+    (:class:`armbench.agents.rate.RateAction`, ``repeat`` 1): it reads the observation followed
+    by its previous normalised input ``u`` (zero at the start), and ``a`` becomes the input
+    ``clip(u + clip(a, -1, 1) * rate_step, -1, 1)``, as ``RatePolicy.predict`` computes it.
 
     Parameters
     ----------
@@ -519,7 +426,8 @@ def run_law_episodes(  # noqa: C901 (one compiled loop)
     obs = sim_arrays[16]
     rows, n = u_cmd.shape
     d = obs.shape[1]
-    corrected = fraction != 0.0
+    learned = fraction != 0.0
+    rate = rate_step.size > 0
     hist = _history(obs, delay)
     alive = np.ones(rows, dtype=np.bool_)
     width = nx if is_model else affine[0].shape[0]
@@ -527,8 +435,9 @@ def run_law_episodes(  # noqa: C901 (one compiled loop)
     xn = np.zeros(width)
     u_sat = np.zeros(n)
     o = np.zeros(d)
-    seen = np.zeros((rows, d))
+    seen = np.zeros((rows, d + n if rate else d))
     a = np.zeros((rows, n))
+    held = np.zeros((rows, n))
     total = 0
     for k in range(horizon):
         slot = k % (delay + 1)
@@ -536,30 +445,41 @@ def run_law_episodes(  # noqa: C901 (one compiled loop)
             if alive[i]:
                 for j in range(d):
                     seen[i, j] = np.float64(hist[slot, i, j])
-        if corrected:
+        decide = k % repeat == 0
+        if learned and (rate or decide):
             a = mlp_actions(seen, net)
         for i in range(rows):
             for q in range(n):
                 u_cmd[i, q] = 0.0  # parked unless alive
+                if rate:
+                    move = min(max(a[i, q], -1.0), 1.0) * rate_step[q]
+                    held[i, q] = min(max(seen[i, d + q] + move, -1.0), 1.0)
+                    seen[i, d + q] = held[i, q]
+                elif learned and decide:
+                    held[i, q] = a[i, q]
             if not alive[i]:
                 continue
-            for j in range(d):
-                o[j] = seen[i, j]
-            if is_model:
-                ok = _model_row(model, o, xc[i], k == 0, u_sat, xn)
-            else:
-                ok = _affine_row(affine, freeze, o, xc[i], k == 0, u_sat, xn)
-            if not ok:
-                ctrl_div[i] = True  # the controller diverged: its episode stops before this step
-                length[i] = k
-                alive[i] = False
-                continue
-            xc[i] = xn
+            if has_law:
+                for j in range(d):
+                    o[j] = seen[i, j]
+                if is_model:
+                    ok = _model_row(model, o, xc[i], k == 0, u_sat, xn)
+                else:
+                    ok = _affine_row(affine, freeze, o, xc[i], k == 0, u_sat, xn)
+                if not ok:
+                    ctrl_div[i] = True  # the controller diverged: it stops before this step
+                    length[i] = k
+                    alive[i] = False
+                    continue
+                xc[i] = xn
             for q in range(n):
-                b = np.float64(np.float32(u_sat[q] / divisor[q]))
-                if corrected:
-                    v = b + fraction * limit[q] * a[i, q]
-                    b = np.float64(np.float32(min(max(v, -limit[q]), limit[q])))
+                if not has_law:
+                    b = np.float64(np.float32(held[i, q] * limit[q]))
+                else:
+                    b = np.float64(np.float32(u_sat[q] / divisor[q]))
+                    if learned:
+                        v = b + fraction * limit[q] * held[i, q]
+                        b = np.float64(np.float32(min(max(v, -limit[q]), limit[q])))
                 u_cmd[i, q] = b * act_scale[q]
         _require_finite_actions(u_cmd, k)
         total += _advance(

@@ -720,10 +720,10 @@ def leaderboard_page(out: Path, bundle: Path, site: Path) -> list[Path]:
     lines = [
         "# Leaderboard of the shipped controllers",
         "",
-        "Every classical baseline and every shipped agent on the standard suite, from the "
-        "submission bundle `docs/shipped-bundle/` (see [bundles](../guide/bundles.md); "
-        "`python scripts/make_shipped_bundle.py` regenerates it, `armbench verify "
-        "docs/shipped-bundle` re-executes it).",
+        "Every classical baseline and every shipped agent, all generations, on the standard "
+        "suite, from the submission bundle `docs/shipped-bundle.zip` (see "
+        "[bundles](../guide/bundles.md); `python scripts/make_shipped_bundle.py` makes it "
+        "again, `armbench verify docs/shipped-bundle.zip` re-executes it).",
         "",
     ]
     source = bundle if (bundle / "manifest.json").is_file() else bundle.with_suffix(".zip")

@@ -33,7 +33,6 @@ from armbench.envs.loop import (
     empty_model_law,
     empty_network,
     run_law_episodes,
-    run_mlp_episodes,
 )
 from armbench.envs.signals import Disturbance
 from armbench.envs.tasks import TASKS, TaskConfig
@@ -339,7 +338,7 @@ def _simulate_compiled(
     bt = _Batch.start(config, seeds, delay_steps)
     venv, sim, y0, ys, rs, us = bt.venv, bt.sim, bt.y0, bt.ys, bt.rs, bt.us
     length, lost, ctrl_div, cost = bt.length, bt.lost, bt.ctrl_div, bt.cost
-    b, n, dt, horizon = len(seeds), sim.n, config.dt, config.max_episode_steps
+    b, n, dt = len(seeds), sim.n, config.dt
     arrays = (
         sim.kind,
         sim.x,
@@ -372,11 +371,9 @@ def _simulate_compiled(
     else:
         out_scale = np.ones(n) if policy.normalized_actions else policy.u_max
         rate_step = policy.rate.step if isinstance(policy, RatePolicy) else np.zeros(0)
-        steps = run_mlp_episodes(
-            arrays, float(dt), int(config.substeps), scale, policy.network,
-            np.asarray(out_scale, dtype=np.float64), policy.action_repeat,
-            np.asarray(rate_step, dtype=np.float64), delay_steps, horizon, *records, cost,
-        )  # fmt: skip
+        steps = _run_law(None, arrays, config, scale, delay_steps, records, ctrl_div, cost,
+                         policy.network, 1.0, out_scale, policy.action_repeat, rate_step,
+                         n)  # fmt: skip
     trajectories = _trajectories(ys, rs, us, length, lost | ctrl_div, y0, sim.umax, dt)
     return Episodes(seeds, trajectories, cost, ctrl_div, int(steps), np.zeros(b))
 
@@ -393,26 +390,37 @@ def _run_law(
     network: tuple[Any, ...] | None = None,
     fraction: float = 0.0,
     limit: Any = None,
+    repeat: int = 1,
+    rate_step: Any = None,
+    n_inputs: int = 0,
 ) -> int:
-    """The episodes of ``policy``'s compiled law in :func:`~armbench.envs.loop.run_law_episodes`,
-    with a residual agent's correction ``network`` scaled by ``fraction`` of ``limit`` [action
-    units] when given."""
-    law = compiled_law(policy)
-    if law is None:
-        raise TypeError(f"{getattr(policy, 'name', policy)!r} has no compiled law")
-    divisor = np.asarray(law.action_divisor, dtype=np.float64)
+    """The episodes in :func:`~armbench.envs.loop.run_law_episodes` of ``policy``'s compiled
+    law (None: a network alone, with ``n_inputs`` inputs), with the packed ``network`` scaled
+    by ``fraction`` of ``limit`` [action units] when given (a residual agent's correction, or a
+    learned agent's actions at ``fraction`` 1), deciding every ``repeat``-th step, with the
+    rate action's ``rate_step`` when given."""
+    if policy is None:
+        law: Any = None
+        divisor = np.ones(n_inputs)
+    else:
+        law = compiled_law(policy)
+        if law is None:
+            raise TypeError(f"{getattr(policy, 'name', policy)!r} has no compiled law")
+        divisor = np.asarray(law.action_divisor, dtype=np.float64)
     is_model = isinstance(law, ModelLaw)
-    affine = empty_affine_law() if isinstance(law, ModelLaw) else law.arrays()
+    affine = law.arrays() if isinstance(law, AffineLaw) else empty_affine_law()
     model = law.arrays() if isinstance(law, ModelLaw) else empty_model_law()
     nx = law.n_states if isinstance(law, ModelLaw) else 0
     freeze = np.ascontiguousarray(
         law.freeze if isinstance(law, AffineLaw) else np.zeros(0), dtype=np.bool_
     )
     limit = divisor if limit is None else np.asarray(limit, dtype=np.float64)
+    rate = np.zeros(0) if rate_step is None else np.asarray(rate_step, dtype=np.float64)
     ys, rs, us, length, lost = records
     steps = run_law_episodes(
-        arrays, float(config.dt), int(config.substeps), scale, is_model, affine, freeze, model,
-        nx, divisor, limit, empty_network() if network is None else network, float(fraction),
+        arrays, float(config.dt), int(config.substeps), scale, law is not None, is_model,
+        affine, freeze, model, nx, divisor, limit,
+        empty_network() if network is None else network, float(fraction), int(repeat), rate,
         delay_steps, config.max_episode_steps, ys, rs, us, length, lost, ctrl_div, cost,
     )  # fmt: skip
     return int(steps)

@@ -333,3 +333,27 @@ def test_a_zip_of_the_bundle_folder_opens(small_bundle: Path, tmp_path: Path) ->
                 zf.write(path, f"b/{path.relative_to(small_bundle).as_posix()}")
     with open_bundle(archive) as bundle:
         assert len(bundle.units) == 4
+
+
+SHIPPED_BUNDLE = Path(__file__).resolve().parents[3] / "docs" / "shipped-bundle.zip"
+
+
+def test_the_committed_shipped_bundle_is_current_and_whole() -> None:
+    """``docs/shipped-bundle.zip`` (``scripts/make_shipped_bundle.py``; the docs' leaderboard)
+    passes every check of this armbench's schema and holds every shipped controller on every
+    case of the standard suite it applies to, at the suite's seeds: a new controller or
+    scenario, or a new bundle schema, fails here until the bundle is made again."""
+    from armbench.evaluate.api import plan
+    from armbench.evaluate.run.controllers import resolve, shipped_controllers
+    from armbench.evaluate.spec.scenarios import suite
+
+    cases, n_seeds = suite("standard")
+    names = shipped_controllers()
+    units = plan(cases, [resolve(n) for n in names], range(1000, 1000 + n_seeds), explicit=True)
+    with open_bundle(SHIPPED_BUNDLE) as bundle:
+        assert bundle.meta["suite"]["name"] == "standard"
+        assert bundle.seeds == list(range(1000, 1000 + n_seeds))
+        assert sorted(e["name"] for e in bundle.meta["entries"]) == sorted(names)
+        listed = {(u["controller"], u["scenario"]) for u in bundle.meta["units"]}
+        assert listed == {(u.controller.name, u.label) for u in units}
+        assert all(u["status"] == "ok" for u in bundle.meta["units"])
