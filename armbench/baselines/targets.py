@@ -70,6 +70,9 @@ def _import_file(path: Path, target: str) -> Any:
     if not path.is_file():
         raise ControllerSpecError(f"controller {target!r}: file {path} does not exist")
     resolved = path.resolve()
+    top = package_root(resolved)
+    if top is not None:
+        return _import_package_file(resolved, top, target)
     name = "armbench_user_" + hashlib.sha256(str(resolved).encode()).hexdigest()[:12]
     if name in sys.modules:
         return sys.modules[name]
@@ -97,6 +100,47 @@ def _import_file(path: Path, target: str) -> Any:
         if added and folder in sys.path:
             sys.path.remove(folder)
     return module
+
+
+def package_root(path: Path) -> Path | None:
+    """The top-level package folder that holds the file ``path`` (None outside a package)."""
+    folder = path.resolve().parent
+    if not (folder / "__init__.py").is_file():
+        return None
+    while (folder.parent / "__init__.py").is_file():
+        folder = folder.parent
+    return folder
+
+
+def _import_package_file(resolved: Path, top: Path, target: str) -> Any:
+    """A file of the package ``top``, imported as its module of that package (so that its
+    relative and package imports work), with the package's parent folder importable for this
+    import only."""
+    parts = [*resolved.relative_to(top.parent).with_suffix("").parts]
+    name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+    loaded = sys.modules.get(name)
+    if loaded is not None:
+        where = getattr(loaded, "__file__", None)
+        if where is not None and Path(where).resolve() == resolved:
+            return loaded
+        raise ControllerSpecError(
+            f"controller {target!r}: a module {name!r} is already imported from {where}, not "
+            f"from {resolved}; run the entry in a fresh process"
+        )
+    folder = str(top.parent)
+    added = folder not in sys.path
+    if added:
+        sys.path.insert(0, folder)
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        raise ControllerSpecError(
+            f"controller {target!r}: {resolved} imports a module that is not found ({exc}); "
+            "install the package it needs"
+        ) from exc
+    finally:
+        if added and folder in sys.path:
+            sys.path.remove(folder)
 
 
 def import_path(obj: Any) -> str | None:
@@ -141,7 +185,7 @@ def code_digest(obj: Any) -> str | None:
     if path is None or not Path(path).is_file():
         return None
     own = Path(path).resolve()
-    root, files = _source_files(own)
+    root, files = source_files(own)
     sha = hashlib.sha256()
     for file in files:
         try:
@@ -152,8 +196,9 @@ def code_digest(obj: Any) -> str | None:
     return sha.hexdigest()
 
 
-def _source_files(own: Path) -> tuple[Path, list[Path]]:
-    """The root and the sorted Python files of ``own``'s package or folder (``own`` always)."""
+def source_files(own: Path) -> tuple[Path, list[Path]]:
+    """The root and the sorted Python files of ``own``'s package or folder (``own`` always):
+    what :func:`code_digest` hashes and a submission bundle carries of a code entry."""
     root = own.parent
     recursive = (root / "__init__.py").is_file()
     while (root.parent / "__init__.py").is_file():

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-#: a code entry imported by path (bundled as its source file)
+#: a code entry imported by path (bundled with the other Python files of its folder)
 USER_ENTRY = f"{ROOT / 'tests' / 'evaluate' / 'user_code.py'}:LQRWrapper"
 AGENT = "sac-khan-tracking-v2"
 BUNDLE_ENTRIES = ["lqr", "pd", USER_ENTRY, AGENT]

@@ -99,7 +99,8 @@ def _agent_dir(spec: ControllerSpec) -> Path:
 
 
 def _code_file(spec: ControllerSpec) -> tuple[Path, str]:
-    """The source file and attribute of a code entry (bundled as that one file)."""
+    """The source file and attribute of a code entry (bundled with the other files of its
+    folder or package: :func:`_copy_sources`)."""
     import inspect
 
     from armbench.baselines.targets import load_target
@@ -140,10 +141,27 @@ def entry_record(spec: ControllerSpec, root: Path, used: set[str]) -> dict[str, 
         rel = folder.relative_to(root).as_posix()
         return {**record, "entry": rel, "agent_task": spec.agent_task, "digest": spec.digest}
     source, attr = _code_file(spec)
-    shutil.copyfile(source, folder / source.name)
+    copied = _copy_sources(source, folder)
     version = getattr(spec.obj, "version", None) if spec.obj is not None else None
-    rel = (folder / source.name).relative_to(root).as_posix()
+    rel = copied.relative_to(root).as_posix()
     return {**record, "entry": f"{rel}:{attr}", "code": True, "version": version}
+
+
+def _copy_sources(source: Path, folder: Path) -> Path:
+    """Copy the Python files of ``source``'s folder, or of its whole top-level package, into
+    ``folder`` (what the entry's identity hashes: :func:`armbench.baselines.targets.
+    source_files`), keeping the package's layout; the copy of ``source``."""
+    from armbench.baselines.targets import package_root, source_files
+
+    source = source.resolve()
+    base, files = source_files(source)
+    top = package_root(source)
+    dest = folder / top.name if top is not None else folder  # a package keeps its name
+    for file in files:
+        target = dest / file.relative_to(base)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(file, target)
+    return dest / source.relative_to(base)
 
 
 def make_bundle(

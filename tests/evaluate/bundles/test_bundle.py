@@ -357,3 +357,56 @@ def test_the_committed_shipped_bundle_is_current_and_whole() -> None:
         listed = {(u["controller"], u["scenario"]) for u in bundle.meta["units"]}
         assert listed == {(u.controller.name, u.label) for u in units}
         assert all(u["status"] == "ok" for u in bundle.meta["units"])
+
+
+def test_a_code_entry_of_several_files_travels_with_its_package(tmp_path: Path) -> None:
+    """A controller whose module imports its package's other modules (relatively and
+    absolutely) is bundled with the whole package, keeping its layout; a fresh process
+    verifies the bundle bit for bit after the original package is gone."""
+    import subprocess
+    import sys
+    import textwrap
+
+    pkg = tmp_path / "src" / "mylab"
+    (pkg / "control").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "control" / "__init__.py").write_text("")
+    (pkg / "gains.py").write_text("PREFILTER_RAD_S = 4.0\n")
+    (pkg / "control" / "design.py").write_text(
+        textwrap.dedent(
+            """
+            from armbench.baselines import make
+
+            from ..gains import PREFILTER_RAD_S
+            from mylab import gains
+
+            version = "lab-1"
+
+
+            def make_lqr(env):
+                assert gains.PREFILTER_RAD_S == PREFILTER_RAD_S
+                return make("lqr", env, prefilter_rad_s=PREFILTER_RAD_S)
+            """
+        )
+    )
+    entry = f"mine={pkg / 'control' / 'design.py'}:make_lqr"
+    bundle = tmp_path / "bundle"
+    made = make_bundle(bundle, controllers=[entry], scenarios=["khan-quintic"], seeds=1, jobs=1)
+    assert made.units == 1
+    copied = sorted(p.relative_to(bundle).as_posix() for p in (bundle / "entries").rglob("*.py"))
+    assert copied == [
+        "entries/mine/mylab/__init__.py",
+        "entries/mine/mylab/control/__init__.py",
+        "entries/mine/mylab/control/design.py",
+        "entries/mine/mylab/gains.py",
+    ]
+    shutil.rmtree(tmp_path / "src")  # only the bundle's copy is left
+    run = subprocess.run(
+        [sys.executable, "-m", "armbench", "verify", str(bundle), "--trust", "--json"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    verdict = json.loads(run.stdout)
+    assert verdict["verified"] and verdict["rule"] == EXACT_RULE

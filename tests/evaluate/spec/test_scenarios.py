@@ -58,7 +58,8 @@ def test_suites() -> None:
     quick, q_seeds = suite("quick")
     standard, s_seeds = suite("standard")
     robust, _ = suite("robustness")
-    assert len(quick) <= 8 and q_seeds == QUICK_SEEDS  # its choice: tests/evaluate/spec/test_defaults.py
+    # the quick suite's seeds are chosen in tests/evaluate/spec/test_defaults.py
+    assert len(quick) <= 8 and q_seeds == QUICK_SEEDS
     assert s_seeds >= 10
     names = {s.name for s, _ in standard}
     assert set(DOCUMENT_SCENARIOS) - {"marques-uncertainty"} <= names
