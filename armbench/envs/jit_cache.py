@@ -61,18 +61,29 @@ def installed_digest() -> str:
 
 def kernel_cache_dir(digest: str | None = None) -> Path:
     """The folder numba caches the kernels in (see the module's docstring); ``digest``: the
-    kernels' :func:`source_digest` (default: :func:`installed_digest`). Created on first use.
+    kernels' :func:`source_digest` (default: :func:`installed_digest`). Created on first use;
+    decided once per digest, ``NUMBA_CACHE_DIR`` and cache home (numba asks for every kernel).
     """
-    key = (digest or installed_digest())[:16]
     numba_dir = str(getattr(config, "CACHE_DIR", "") or "")  # NUMBA_CACHE_DIR
+    home = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return _cache_dir((digest or installed_digest())[:16], numba_dir, home)
+
+
+@functools.cache
+def _cache_dir(key: str, numba_dir: str, home: str) -> Path:
     if numba_dir:
         return Path(numba_dir) / f"armbench-kernels-{key}"
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    wanted = base / "armbench" / "numba" / f"kernels-{key}"
+    wanted = Path(home) / "armbench" / "numba" / f"kernels-{key}"
     if _writable(wanted):
         return wanted
     user = os.getuid() if hasattr(os, "getuid") else os.getpid()
     return Path(tempfile.gettempdir()) / f"armbench-{user}" / f"kernels-{key}"
+
+
+@functools.cache
+def _process_dir() -> str:
+    """A temporary folder of this process: the last resort for the kernels' cache."""
+    return tempfile.mkdtemp(prefix="armbench-kernels-")
 
 
 def is_kernel_source(py_file: str) -> bool:
@@ -96,14 +107,14 @@ class KernelCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLo
     @classmethod
     def from_function(cls, py_func: Any, py_file: str) -> KernelCacheLocator | None:
         """A locator for a function of a kernel file (None for any other file: numba's own
-        locators decide). When :func:`kernel_cache_dir` cannot be written, a fresh temporary
+        locators decide). When :func:`kernel_cache_dir` cannot be written, one temporary
         folder of this process: never numba's in-tree ``__pycache__`` of the package."""
         if not is_kernel_source(py_file):
             return None
         locator: KernelCacheLocator | None = super().from_function(py_func, py_file)
         if locator is None:
             locator = cls(py_func, py_file)
-            locator._cache_path = tempfile.mkdtemp(prefix="armbench-kernels-")
+            locator._cache_path = _process_dir()
         return locator
 
 

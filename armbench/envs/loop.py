@@ -113,7 +113,7 @@ def mlp_actions(x, net):
 
 
 @jit_kernel
-def _advance(k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost):
+def _advance(k, kernel_args, slot, hist, alive, ys, rs, us, length, lost, cost):
     """Step the plant with ``u_cmd``, record row ``k`` of ``ys``/``rs``/``us``, book the live
     rows' costs and ends, store the new observation in ``hist[slot]``; the live rows of the
     step."""
@@ -125,6 +125,8 @@ def _advance(k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length,
         _d_applied,
         params,
         _umax,
+        dt,
+        _substeps,
         steps,
         keys,
         ref_kind,
@@ -137,8 +139,8 @@ def _advance(k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length,
         obs,
         reward,
         status,
-    ) = sim_arrays
-    step_batch(*sim_arrays[:7], dt, substeps, *sim_arrays[7:])  # step_batch's argument order
+    ) = kernel_args
+    step_batch(*kernel_args)
     rows, n = u_cmd.shape
     true_tracking(kind, x, params, steps, dt, keys, ref_kind, ref_par, rs[k], ys[k])
     live = 0
@@ -338,9 +340,7 @@ def model_step(law, o, x, start, u_sat, x_next):
 
 @jit_kernel
 def run_law_episodes(  # noqa: C901 (one compiled loop)
-    sim_arrays,
-    dt,
-    substeps,
+    kernel_args,
     act_scale,
     has_law,
     is_model,
@@ -390,15 +390,12 @@ def run_law_episodes(  # noqa: C901 (one compiled loop)
 
     Parameters
     ----------
-    sim_arrays : tuple
-        The simulator's arrays in :func:`~armbench.envs.stepper.step_batch` order, from
-        ``kind`` to ``status`` without ``dt`` and ``substeps``: ``(kind, x, u_cmd, u_applied,
-        d_applied, params, umax, steps, keys, ref_kind, ref_par, dist_par, dist_state, integ,
-        cfg_f, cfg_i, obs, reward, status)``, after the reset (written in place).
-    dt : float
-        Control period [s].
-    substeps : int
-        RK4 substeps per period.
+    kernel_args : tuple
+        The arguments of :func:`~armbench.envs.stepper.step_batch` after the reset
+        (:meth:`armbench.envs.core.ArmSimulator.kernel_arguments`; the arrays are written in
+        place): ``(kind, x, u_cmd, u_applied, d_applied, params, umax, dt, substeps, steps,
+        keys, ref_kind, ref_par, dist_par, dist_state, integ, cfg_f, cfg_i, obs, reward,
+        status)``, ``dt`` the control period [s] and ``substeps`` the RK4 substeps per period.
     act_scale : (n,) float64
         The env's action scale (its ``u_max`` for normalised actions, else ones).
     affine : tuple
@@ -422,8 +419,8 @@ def run_law_episodes(  # noqa: C901 (one compiled loop)
     cost : (N,) float64
         Written: minus the sum of the rewards of each row's live steps.
     """
-    u_cmd = sim_arrays[2]
-    obs = sim_arrays[16]
+    u_cmd = kernel_args[2]
+    obs = kernel_args[18]
     rows, n = u_cmd.shape
     d = obs.shape[1]
     learned = fraction != 0.0
@@ -482,9 +479,7 @@ def run_law_episodes(  # noqa: C901 (one compiled loop)
                         b = np.float64(np.float32(min(max(v, -limit[q]), limit[q])))
                 u_cmd[i, q] = b * act_scale[q]
         _require_finite_actions(u_cmd, k)
-        total += _advance(
-            k, sim_arrays, dt, substeps, slot, hist, alive, ys, rs, us, length, lost, cost
-        )
+        total += _advance(k, kernel_args, slot, hist, alive, ys, rs, us, length, lost, cost)
         if not alive.any():
             break
     return total

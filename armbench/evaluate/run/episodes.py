@@ -339,49 +339,29 @@ def _simulate_compiled(
     venv, sim, y0, ys, rs, us = bt.venv, bt.sim, bt.y0, bt.ys, bt.rs, bt.us
     length, lost, ctrl_div, cost = bt.length, bt.lost, bt.ctrl_div, bt.cost
     b, n, dt = len(seeds), sim.n, config.dt
-    arrays = (
-        sim.kind,
-        sim.x,
-        sim.u_cmd,
-        sim.u_applied,
-        sim.d_applied,
-        sim.params,
-        sim.umax,
-        sim.steps,
-        sim.keys,
-        sim.ref_kind,
-        sim.ref_par,
-        sim.dist_par,
-        sim.dist_state,
-        sim.integ,
-        sim.cfg_f,
-        sim.cfg_i,
-        sim.obs,
-        sim.reward,
-        sim.status,
-    )
+    args = sim.kernel_arguments()
     records = (ys, rs, us, length, lost)
     scale = np.asarray(venv.action_scale, dtype=np.float64)
-    law = compiled_law(policy)
     if compiled_residual(policy):
-        steps = _run_law(policy.base, arrays, config, scale, delay_steps, records, ctrl_div, cost,
-                         policy.agent.network, policy.fraction, policy.limit)  # fmt: skip
-    elif law is not None:
-        steps = _run_law(policy, arrays, config, scale, delay_steps, records, ctrl_div, cost)
+        steps = _run_law(compiled_law(policy.base), n, args, scale, delay_steps, records,
+                         ctrl_div, cost, policy.agent.network, policy.fraction,
+                         policy.limit)  # fmt: skip
+    elif (law := compiled_law(policy)) is not None:
+        steps = _run_law(law, n, args, scale, delay_steps, records, ctrl_div, cost)
     else:
         out_scale = np.ones(n) if policy.normalized_actions else policy.u_max
         rate_step = policy.rate.step if isinstance(policy, RatePolicy) else np.zeros(0)
-        steps = _run_law(None, arrays, config, scale, delay_steps, records, ctrl_div, cost,
-                         policy.network, 1.0, out_scale, policy.action_repeat, rate_step,
-                         n)  # fmt: skip
+        steps = _run_law(None, n, args, scale, delay_steps, records, ctrl_div, cost,
+                         policy.network, 1.0, out_scale, policy.action_repeat,
+                         rate_step)  # fmt: skip
     trajectories = _trajectories(ys, rs, us, length, lost | ctrl_div, y0, sim.umax, dt)
     return Episodes(seeds, trajectories, cost, ctrl_div, int(steps), np.zeros(b))
 
 
 def _run_law(
-    policy: Any,
-    arrays: tuple[Any, ...],
-    config: TaskConfig,
+    law: AffineLaw | ModelLaw | None,
+    n: int,
+    args: tuple[Any, ...],
     scale: FloatArray,
     delay_steps: int,
     records: tuple[Any, ...],
@@ -392,22 +372,13 @@ def _run_law(
     limit: Any = None,
     repeat: int = 1,
     rate_step: Any = None,
-    n_inputs: int = 0,
 ) -> int:
-    """The episodes in :func:`~armbench.envs.loop.run_law_episodes` of ``policy``'s compiled
-    law (None: a network alone, with ``n_inputs`` inputs), with the packed ``network`` scaled
-    by ``fraction`` of ``limit`` [action units] when given (a residual agent's correction, or a
-    learned agent's actions at ``fraction`` 1), deciding every ``repeat``-th step, with the
-    rate action's ``rate_step`` when given."""
-    if policy is None:
-        law: Any = None
-        divisor = np.ones(n_inputs)
-    else:
-        law = compiled_law(policy)
-        if law is None:
-            raise TypeError(f"{getattr(policy, 'name', policy)!r} has no compiled law")
-        divisor = np.asarray(law.action_divisor, dtype=np.float64)
-    is_model = isinstance(law, ModelLaw)
+    """The episodes in :func:`~armbench.envs.loop.run_law_episodes` of the compiled ``law``
+    (None: a network alone) of ``n`` inputs on the simulator's kernel arguments ``args``,
+    with the packed ``network`` scaled by ``fraction`` of ``limit`` [action units] when given
+    (a residual agent's correction, or a learned agent's actions at ``fraction`` 1), deciding
+    every ``repeat``-th step, with the rate action's ``rate_step`` when given."""
+    divisor = np.ones(n) if law is None else np.asarray(law.action_divisor, dtype=np.float64)
     affine = law.arrays() if isinstance(law, AffineLaw) else empty_affine_law()
     model = law.arrays() if isinstance(law, ModelLaw) else empty_model_law()
     nx = law.n_states if isinstance(law, ModelLaw) else 0
@@ -417,11 +388,11 @@ def _run_law(
     limit = divisor if limit is None else np.asarray(limit, dtype=np.float64)
     rate = np.zeros(0) if rate_step is None else np.asarray(rate_step, dtype=np.float64)
     ys, rs, us, length, lost = records
+    horizon = ys.shape[0]
     steps = run_law_episodes(
-        arrays, float(config.dt), int(config.substeps), scale, law is not None, is_model,
-        affine, freeze, model, nx, divisor, limit,
-        empty_network() if network is None else network, float(fraction), int(repeat), rate,
-        delay_steps, config.max_episode_steps, ys, rs, us, length, lost, ctrl_div, cost,
+        args, scale, law is not None, isinstance(law, ModelLaw), affine, freeze, model, nx,
+        divisor, limit, empty_network() if network is None else network, float(fraction),
+        int(repeat), rate, delay_steps, horizon, ys, rs, us, length, lost, ctrl_div, cost,
     )  # fmt: skip
     return int(steps)
 
