@@ -137,6 +137,7 @@ class Residual:
                 else {
                     "scale": {k: list(v) for k, v in sorted(rnd.scale.items())},
                     "absolute": {k: list(v) for k, v in sorted(rnd.absolute.items())},
+                    "noise": list(rnd.noise),
                 },
                 "max_delay_steps": self.max_delay_steps,
                 "correction_penalty": float(self.correction_penalty),

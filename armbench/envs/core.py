@@ -415,6 +415,7 @@ class ArmSimulator:
             self.keys,
             self.ref_kind,
             self.ref_par,
+            self.dist_par,
             self.integ,
             self.cfg_f,
             self.cfg_i,
@@ -457,6 +458,9 @@ class ArmSimulator:
             raise TypeError(
                 f"reset option 'disturbance' must be a Disturbance, got {type(dist).__name__}"
             )
+        rnd = self.task.randomization
+        if isinstance(rnd, Randomization):  # the last draw, so the others do not shift
+            self.dist_par[i, :, K.D_SENSOR_SCALE] = rnd.noise_factor(rng)
         self.steps[i] = 0
         self.integ[i] = 0.0
         self.dist_state[i] = 0.0

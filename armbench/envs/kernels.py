@@ -64,9 +64,9 @@ REF_QUINTIC = 5
 REF_WALK = 6
 N_REF_PAR = 6
 
-# --- disturbance parameter layout: N_DIST_PAR slots per row and joint (D_* below) ---
-N_DIST_PAR = 11
-# --- slots of a disturbance row (armbench.envs.signals.Disturbance.encode): per joint
+# --- per-episode signal parameters: N_DIST_PAR slots per row and joint (D_* below) ---
+N_DIST_PAR = 12
+# --- slots of a row (armbench.envs.signals.Disturbance.encode): per joint
 D_CONSTANT = 0  # constant input disturbance
 D_STEP_AMPLITUDE = 1  # step added from D_STEP_TIME on
 D_STEP_TIME = 2  # [s]
@@ -78,6 +78,7 @@ D_PUSH_TIME = 7  # [s]
 D_PUSH_DURATION = 8  # [s]
 D_NOISE_STD = 9  # stationary std of the band-limited (Ornstein-Uhlenbeck) noise
 D_NOISE_BANDWIDTH = 10  # [rad/s]
+D_SENSOR_SCALE = 11  # multiplier of the task's sensor-noise stds (1: the task's own)
 
 # --- counter-based random streams: draw k of a row uses counter STREAMS_PER_STEP * k + stream
 STREAMS_PER_STEP = 8

@@ -376,6 +376,7 @@ class Disturbance:
         out[:, K.D_PUSH_DURATION] = self.push_duration
         out[:, K.D_NOISE_STD] = std
         out[:, K.D_NOISE_BANDWIDTH] = self.noise_bandwidth
+        out[:, K.D_SENSOR_SCALE] = 1.0  # the task's sensor noise (Randomization.noise scales it)
         times = [K.D_STEP_TIME, K.D_PUSH_TIME]  # may be inf (never)
         finite_cols = [c for c in range(K.N_DIST_PAR) if c not in times]
         if not np.all(np.isfinite(out[:, finite_cols])):
@@ -440,11 +441,16 @@ class Randomization:
 
     ``scale`` maps a parameter field to a multiplicative range ``(low, high)``, sampled uniformly
     each episode (e.g. ``{"m2": (0.8, 1.2)}``); ``absolute`` maps a field to an absolute range
-    (e.g. the payload ``{"m3": (0.0, 0.5)}`` kg, whose nominal value is 0).
+    (e.g. the payload ``{"m3": (0.0, 0.5)}`` kg, whose nominal value is 0). ``noise`` is a
+    multiplicative range ``(low, high)`` of the task's sensor-noise standard deviations
+    (position and velocity alike, the quantum unchanged), sampled log-uniformly each episode
+    (e.g. ``(1.0, 10.0)``: up to the ``*-noise/10x`` cases); ``(1.0, 1.0)``, the default, keeps
+    the task's noise and draws nothing.
     """
 
     scale: dict[str, tuple[float, float]] = field(default_factory=dict)
     absolute: dict[str, tuple[float, float]] = field(default_factory=dict)
+    noise: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
         for name, rng in (*self.scale.items(), *self.absolute.items()):
@@ -453,3 +459,22 @@ class Randomization:
                 raise ValueError(
                     f"Randomization range for {name!r} must be finite with low <= high, got {rng}"
                 )
+        noise = self.noise
+        if not (
+            isinstance(noise, tuple)
+            and len(noise) == 2
+            and all(isinstance(v, int | float) and math.isfinite(v) for v in noise)
+            and 0 < noise[0] <= noise[1]
+        ):
+            raise ValueError(
+                "Randomization.noise must be a (low, high) pair of factors with 0 < low <= high "
+                f"(e.g. (1.0, 10.0)), got {noise!r}"
+            )
+
+    def noise_factor(self, rng: np.random.Generator) -> float:
+        """One episode's factor of the sensor-noise standard deviations: log-uniform over
+        ``noise``, one draw of ``rng``; exactly 1.0 and no draw for the default ``(1, 1)``."""
+        lo, hi = self.noise
+        if lo == hi == 1.0:
+            return 1.0
+        return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))

@@ -56,13 +56,17 @@ def row_finite(obs, i):
 
 
 @jit_inline
-def _measure(i, j, gain, x, t, counter, key, ref_kind, ref_par, cfg_f, angle_mode):
-    """Joint ``j`` of row ``i``: measured output, velocity noise, reference and true error."""
+def _measure(i, j, gain, x, t, counter, key, ref_kind, ref_par, dist_par, cfg_f, angle_mode):
+    """Joint ``j`` of row ``i``: measured output, velocity noise, reference and true error.
+
+    The sensor noise's standard deviations are the task's (``cfg_f``) times the row's episode
+    factor ``dist_par[i, j, D_SENSOR_SCALE]`` (1 unless the noise is randomised)."""
     y_true = gain * x[i, j]
     y = y_true
     w_vel = 0.0
-    pos_std = cfg_f[K.CF_POS_STD + j]
-    vel_std = cfg_f[K.CF_VEL_STD + j]
+    scale = dist_par[i, j, K.D_SENSOR_SCALE]
+    pos_std = cfg_f[K.CF_POS_STD + j] * scale
+    vel_std = cfg_f[K.CF_VEL_STD + j] * scale
     if pos_std > 0.0 or vel_std > 0.0:
         w_pos, w_vel = K.normal_pair(key, counter * K.STREAMS_PER_STEP + K.STREAM_SENSOR + j)
         y += pos_std * w_pos
@@ -123,6 +127,7 @@ def observe(
     keys,
     ref_kind,
     ref_par,
+    dist_par,
     integ,
     dt,
     accumulate,
@@ -139,7 +144,7 @@ def observe(
     angle_mode = cfg_i[K.CI_ANGLE_MODE]
     gain = params[i, 6] if kind != 0 else 1.0
     y, wv, r, rd, rdd, e0 = _measure(
-        i, 0, gain, x, t, counter, key, ref_kind, ref_par, cfg_f, angle_mode
+        i, 0, gain, x, t, counter, key, ref_kind, ref_par, dist_par, cfg_f, angle_mode
     )
     _write_joint(
         i, 0, n, y, gain * x[i, n] + wv, r, rd, rdd, accumulate, dt, integ, cfg_f, cfg_i, obs
@@ -147,7 +152,7 @@ def observe(
     e1 = 0.0
     if n == 2:
         y, wv, r, rd, rdd, e1 = _measure(
-            i, 1, gain, x, t, counter, key, ref_kind, ref_par, cfg_f, angle_mode
+            i, 1, gain, x, t, counter, key, ref_kind, ref_par, dist_par, cfg_f, angle_mode
         )
         _write_joint(
             i, 1, n, y, gain * x[i, 3] + wv, r, rd, rdd, accumulate, dt, integ, cfg_f, cfg_i, obs
@@ -261,6 +266,7 @@ def step_row(  # noqa: C901 (one compiled step: splitting it costs speed)
         keys,
         ref_kind,
         ref_par,
+        dist_par,
         integ,
         dt,
         True,
@@ -379,7 +385,7 @@ def step_batch_threaded(
 
 @jit_kernel
 def observe_rows(
-    rows, kind, x, params, steps, dt, keys, ref_kind, ref_par, integ, cfg_f, cfg_i, obs
+    rows, kind, x, params, steps, dt, keys, ref_kind, ref_par, dist_par, integ, cfg_f, cfg_i, obs
 ):
     """Observation of the given rows at their current time, without integrating the error."""
     for i in rows:
@@ -393,6 +399,7 @@ def observe_rows(
             keys,
             ref_kind,
             ref_par,
+            dist_par,
             integ,
             dt,
             False,

@@ -22,6 +22,7 @@ from armbench.envs import (
     Step,
     env_entries,
 )
+from armbench.envs.kernels import D_SENSOR_SCALE
 
 ENV_IDS = [e.id for e in env_entries()]
 DEG = np.pi / 180.0
@@ -343,6 +344,50 @@ def test_domain_randomization_is_per_episode_and_seeded() -> None:
     env2.reset(seed=0, options={"params": {"m3": 0.7}})
 
     np.testing.assert_array_equal(env2.sim.params[0], make_model("khan", m3=0.7).lumped)
+
+
+def test_noise_randomization_scales_the_sensor_noise_per_episode() -> None:
+    # Oracle: a fixed factor f must give, bit for bit, the episode of a task whose sensor-noise
+    # stds are f times the task's (same key, same draws): the factor multiplies the stds only.
+    task_noise = SensorNoise(position_std=0.01 * DEG, velocity_std=0.1 * DEG)
+    f = 7.0
+    fixed = gym.make(
+        "armbench/BhadraUpright-v0", randomization=Randomization(noise=(f, f))
+    ).unwrapped
+    louder = gym.make(
+        "armbench/BhadraUpright-v0",
+        noise=SensorNoise(position_std=0.01 * DEG * f, velocity_std=0.1 * DEG * f),
+    ).unwrapped
+    quiet = gym.make("armbench/BhadraUpright-v0", noise=task_noise).unwrapped
+    o_fixed, _ = fixed.reset(seed=3)
+    o_louder, _ = louder.reset(seed=3)
+    o_quiet, _ = quiet.reset(seed=3)
+    np.testing.assert_array_equal(o_fixed, o_louder)
+    assert not np.array_equal(o_fixed, o_quiet)
+    u = np.zeros(2, dtype=np.float32)
+    for _ in range(20):
+        a, b = fixed.step(u)[0], louder.step(u)[0]
+        np.testing.assert_array_equal(a, b)
+    # A range: one log-uniform factor per episode, within the range, reproducible by seed.
+    env = gym.make(
+        "armbench/BhadraUpright-v0", randomization=Randomization(noise=(1.0, 100.0))
+    ).unwrapped
+    factors = []
+    for k in range(400):
+        env.reset(seed=k)
+        factors.append(env.sim.dist_par[0, 0, D_SENSOR_SCALE])
+    logs = np.log10(factors)
+    assert logs.min() >= 0.0 and logs.max() <= 2.0
+    assert abs(np.median(logs) - 1.0) < 0.15  # log-uniform: half the episodes below 10x
+    env.reset(seed=5)
+    again = env.sim.dist_par[0, 0, D_SENSOR_SCALE]
+    np.testing.assert_equal(again, factors[5])
+
+
+@pytest.mark.parametrize("bad", [(0.0, 2.0), (3.0, 2.0), (1.0, float("inf")), [1.0, 2.0]])
+def test_noise_randomization_rejects_bad_ranges(bad: object) -> None:
+    with pytest.raises(ValueError, match=r"Randomization\.noise must be a"):
+        Randomization(noise=bad)  # type: ignore[arg-type]
 
 
 def test_leaving_safe_region_terminates() -> None:

@@ -4,8 +4,8 @@ layer sees both the agents and the baselines).
 
 The training ranges of a residual agent (:func:`training_residual`) are the task's documented
 randomisation widened to every plant parameter its robustness *sweeps* reach (the held-out
-cases stay held out: they are never trained on), and observation delays up to the longest of
-its delay cases.
+cases stay held out: they are never trained on), sensor noise up to its noise cases' largest
+factor, and observation delays up to the longest of its delay cases.
 """
 
 from __future__ import annotations
@@ -14,12 +14,14 @@ import dataclasses
 import warnings
 from typing import Any
 
+import numpy as np
+
 from armbench.agents.artifact import RESIDUAL_KEY
 from armbench.agents.residual import Residual, ResidualPolicy
 from armbench.baselines import make
 from armbench.baselines.catalog import lookup
 from armbench.envs.params import get_params
-from armbench.envs.signals import Randomization
+from armbench.envs.signals import Randomization, SensorNoise
 from armbench.envs.tasks import RANDOMIZATION_PRESETS, TASKS
 from armbench.evaluate.spec.scenarios import SCENARIOS
 
@@ -36,13 +38,16 @@ def training_ranges(task: str) -> tuple[Randomization, int]:
     """The plant ranges and the longest observation delay [control periods] a residual agent
     of ``task`` trains over: the task's documented randomisation, widened to the parameter
     values of its ``sweep`` scenarios (multiplicative where the nominal value is nonzero,
-    absolute where it is zero, e.g. a payload), and its ``delay`` cases' longest delay."""
+    absolute where it is zero, e.g. a payload), the sensor-noise factors of its ``noise``
+    cases (log-uniform from the task's own noise, 1, to the largest case's) and its ``delay``
+    cases' longest delay."""
     cfg = TASKS[task]
     preset = RANDOMIZATION_PRESETS.get(cfg.plant, Randomization())
     scale = {k: list(v) for k, v in preset.scale.items()}
     absolute = {k: list(v) for k, v in preset.absolute.items()}
     nominal = dataclasses.asdict(get_params(cfg.plant))
     delay = 0
+    noise = 1.0
     for scenario in SCENARIOS.values():
         if scenario.task != task:
             continue
@@ -50,6 +55,8 @@ def training_ranges(task: str) -> tuple[Randomization, int]:
         for case in scenario.cases:
             if "delay" in tags:
                 delay = max(delay, case.delay_steps)
+            if "noise" in tags and "noise" in case.overrides:
+                noise = max(noise, noise_factor(cfg.noise, case.overrides["noise"]))
             if "sweep" not in tags or "held-out" in tags:
                 continue
             for name, value in dict(case.overrides.get("params", {})).items():
@@ -60,8 +67,21 @@ def training_ranges(task: str) -> tuple[Randomization, int]:
     rnd = Randomization(
         scale={k: (v[0], v[1]) for k, v in scale.items()},
         absolute={k: (v[0], v[1]) for k, v in absolute.items()},
+        noise=(1.0, noise),
     )
     return rnd, delay
+
+
+def noise_factor(task_noise: SensorNoise, case_noise: SensorNoise) -> float:
+    """The factor by which ``case_noise``'s standard deviations exceed ``task_noise``'s: the
+    largest ratio over the position and velocity entries the task has noise on (1 if none)."""
+    ratios = [1.0]
+    for what in ("position_std", "velocity_std"):
+        ours = np.atleast_1d(np.asarray(getattr(task_noise, what), dtype=np.float64))
+        theirs = np.atleast_1d(np.asarray(getattr(case_noise, what), dtype=np.float64))
+        ours, theirs = np.broadcast_arrays(ours, theirs)
+        ratios += [float(b / a) for a, b in zip(ours, theirs, strict=True) if a > 0]
+    return max(ratios)
 
 
 def masked_inputs(task: str, base: str) -> tuple[str, ...]:

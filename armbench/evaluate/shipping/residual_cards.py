@@ -123,7 +123,9 @@ def _ranges(rnd: Any) -> str:
         f"{k} {lo:.3g}-{hi:.3g} (absolute)"
         for k, (lo, hi) in sorted(rnd.get("absolute", {}).items())
     ]
-    return ", ".join(scale + absolute)
+    noise = rnd.get("noise", [1.0, 1.0])
+    spread = [] if noise == [1.0, 1.0] else [f"sensor noise x{noise[0]:.3g}-{noise[1]:.3g}"]
+    return ", ".join(scale + absolute + spread)
 
 
 def _masked(names: Any) -> str:
@@ -163,7 +165,7 @@ def residual_card(
         f"applied input is `{base}`'s plus a learned correction bounded to "
         f"{rec['fraction']:g} of the actuator limit, starting at zero (step 0 is `{base}`)",
         f"- trained with PPO (Stable-Baselines3) on `{meta['env_id']}` over the robustness "
-        f"sweeps' plant ranges ({_ranges(training.get('randomization'))}) and observation "
+        f"cases' ranges ({_ranges(training.get('randomization'))}) and observation "
         f"delays of 0 to {training.get('max_delay_steps')} control periods; "
         f"{_masked(training.get('masked_inputs'))}; reward "
         + (

@@ -192,7 +192,7 @@ def test_the_linearisation_adds_the_networks_tangent(tmp_path: Path, residual_ag
     assert not np.allclose(jac.du_do, jb.du_do, rtol=0, atol=1e-6 * scale)
 
 
-def test_the_training_ranges_are_the_robustness_sweeps_without_the_held_out_cases() -> None:
+def test_the_training_ranges_are_the_robustness_cases_without_the_held_out_ones() -> None:
     khan, delay = training_ranges("khan-tracking")
     assert khan.scale["fv1"] == (0.5, 4.0) and khan.scale["fv2"] == (0.5, 4.0)
     assert khan.absolute["m3"] == (0.0, 2.0)
@@ -201,6 +201,12 @@ def test_the_training_ranges_are_the_robustness_sweeps_without_the_held_out_case
     bhadra, delay = training_ranges("bhadra-upright")
     assert bhadra.scale["m1"] == (0.7, 1.3) and bhadra.absolute["m3"] == (0.0, 5.0)
     assert delay == 5
+    # sensor noise up to the noise cases' largest factor (bhadra-noise/100x, khan-noise/100x,
+    # marques-noise/10x); the inverted Marques task has no noise case, so no noise range
+    assert bhadra.noise == pytest.approx((1.0, 100.0), rel=1e-12)
+    assert khan.noise == pytest.approx((1.0, 100.0), rel=1e-12)
+    assert training_ranges("marques-stable")[0].noise == pytest.approx((1.0, 10.0), rel=1e-12)
+    assert training_ranges("marques-inverted")[0].noise == (1.0, 1.0)
 
 
 def test_the_report_judges_a_residual_agent_against_its_base(tmp_path: Path) -> None:
