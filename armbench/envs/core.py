@@ -24,6 +24,8 @@ from armbench.envs.stepper import (
     init_rows,
     initial_state_from_key,
     observe_rows,
+    publish_rows,
+    publish_rows_threaded,
     step_batch,
     step_batch_threaded,
     true_tracking,
@@ -552,7 +554,7 @@ class ArmSimulator:
             An input is NaN or inf. Nothing changes: the inputs of :meth:`set_actions` are
             replaced by those held before it.
         """
-        bad = self._step_threaded() if self.num_threads > 1 else step_batch(*self._kernel_args)
+        bad = self._call(step_batch, step_batch_threaded, self._kernel_args)
         staged, self._staged = self._staged, None
         if bad >= 0:
             shown = self.u_cmd[bad].tolist()
@@ -569,16 +571,38 @@ class ArmSimulator:
         twin) for this simulator's arrays, in order (the arrays themselves, not copies)."""
         return self._kernel_args
 
-    def _step_threaded(self) -> int:
-        """The threaded kernel on ``min(num_threads, numba.get_num_threads())`` threads, the
-        calling thread's numba thread count restored afterwards."""
+    def publish(self, max_steps: int) -> tuple[npt.NDArray[Any], ...]:
+        """What a vector step hands out, as new arrays (the rows shared among the step's
+        threads): ``(obs, reward, terminated, truncated, state, time, u_applied, saturation,
+        disturbance, diverged, nonfinite)``, ``truncated`` from ``steps >= max_steps``
+        (:func:`~armbench.envs.stepper.publish_rows`)."""
+        args = (
+            self.x,
+            self.steps,
+            self.task.dt,
+            self.u_cmd,
+            self.u_applied,
+            self.d_applied,
+            self.status,
+            self.obs,
+            self.reward,
+            max_steps,
+        )
+        return tuple(self._call(publish_rows, publish_rows_threaded, args))
+
+    def _call(self, serial: Any, threaded: Any, args: tuple[Any, ...]) -> Any:
+        """``serial(*args)``, or with more than one thread ``threaded(*args)`` on
+        ``min(num_threads, numba.get_num_threads())`` threads, the calling thread's numba
+        thread count restored afterwards."""
+        if self.num_threads == 1:
+            return serial(*args)
         caller = numba.get_num_threads()
         threads = min(self.num_threads, caller)
         if threads == 1:
-            return int(step_batch(*self._kernel_args))
+            return serial(*args)
         numba.set_num_threads(threads)
         try:
-            return int(step_batch_threaded(*self._kernel_args))
+            return threaded(*args)
         finally:
             numba.set_num_threads(caller)
 

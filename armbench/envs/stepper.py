@@ -12,6 +12,8 @@ configuration vectors whose layout is defined in :mod:`armbench.envs.kernels`.
 from __future__ import annotations
 
 import math
+import types
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -301,8 +303,7 @@ def step_row(  # noqa: C901 (one compiled step: splitting it costs speed)
     reward[i] = -cost
 
 
-@jit_kernel
-def step_batch(
+def _step_rows(
     kind,
     x,
     u_cmd,
@@ -325,52 +326,18 @@ def step_batch(
     reward,
     status,
 ):
-    """Advance every environment by one control period ``dt`` [s], one row after another.
+    """Advance every environment by one control period ``dt`` [s].
 
     Writes ``x``, ``u_applied`` (saturated input), ``d_applied`` (disturbance at the start of
     the period), ``steps``, ``integ``, ``obs``, ``reward`` and ``status`` in place. Returns -1,
     or, changing nothing, the index of the first environment whose action is not finite.
-    """
-    bad = check_actions(u_cmd)
-    if bad >= 0:
-        return bad
-    for i in range(x.shape[0]):
-        step_row(
-            i, kind, x, u_cmd, u_applied, d_applied, params, umax, dt, substeps, steps, keys,
-            ref_kind, ref_par, dist_par, dist_state, integ, cfg_f, cfg_i, obs, reward, status,
-        )  # fmt: skip
-    return -1
 
-
-@jit_parallel
-def step_batch_threaded(
-    kind,
-    x,
-    u_cmd,
-    u_applied,
-    d_applied,
-    params,
-    umax,
-    dt,
-    substeps,
-    steps,
-    keys,
-    ref_kind,
-    ref_par,
-    dist_par,
-    dist_state,
-    integ,
-    cfg_f,
-    cfg_i,
-    obs,
-    reward,
-    status,
-):
-    """:func:`step_batch` with the rows shared among numba's threads (``prange``).
-
-    Each row runs :func:`step_row`, as in :func:`step_batch`, so the results are the serial
-    kernel's bit for bit, whatever the thread count. The caller sets the thread count
-    (``numba.set_num_threads`` around the call: :meth:`armbench.envs.core.ArmSimulator.step`).
+    Compiled twice from this one source: :func:`step_batch`, where ``prange`` is a plain
+    ``range`` (one row after another), and :func:`step_batch_threaded`, where numba shares the
+    rows among its threads. Each row runs :func:`step_row` and reads and writes only its own
+    entries, so both give the same results bit for bit, whatever the thread count. The caller
+    of the threaded kernel sets the thread count (``numba.set_num_threads`` around the call:
+    :meth:`armbench.envs.core.ArmSimulator.step`).
     """
     bad = check_actions(u_cmd)
     if bad >= 0:
@@ -381,6 +348,87 @@ def step_batch_threaded(
             ref_kind, ref_par, dist_par, dist_state, integ, cfg_f, cfg_i, obs, reward, status,
         )  # fmt: skip
     return -1
+
+
+def _twin(func: Any, name: str) -> Any:
+    """A copy of the plain function ``func`` under ``name``: numba names a dispatcher's cache
+    files by the function's qualified name and keys them without the compile flags, so the
+    serial and the threaded compilation of one source need two names."""
+    twin = types.FunctionType(
+        func.__code__, func.__globals__, name, func.__defaults__, func.__closure__
+    )
+    twin.__qualname__ = name
+    twin.__doc__ = func.__doc__
+    twin.__module__ = func.__module__
+    return twin
+
+
+#: :func:`_step_rows` compiled serially (``prange`` runs as ``range``): the single env's and
+#: the compiled episode loop's step
+step_batch = jit_kernel(_twin(_step_rows, "step_batch"))
+#: :func:`_step_rows` compiled with ``parallel=True``: the rows shared among numba's threads
+step_batch_threaded = jit_parallel(_twin(_step_rows, "step_batch_threaded"))
+
+
+def _publish_rows(x, steps, dt, u_cmd, u_applied, d_applied, status, obs, reward, max_steps):
+    """What a vector step hands out, in one pass over the rows: new arrays, never views.
+
+    Returns ``(obs, reward, terminated, truncated, state, time, u_applied, saturation,
+    disturbance, diverged, nonfinite)``: copies of ``obs``, ``reward``, ``x``, ``u_applied``,
+    ``d_applied``; ``terminated = diverged = status != STATUS_OK``, ``truncated = steps >=
+    max_steps``, ``time = steps * dt`` [s], ``saturation = u_cmd - u_applied``, ``nonfinite =
+    status == STATUS_NONFINITE``. The numpy expressions, element for element, so the values
+    are theirs bit for bit. Compiled twice, as :func:`_step_rows`: :func:`publish_rows`
+    (serial) and :func:`publish_rows_threaded`.
+    """
+    rows = x.shape[0]
+    n = u_cmd.shape[1]
+    obs_out = np.empty_like(obs)
+    reward_out = np.empty(rows)
+    terminated = np.empty(rows, dtype=np.bool_)
+    truncated = np.empty(rows, dtype=np.bool_)
+    state = np.empty_like(x)
+    time = np.empty(rows)
+    applied = np.empty_like(u_applied)
+    saturation = np.empty_like(u_cmd)
+    disturbance = np.empty_like(d_applied)
+    diverged = np.empty(rows, dtype=np.bool_)
+    nonfinite = np.empty(rows, dtype=np.bool_)
+    for i in nb.prange(rows):
+        for k in range(obs.shape[1]):
+            obs_out[i, k] = obs[i, k]
+        for k in range(x.shape[1]):
+            state[i, k] = x[i, k]
+        for j in range(n):
+            applied[i, j] = u_applied[i, j]
+            saturation[i, j] = u_cmd[i, j] - u_applied[i, j]
+            disturbance[i, j] = d_applied[i, j]
+        reward_out[i] = reward[i]
+        st = status[i]
+        terminated[i] = st != K.STATUS_OK
+        diverged[i] = st != K.STATUS_OK
+        nonfinite[i] = st == K.STATUS_NONFINITE
+        truncated[i] = steps[i] >= max_steps
+        time[i] = steps[i] * dt
+    return (
+        obs_out,
+        reward_out,
+        terminated,
+        truncated,
+        state,
+        time,
+        applied,
+        saturation,
+        disturbance,
+        diverged,
+        nonfinite,
+    )
+
+
+#: :func:`_publish_rows`, serial
+publish_rows = jit_kernel(_twin(_publish_rows, "publish_rows"))
+#: :func:`_publish_rows`, the rows shared among numba's threads
+publish_rows_threaded = jit_parallel(_twin(_publish_rows, "publish_rows_threaded"))
 
 
 @jit_kernel

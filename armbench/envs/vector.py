@@ -20,7 +20,6 @@ from gymnasium.vector.utils import batch_space
 
 from armbench.envs.arm_env import resolve_task
 from armbench.envs.core import ArmSimulator
-from armbench.envs.kernels import STATUS_NONFINITE, STATUS_OK
 from armbench.envs.tasks import TaskConfig, check_normalize_actions
 
 
@@ -131,7 +130,8 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
         self.sim.reset_rows(rows, [self._rngs[i] for i in rows], opts)
         self._autoreset[mask] = False
-        return self.sim.obs.copy(), self._infos()
+        obs, _, _, _, infos = self._publish()
+        return obs, infos
 
     @property
     def action_scale(self) -> npt.NDArray[np.float64]:
@@ -155,45 +155,53 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and self._autoreset.any():
             sim.u_cmd[self._autoreset] = 0.0  # the action of a resetting env is ignored
         sim.step()
-        terminated = sim.status != STATUS_OK
-        truncated = sim.steps >= self.max_episode_steps
-        reward = sim.reward.copy()
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             rows = np.flatnonzero(self._autoreset)
-            if rows.size:
+            if rows.size:  # a fresh episode: reward 0, not terminated, not truncated
                 sim.reset_rows(rows, [self._rngs[i] for i in rows])
-                reward[rows] = 0.0
-                terminated[rows] = False
-                truncated[rows] = False
+            obs, reward, terminated, truncated, infos = self._publish()
             self._autoreset = terminated | truncated
-            return sim.obs.copy(), reward, terminated, truncated, self._infos()
-        infos = self._infos()
+            return obs, reward, terminated, truncated, infos
+        obs, reward, terminated, truncated, infos = self._publish()
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
             done = terminated | truncated
             if done.any():
-                final_obs = sim.obs.copy()
                 rows = np.flatnonzero(done)
                 sim.reset_rows(rows, [self._rngs[i] for i in rows])
+                final_obs, final_info = obs, infos
+                obs, _, _, _, infos = self._publish()
                 infos = {
-                    **self._infos(),
+                    **infos,
                     "final_obs": final_obs,
                     "_final_obs": done,
-                    "final_info": infos,
+                    "final_info": final_info,
                     "_final_info": done,
                 }
-        return sim.obs.copy(), reward, terminated, truncated, infos
+        return obs, reward, terminated, truncated, infos
 
-    def _infos(self) -> dict[str, Any]:
-        sim = self.sim
-        return {
-            "state": sim.x.copy(),
-            "time": sim.steps * self.task.dt,
-            "u_applied": sim.u_applied.copy(),
-            "saturation": sim.u_cmd - sim.u_applied,
-            "disturbance": sim.d_applied.copy(),
-            "diverged": sim.status != STATUS_OK,
-            "nonfinite": sim.status == STATUS_NONFINITE,
+    def _publish(
+        self,
+    ) -> tuple[
+        npt.NDArray[np.float32],
+        npt.NDArray[np.float64],
+        npt.NDArray[np.bool_],
+        npt.NDArray[np.bool_],
+        dict[str, Any],
+    ]:
+        """``(obs, reward, terminated, truncated, info)`` of the simulator's rows as they are,
+        new arrays made in one compiled pass (:meth:`ArmSimulator.publish`)."""
+        (obs, reward, terminated, truncated, state, time, applied, saturation, disturbance,
+         diverged, nonfinite) = self.sim.publish(self.max_episode_steps)  # fmt: skip
+        infos = {
+            "state": state,
+            "time": time,
+            "u_applied": applied,
+            "saturation": saturation,
+            "disturbance": disturbance,
+            "diverged": diverged,
+            "nonfinite": nonfinite,
         }
+        return obs, reward, terminated, truncated, infos
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release (no subprocesses)."""

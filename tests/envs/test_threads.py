@@ -15,7 +15,7 @@ import pytest
 from armbench.envs import ArmVectorEnv
 from armbench.envs.core import THREADED_MIN_ROWS, ArmSimulator, usable_threads
 from armbench.envs.signals import Disturbance
-from armbench.envs.stepper import step_batch_threaded
+from armbench.envs.stepper import step_batch, step_batch_threaded
 from armbench.envs.tasks import get_task
 
 #: Tasks covering both plant kinds, sensor noise, band-limited disturbance noise, the -v1 score
@@ -136,3 +136,13 @@ def test_default_thread_count() -> None:
 def test_bad_thread_counts_are_rejected(bad: Any) -> None:
     with pytest.raises(ValueError, match=r"num_threads must be an integer in \[1, NUMBA_NUM"):
         ArmVectorEnv(4, task="khan-tracking", num_threads=bad)
+
+
+def test_the_serial_and_threaded_kernels_are_one_source_compiled_twice() -> None:
+    """One row loop, written once: the two dispatchers compile the same code object, one with
+    ``parallel=True``, under two names, so numba's cache keeps them apart (its cache files are
+    named by the function and keyed without the compile flags)."""
+    assert step_batch.py_func.__code__ is step_batch_threaded.py_func.__code__
+    assert step_batch_threaded.targetoptions.get("parallel") is True
+    assert not step_batch.targetoptions.get("parallel")
+    assert step_batch.py_func.__qualname__ != step_batch_threaded.py_func.__qualname__

@@ -42,24 +42,29 @@ def test_vector_env_equals_single_envs_across_autoresets(env_id: str) -> None:
     single_space = venv.single_action_space
     acts = _actions(single_space, steps, n, seed=0)
     vobs, _ = venv.reset(seed=seed)
-    v_hist = [vobs]
+    v_hist, v_out = [vobs], []
     for k in range(steps):
-        vobs, *_ = venv.step(acts[k])
+        vobs, vrew, vterm, vtrunc, _ = venv.step(acts[k])
         v_hist.append(vobs)
+        v_out.append(np.stack([vrew, vterm, vtrunc]))
     v_hist_arr = np.asarray(v_hist)
+    v_out_arr = np.asarray(v_out)
     for i in range(n):
         env = gym.make(env_id, max_episode_steps=max_steps, **kw)
         obs, _ = env.reset(seed=seed + i)
-        hist, done = [obs], False
+        hist, out, done = [obs], [], False
         for k in range(steps):
             if done:  # NEXT_STEP: this step's action is ignored, the env resets
                 obs, _ = env.reset()
                 done = False
+                out.append([0.0, False, False])
             else:
-                obs, _, term, trunc, _ = env.step(acts[k, i])
+                obs, rew, term, trunc, _ = env.step(acts[k, i])
                 done = term or trunc
+                out.append([rew, term, trunc])
             hist.append(obs)
         np.testing.assert_array_equal(np.asarray(hist), v_hist_arr[:, i])
+        np.testing.assert_array_equal(np.asarray(out, dtype=np.float64), v_out_arr[:, :, i])
 
 
 def test_make_vec_passes_max_episode_steps_and_adds_no_time_limit() -> None:
@@ -180,3 +185,55 @@ def test_sb3_adapter_trains_and_evaluates() -> None:
     assert infos[0]["terminal_observation"].shape == (venv.venv.sim.obs_dim,)
     assert venv.get_attr("render_mode") == [None] * 8
     assert venv.env_is_wrapped(gym.Wrapper) == [False] * 8
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("mode", list(AutoresetMode))
+def test_a_vector_step_hands_out_the_simulators_values_as_new_arrays(
+    threads: int, mode: AutoresetMode
+) -> None:
+    """The compiled pass that builds a step's outputs gives what the numpy expressions on the
+    simulator's arrays give, bit for bit, on one and two threads, in every autoreset mode, and
+    hands out new arrays (a caller keeping them sees no later step)."""
+    venv = ArmVectorEnv(
+        num_envs=600, arm="khan", max_episode_steps=7, autoreset_mode=mode, num_threads=threads
+    )
+    sim = venv.sim
+    acts = _actions(venv.single_action_space, 20, 600, seed=2)
+    acts[:, ::5] *= 40.0  # some rows saturate (saturation != 0)
+    venv.reset(seed=0)
+    kept = None
+    for k in range(20):
+        obs, reward, term, trunc, info = venv.step(acts[k])
+        if mode == AutoresetMode.SAME_STEP and k == 6:  # every row's episode ends at step 7
+            assert info["_final_obs"].all()
+        status = sim.status
+        np.testing.assert_array_equal(obs, sim.obs)
+        if "final_info" in info:  # SAME_STEP: the step's values before the reset of its ends
+            before = info["final_info"]
+            np.testing.assert_array_equal(term, before["diverged"])
+            np.testing.assert_array_equal(trunc, np.rint(before["time"] / sim.task.dt) >= 7)
+            assert not np.array_equal(before["state"], sim.x)
+        else:
+            np.testing.assert_array_equal(reward, sim.reward)
+            np.testing.assert_array_equal(term, status != 0)
+            np.testing.assert_array_equal(trunc, sim.steps >= 7)
+        np.testing.assert_array_equal(info["state"], sim.x)
+        np.testing.assert_array_equal(info["time"], sim.steps * sim.task.dt)
+        np.testing.assert_array_equal(info["u_applied"], sim.u_applied)
+        np.testing.assert_array_equal(info["saturation"], sim.u_cmd - sim.u_applied)
+        np.testing.assert_array_equal(info["disturbance"], sim.d_applied)
+        np.testing.assert_array_equal(info["diverged"], status != 0)
+        np.testing.assert_array_equal(info["nonfinite"], status == 2)
+        arrays = [obs, reward, term, trunc, *(info[key] for key in ("state", "time", "u_applied"))]
+        for a in arrays:
+            for b in (sim.obs, sim.reward, sim.x, sim.u_applied, sim.status, sim.steps):
+                assert not np.shares_memory(a, b)
+        if mode == AutoresetMode.DISABLED and (term | trunc).any():
+            venv.reset(options={"reset_mask": term | trunc})
+        if k == 3:
+            kept = (obs.copy(), obs, info["state"].copy(), info["state"])
+    assert kept is not None
+    np.testing.assert_array_equal(kept[0], kept[1])  # unchanged by 16 later steps
+    np.testing.assert_array_equal(kept[2], kept[3])
+    assert np.any(info["saturation"] != 0.0)
