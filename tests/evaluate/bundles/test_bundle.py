@@ -357,6 +357,13 @@ def test_the_committed_shipped_bundle_is_current_and_whole() -> None:
         listed = {(u["controller"], u["scenario"]) for u in bundle.meta["units"]}
         assert listed == {(u.controller.name, u.label) for u in units}
         assert all(u["status"] == "ok" for u in bundle.meta["units"])
+        # a reshipped agent (new weights, same name) fails here too: its identity is its files'
+        for entry in bundle.meta["entries"]:
+            if entry["kind"] == "agent":
+                assert entry["digest"] == resolve(entry["name"]).digest, (
+                    f"{entry['name']} was reshipped since the bundle was made: run "
+                    "scripts/make_shipped_bundle.py"
+                )
 
 
 def test_a_code_entry_of_several_files_travels_with_its_package(tmp_path: Path) -> None:
