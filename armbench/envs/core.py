@@ -376,9 +376,7 @@ class ArmSimulator:
         rows = np.asarray(rows, dtype=np.intp)
         if not opts and self._static_reference is not None and self.task.randomization is None:
             # fast path: only the initial state and the key are drawn; one compiled call
-            keys = np.fromiter(
-                (rng.bit_generator.random_raw() for rng in rngs), dtype=np.uint64, count=rows.size
-            )
+            keys = np.array([rng.bit_generator.random_raw() for rng in rngs], dtype=np.uint64)
             kind, par = self._static_reference
             init_rows(
                 rows,
@@ -407,7 +405,7 @@ class ArmSimulator:
         else:
             for k, i in enumerate(rows):
                 self._reset_one(int(i), rngs[k], opts)
-        observe_rows(
+        bad = observe_rows(
             rows,
             self.kind,
             self.x,
@@ -423,9 +421,8 @@ class ArmSimulator:
             self.cfg_i,
             self.obs,
         )
-        fresh = self.obs[rows]
-        if not np.isfinite(fresh).all():  # the details only when it fails
-            i = int(rows[np.flatnonzero(~np.all(np.isfinite(fresh), axis=1))[0]])
+        if bad >= 0:  # the details only when it fails
+            i = int(bad)
             raise ValueError(
                 f"the initial observation of environment {i} is not finite in float32: "
                 f"{dict(zip(self.obs_names, self.obs[i].tolist(), strict=True))}; the reference, "

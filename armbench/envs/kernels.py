@@ -340,4 +340,4 @@ def disturbance(par, i, j, t, filtered):
 @jit_inline
 def wrap(a):
     """Wrap an angle to [-pi, pi)."""
-    return a - TWO_PI * math.floor((a + math.pi) / TWO_PI)
+    return a - TWO_PI * np.floor((a + math.pi) / TWO_PI)  # float (math.floor: int64)

@@ -75,7 +75,7 @@ def _measure(i, j, gain, x, t, counter, key, ref_kind, ref_par, dist_par, cfg_f,
         w_vel *= vel_std
     quantum = cfg_f[K.CF_QUANTUM]
     if quantum > 0.0:
-        y = quantum * math.floor(y / quantum + 0.5)
+        y = quantum * np.floor(y / quantum + 0.5)  # a float: math.floor is int64 in numba
     r, rd, rdd = K.reference(ref_kind[i, j], ref_par, i, t, key, j)
     e_true = r - y_true
     if angle_mode != 0:
@@ -435,7 +435,11 @@ publish_rows_threaded = jit_parallel(_twin(_publish_rows, "publish_rows_threaded
 def observe_rows(
     rows, kind, x, params, steps, dt, keys, ref_kind, ref_par, dist_par, integ, cfg_f, cfg_i, obs
 ):
-    """Observation of the given rows at their current time, without integrating the error."""
+    """Observation of the given rows at their current time, without integrating the error.
+
+    Returns the first of ``rows`` whose observation has a non-finite entry (in float32), or
+    -1."""
+    bad = -1
     for i in rows:
         observe(
             i,
@@ -455,6 +459,9 @@ def observe_rows(
             cfg_i,
             obs,
         )
+        if bad < 0 and not row_finite(obs, i):
+            bad = i
+    return bad
 
 
 @jit_kernel

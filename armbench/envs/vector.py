@@ -128,7 +128,7 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         for i in rows:
             if seeds[i] is not None:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
-        self.sim.reset_rows(rows, [self._rngs[i] for i in rows], opts)
+        self.sim.reset_rows(rows, self._row_rngs(rows), opts)
         self._autoreset[mask] = False
         obs, _, _, _, infos = self._publish()
         return obs, infos
@@ -152,22 +152,23 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         """Step every sub-environment; see the class docstring for the autoreset modes."""
         sim = self.sim
         sim.set_actions(actions, self._scale, batched=True)
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP and self._autoreset.any():
-            sim.u_cmd[self._autoreset] = 0.0  # the action of a resetting env is ignored
-        sim.step()
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             rows = np.flatnonzero(self._autoreset)
+            if rows.size:
+                sim.u_cmd[rows] = 0.0  # the action of a resetting env is ignored
+            sim.step()
             if rows.size:  # a fresh episode: reward 0, not terminated, not truncated
-                sim.reset_rows(rows, [self._rngs[i] for i in rows])
+                sim.reset_rows(rows, self._row_rngs(rows))
             obs, reward, terminated, truncated, infos = self._publish()
             self._autoreset = terminated | truncated
             return obs, reward, terminated, truncated, infos
+        sim.step()
         obs, reward, terminated, truncated, infos = self._publish()
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
             done = terminated | truncated
             if done.any():
                 rows = np.flatnonzero(done)
-                sim.reset_rows(rows, [self._rngs[i] for i in rows])
+                sim.reset_rows(rows, self._row_rngs(rows))
                 final_obs, final_info = obs, infos
                 obs, _, _, _, infos = self._publish()
                 infos = {
@@ -178,6 +179,11 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
                     "_final_info": done,
                 }
         return obs, reward, terminated, truncated, infos
+
+    def _row_rngs(self, rows: npt.NDArray[np.intp]) -> list[np.random.Generator]:
+        """The generators of ``rows`` (indexed by Python ints: numpy ints index a list slowly)."""
+        rngs = self._rngs
+        return [rngs[i] for i in rows.tolist()]
 
     def _publish(
         self,

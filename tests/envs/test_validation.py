@@ -344,3 +344,23 @@ def test_info_arrays_are_fresh_not_views_of_the_simulator() -> None:
     assert info2["state"].tolist() != [123.0] * 4
     assert kept["saturation"].tolist() == [100.0, 0.0]  # khan: tau_max 200 N m
     assert kept["time"] == pytest.approx(env.dt) and info2["time"] == pytest.approx(2 * env.dt)
+
+
+@pytest.mark.parametrize("rows", [[0], [2], [1, 3]])
+def test_an_initial_observation_that_overflows_float32_names_its_environment(
+    rows: list[int],
+) -> None:
+    """A measurement beyond float32's range (3.4e38; here an output gain of 1e300 V/rad) is
+    refused at reset, naming the first environment of the reset whose observation
+    overflowed (the compiled check's row). The quantiser keeps such a value a float: numba's
+    ``math.floor`` is an int64, which wrapped it to a finite -6e16."""
+    venv = ArmVectorEnv(num_envs=4, task="marques-stable")
+    venv.reset(seed=0)
+    mask = np.zeros(4, dtype=bool)
+    mask[rows] = True
+    huge = {"params": {"output_gain": 1e300}, "initial_state": (0.5, 0.0)}
+    with pytest.raises(ValueError, match=rf"initial observation of environment {rows[0]} is not"):
+        venv.reset(options={"reset_mask": mask, **huge})
+    single = gym.make("armbench/MarquesStable-v0")
+    with pytest.raises(ValueError, match="initial observation of environment 0 is not finite"):
+        single.reset(seed=0, options=huge)
