@@ -25,7 +25,6 @@ from armbench.envs.stepper import (
     initial_state_from_key,
     observe_rows,
     publish_rows,
-    publish_rows_threaded,
     step_batch,
     step_batch_threaded,
     true_tracking,
@@ -569,10 +568,9 @@ class ArmSimulator:
         return self._kernel_args
 
     def publish(self, max_steps: int) -> tuple[npt.NDArray[Any], ...]:
-        """What a vector step hands out, as new arrays (the rows shared among the step's
-        threads): ``(obs, reward, terminated, truncated, state, time, u_applied, saturation,
-        disturbance, diverged, nonfinite)``, ``truncated`` from ``steps >= max_steps``
-        (:func:`~armbench.envs.stepper.publish_rows`)."""
+        """What a vector step hands out, as new arrays: ``(obs, reward, terminated,
+        truncated, state, time, u_applied, saturation, disturbance, diverged, nonfinite)``,
+        ``truncated`` from ``steps >= max_steps`` (:func:`~armbench.envs.stepper.publish_rows`)."""
         args = (
             self.x,
             self.steps,
@@ -585,7 +583,7 @@ class ArmSimulator:
             self.reward,
             max_steps,
         )
-        return tuple(self._call(publish_rows, publish_rows_threaded, args))
+        return tuple(publish_rows(*args))
 
     def _call(self, serial: Any, threaded: Any, args: tuple[Any, ...]) -> Any:
         """``serial(*args)``, or with more than one thread ``threaded(*args)`` on
