@@ -22,6 +22,15 @@ from armbench.envs.arm_env import resolve_task
 from armbench.envs.core import ArmSimulator
 from armbench.envs.tasks import TaskConfig, check_normalize_actions
 
+#: What a vector step returns: observations (N, d), rewards, terminated, truncated (N,), info
+StepResult = tuple[
+    npt.NDArray[np.float32],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.bool_],
+    npt.NDArray[np.bool_],
+    dict[str, Any],
+]
+
 
 class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], Any]):
     """``num_envs`` copies of one arm task stepped in one batched computation.
@@ -140,15 +149,7 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         return np.array(self.sim.umax if self._scale is not None else np.ones(self.sim.n))
 
     # ------------------------------------------------------------------ step
-    def step(
-        self, actions: npt.ArrayLike
-    ) -> tuple[
-        npt.NDArray[np.float32],
-        npt.NDArray[np.float64],
-        npt.NDArray[np.bool_],
-        npt.NDArray[np.bool_],
-        dict[str, Any],
-    ]:
+    def step(self, actions: npt.ArrayLike) -> StepResult:
         """Step every sub-environment; see the class docstring for the autoreset modes."""
         sim = self.sim
         sim.set_actions(actions, self._scale, batched=True)
@@ -185,15 +186,7 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         rngs = self._rngs
         return [rngs[i] for i in rows.tolist()]
 
-    def _publish(
-        self,
-    ) -> tuple[
-        npt.NDArray[np.float32],
-        npt.NDArray[np.float64],
-        npt.NDArray[np.bool_],
-        npt.NDArray[np.bool_],
-        dict[str, Any],
-    ]:
+    def _publish(self) -> StepResult:
         """``(obs, reward, terminated, truncated, info)`` of the simulator's rows as they are,
         new arrays made in one compiled pass (:meth:`ArmSimulator.publish`)."""
         (obs, reward, terminated, truncated, state, time, applied, saturation, disturbance,
