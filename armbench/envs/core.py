@@ -595,6 +595,8 @@ class ArmSimulator:
         threads = min(self.num_threads, caller)
         if threads == 1:
             return serial(*args)
+        if threads == caller:  # the common case: no thread count to set and restore
+            return threaded(*args)
         numba.set_num_threads(threads)
         try:
             return threaded(*args)
