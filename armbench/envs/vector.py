@@ -23,7 +23,7 @@ from armbench.envs.core import ArmSimulator
 from armbench.envs.tasks import TaskConfig, check_normalize_actions
 
 #: What a vector step returns: observations (N, d), rewards, terminated, truncated (N,), info
-StepResult = tuple[
+_StepResult = tuple[
     npt.NDArray[np.float32],
     npt.NDArray[np.float64],
     npt.NDArray[np.bool_],
@@ -149,7 +149,7 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         return np.array(self.sim.umax if self._scale is not None else np.ones(self.sim.n))
 
     # ------------------------------------------------------------------ step
-    def step(self, actions: npt.ArrayLike) -> StepResult:
+    def step(self, actions: npt.ArrayLike) -> _StepResult:
         """Step every sub-environment; see the class docstring for the autoreset modes."""
         sim = self.sim
         sim.set_actions(actions, self._scale, batched=True)
@@ -186,7 +186,7 @@ class ArmVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.float32], A
         rngs = self._rngs
         return [rngs[i] for i in rows.tolist()]
 
-    def _publish(self) -> StepResult:
+    def _publish(self) -> _StepResult:
         """``(obs, reward, terminated, truncated, info)`` of the simulator's rows as they are,
         new arrays made in one compiled pass (:meth:`ArmSimulator.publish`)."""
         (obs, reward, terminated, truncated, state, time, applied, saturation, disturbance,
