@@ -444,8 +444,8 @@ class Randomization:
     (e.g. the payload ``{"m3": (0.0, 0.5)}`` kg, whose nominal value is 0). ``noise`` is a
     multiplicative range ``(low, high)`` of the task's sensor-noise standard deviations
     (position and velocity alike, the quantum unchanged), sampled log-uniformly each episode
-    (e.g. ``(1.0, 10.0)``: up to the ``*-noise/10x`` cases); ``(1.0, 1.0)``, the default, keeps
-    the task's noise and draws nothing.
+    (e.g. ``(1.0, 10.0)``: up to the ``*-noise/10x`` cases); a single value ``(f, f)`` draws
+    nothing, and the default ``(1.0, 1.0)`` keeps the task's noise.
     """
 
     scale: dict[str, tuple[float, float]] = field(default_factory=dict)
@@ -473,8 +473,9 @@ class Randomization:
 
     def noise_factor(self, rng: np.random.Generator) -> float:
         """One episode's factor of the sensor-noise standard deviations: log-uniform over
-        ``noise``, one draw of ``rng``; exactly 1.0 and no draw for the default ``(1, 1)``."""
+        ``noise``, one draw of ``rng``; a range of one value (the default ``(1, 1)``) is that
+        value exactly, with no draw."""
         lo, hi = self.noise
-        if lo == hi == 1.0:
-            return 1.0
+        if lo == hi:
+            return float(lo)
         return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))

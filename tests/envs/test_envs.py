@@ -382,6 +382,22 @@ def test_noise_randomization_scales_the_sensor_noise_per_episode() -> None:
     env.reset(seed=5)
     again = env.sim.dist_par[0, 0, D_SENSOR_SCALE]
     np.testing.assert_equal(again, factors[5])
+    # A single value is that value exactly and draws nothing: the plant draws of later
+    # episodes are those of the same randomisation without noise.
+    plant = {"scale": {"m2": (0.5, 1.5)}}
+    quiet_rnd = gym.make("armbench/BhadraUpright-v0", randomization=Randomization(**plant))
+    fixed_rnd = gym.make(
+        "armbench/BhadraUpright-v0", randomization=Randomization(**plant, noise=(3.3, 3.3))
+    )
+    quiet_rnd.reset(seed=1)
+    fixed_rnd.reset(seed=1)
+    for _ in range(3):
+        quiet_rnd.reset()
+        fixed_rnd.reset()
+        np.testing.assert_array_equal(
+            quiet_rnd.unwrapped.sim.params, fixed_rnd.unwrapped.sim.params
+        )
+        assert fixed_rnd.unwrapped.sim.dist_par[0, 0, D_SENSOR_SCALE] == 3.3
 
 
 @pytest.mark.parametrize("bad", [(0.0, 2.0), (3.0, 2.0), (1.0, float("inf")), [1.0, 2.0]])
