@@ -279,6 +279,18 @@ class ArmSimulator:
             self.status,
         )
 
+        self._publish_args = (  # publish_rows' arrays, in its order (never rebound)
+            self.x,
+            self.steps,
+            self.task.dt,
+            self.u_cmd,
+            self.u_applied,
+            self.d_applied,
+            self.status,
+            self.obs,
+            self.reward,
+        )
+
     # ------------------------------------------------------------------ configuration
     def _configuration(self) -> tuple[FloatArray, npt.NDArray[np.int64]]:
         t, n = self.task, self.n
@@ -571,19 +583,7 @@ class ArmSimulator:
         """What a vector step hands out, as new arrays: ``(obs, reward, terminated,
         truncated, state, time, u_applied, saturation, disturbance, diverged, nonfinite)``,
         ``truncated`` from ``steps >= max_steps`` (:func:`~armbench.envs.stepper.publish_rows`)."""
-        args = (
-            self.x,
-            self.steps,
-            self.task.dt,
-            self.u_cmd,
-            self.u_applied,
-            self.d_applied,
-            self.status,
-            self.obs,
-            self.reward,
-            max_steps,
-        )
-        return tuple(publish_rows(*args))
+        return tuple(publish_rows(*self._publish_args, max_steps))
 
     def _call(self, serial: Any, threaded: Any, args: tuple[Any, ...]) -> Any:
         """``serial(*args)``, or with more than one thread ``threaded(*args)`` on

@@ -379,9 +379,9 @@ def publish_rows(x, steps, dt, u_cmd, u_applied, d_applied, status, obs, reward,
     ``d_applied``; ``terminated = diverged = status != STATUS_OK``, ``truncated = steps >=
     max_steps``, ``time = steps * dt`` [s], ``saturation = u_cmd - u_applied``, ``nonfinite =
     status == STATUS_NONFINITE``: the numpy expressions, element for element, so the values
-    are theirs bit for bit. One serial call with flat loops over the contiguous arrays: at
-    N = 4096 it takes about 30 us, less than eleven numpy operations and less than a threaded
-    version (whose parallel regions cost more than they share).
+    are theirs bit for bit. One serial call with flat loops over the contiguous arrays: it
+    measured cheaper than eleven numpy operations and than a threaded version, whose parallel
+    regions cost more than they share (``benchmarks/env_throughput.py`` times the vector step).
     """
     rows = x.shape[0]
     obs_out = np.empty_like(obs)

@@ -56,7 +56,7 @@ def training_ranges(task: str) -> tuple[Randomization, int]:
             if "delay" in tags:
                 delay = max(delay, case.delay_steps)
             if "noise" in tags and "noise" in case.overrides:
-                noise = max(noise, noise_factor(cfg.noise, case.overrides["noise"]))
+                noise = max(noise, louder_by(cfg.noise, case.overrides["noise"]))
             if "sweep" not in tags or "held-out" in tags:
                 continue
             for name, value in dict(case.overrides.get("params", {})).items():
@@ -72,7 +72,7 @@ def training_ranges(task: str) -> tuple[Randomization, int]:
     return rnd, delay
 
 
-def noise_factor(task_noise: SensorNoise, case_noise: SensorNoise) -> float:
+def louder_by(task_noise: SensorNoise, case_noise: SensorNoise) -> float:
     """The factor by which ``case_noise``'s standard deviations exceed ``task_noise``'s: the
     largest ratio over the position and velocity entries the task has noise on (1 if none)."""
     ratios = [1.0]
